@@ -1,0 +1,99 @@
+"""Typed, range-checked config schemas (ARCHITECTURE.md "Config composes, code computes").
+
+Every config group option (an environment, an algorithm, a logger, a budget) is a dataclass whose fields are declared
+with :func:`param`: a default, a one-line help text and an allowed range. :func:`build` merges a user's mapping into
+the dataclass — an unknown key or a wrong type is refused by OmegaConf — then checks every range and raises
+:class:`ConfigError` with one sentence naming the key and what is allowed.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Mapping
+from typing import Any, TypeVar
+
+from omegaconf import OmegaConf
+from omegaconf.errors import OmegaConfBaseException
+
+T = TypeVar("T")
+
+
+class ConfigError(ValueError):
+    """A configuration that cannot run; the message is one sentence for the user."""
+
+
+def param(default: Any = dataclasses.MISSING, help: str = "", *, ge=None, gt=None, le=None, lt=None,
+          choices=None, factory=None):
+    """A schema field with a help text and an allowed range (``ge``/``gt``/``le``/``lt``, or ``choices``)."""
+    meta = {"help": help, "ge": ge, "gt": gt, "le": le, "lt": lt, "choices": choices}
+    if factory is not None:
+        return dataclasses.field(default_factory=factory, metadata=meta)
+    return dataclasses.field(default=default, metadata=meta)
+
+
+def prob(default: float, help: str = ""):
+    """A probability field: a float in [0, 1]."""
+    return param(default, help, ge=0.0, le=1.0)
+
+
+def _range_text(meta: Mapping) -> str:
+    if meta.get("choices") is not None:
+        return "one of " + ", ".join(map(str, meta["choices"]))
+    parts = []
+    for key, sym in (("ge", "≥"), ("gt", ">"), ("le", "≤"), ("lt", "<")):
+        if meta.get(key) is not None:
+            parts.append(f"{sym} {meta[key]}")
+    return " and ".join(parts)
+
+
+def check_ranges(obj: Any, prefix: str) -> None:
+    """Raise ConfigError for the first field of dataclass ``obj`` outside its declared range."""
+    for f in dataclasses.fields(obj):
+        value = getattr(obj, f.name)
+        meta = f.metadata
+        if value is None or isinstance(value, bool) or not meta:
+            continue
+        key = f"{prefix}.{f.name}" if prefix else f.name
+        choices = meta.get("choices")
+        if choices is not None:
+            if value not in choices:
+                raise ConfigError(f"{key} must be {_range_text(meta)} (got {value!r}).")
+            continue
+        bad = (
+            (meta.get("ge") is not None and value < meta["ge"])
+            or (meta.get("gt") is not None and value <= meta["gt"])
+            or (meta.get("le") is not None and value > meta["le"])
+            or (meta.get("lt") is not None and value >= meta["lt"])
+        )
+        if bad:
+            raise ConfigError(f"{key} must be {_range_text(meta)} (got {value!r}).")
+    post = getattr(obj, "check", None)
+    if callable(post):
+        post(prefix)
+
+
+def build(schema: type[T], values: Mapping | None, prefix: str) -> T:
+    """Merge ``values`` into ``schema`` (types and keys checked), then check ranges; return the dataclass."""
+    base = OmegaConf.structured(schema)
+    try:
+        merged = OmegaConf.merge(base, OmegaConf.create(dict(values or {})))
+        obj = OmegaConf.to_object(merged)
+    except OmegaConfBaseException as err:
+        key = getattr(err, "full_key", None) or getattr(err, "key", None) or "?"
+        allowed = ", ".join(f.name for f in dataclasses.fields(schema))
+        msg = str(err).splitlines()[0]
+        if "not in" in msg or "Key" in msg and "not" in msg:
+            raise ConfigError(f"{prefix}.{key} is not an option of {prefix} (allowed: {allowed}).") from None
+        expected = next((f.type for f in dataclasses.fields(schema) if f.name == key), "?")
+        raise ConfigError(f"{prefix}.{key} has the wrong type: {msg} (expected {expected}).") from None
+    check_ranges(obj, prefix)
+    return obj
+
+
+def describe(schema: type) -> list[tuple[str, Any, str, str]]:
+    """Rows (name, default, allowed range, help) of a schema, for ``--help``-like listings and the README."""
+    rows = []
+    for f in dataclasses.fields(schema):
+        default = f.default if f.default is not dataclasses.MISSING else "(required)"
+        rows.append((f.name, default, _range_text(f.metadata), f.metadata.get("help", "")))
+    return rows

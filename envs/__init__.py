@@ -1,0 +1,67 @@
+"""DecTL environments: batched Dec-POMDP domains (SPEC.md §2) and their registry.
+
+``make_env(config, num_envs, device, seed)`` builds a TorchRL environment in the canonical multi-agent layout from an
+env config (a mapping with ``name`` and the options of that environment's schema); ``pettingzoo_env(name, **options)``
+gives the same environment as a PettingZoo ``ParallelEnv``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+from dectl.schema import ConfigError, build
+from envs.base import GROUP, BatchedDecPOMDP, EnvInfo
+from envs.capture import CaptureEnv, MamtConfig, MastConfig
+from envs.goal_games import GoalGameEnv, HallwayConfig, RoomConfig
+from envs.pettingzoo_view import DecPOMDPParallelEnv, PettingZooConfig, external_info, make_external
+from envs.repeated_game import RepeatedGameConfig, RepeatedGameEnv
+
+#: name -> (config schema, constructor(config, num_envs, device, seed))
+ENVS: dict[str, tuple[type, Any]] = {
+    "mast": (MastConfig, CaptureEnv),
+    "mamt": (MamtConfig, CaptureEnv),
+    "repeated_game": (RepeatedGameConfig, RepeatedGameEnv),
+    "hallway": (HallwayConfig, GoalGameEnv),
+    "room": (RoomConfig, GoalGameEnv),
+    "pettingzoo": (PettingZooConfig, make_external),
+}
+
+BATCHED = ("mast", "mamt", "repeated_game", "hallway", "room")
+
+
+def env_config(values: Mapping | Any) -> Any:
+    """Validate an env config mapping against its schema; returns the schema dataclass (ConfigError if invalid)."""
+    if not isinstance(values, Mapping):
+        return values
+    name = values.get("name")
+    if name not in ENVS:
+        raise ConfigError(f"env.name {name!r} is not a known environment (known: {', '.join(ENVS)}).")
+    return build(ENVS[name][0], values, "env")
+
+
+def make_env(config, num_envs: int = 1, device="cpu", seed: int | None = None):
+    """Build environment ``config`` (mapping or schema dataclass) stepping ``num_envs`` episodes on ``device``."""
+    config = env_config(config)
+    return ENVS[config.name][1](config, num_envs=num_envs, device=device, seed=seed)
+
+
+def env_info(config) -> EnvInfo:
+    """The environment's capabilities without building a batch (cheap; used by start-up checks)."""
+    config = env_config(config)
+    if config.name == "pettingzoo":
+        return external_info(config)
+    return make_env(config, num_envs=1).info
+
+
+def pettingzoo_env(name: str, **options) -> DecPOMDPParallelEnv:
+    """A PettingZoo ``ParallelEnv`` view of DecTL environment ``name`` with the given options."""
+    if name not in BATCHED:
+        raise ConfigError(f"pettingzoo_env: {name!r} has no PettingZoo view (choose from {', '.join(BATCHED)}).")
+    return DecPOMDPParallelEnv(make_env({"name": name, **options}, num_envs=1))
+
+
+__all__ = [
+    "GROUP", "BatchedDecPOMDP", "EnvInfo", "ENVS", "BATCHED", "env_config", "make_env", "env_info",
+    "pettingzoo_env",
+]

@@ -1,0 +1,222 @@
+"""Batched Dec-POMDP base class (SPEC.md §2, ARCHITECTURE.md "One canonical data format").
+
+One object steps B independent episodes as tensors on one device. Subclasses hold their state as tensors of
+leading size B and implement three hooks:
+
+* ``_init_state(idx)``: draw fresh initial states for the episodes ``idx`` (int64 [k]; ``None`` means all);
+* ``_transition(action)``: advance every episode one joint step; returns team reward [B], terminated [B] and
+  success [B] (all float/bool);
+* ``_observe(idx)``: per-agent observations [k, n, obs_dim] (float32) and their discrete index [k, n] (int64) of
+  episodes ``idx`` (``None`` means all B).
+
+The base class turns these into TorchRL's multi-agent layout (group ``"agents"``), counts steps for truncation at the
+horizon, and implements TorchRL's partial reset (``"_reset"`` mask) so that ``step_and_maybe_reset`` — the path the
+collectors use — auto-resets finished episodes. ``step_and_maybe_reset`` itself is fused: it re-initialises and
+re-observes only the finished episodes instead of TorchRL's generic full-batch reset and per-key merge, which at
+large B costs more than the step (same contract and outputs as ``EnvBase.step_and_maybe_reset``). All randomness comes from one ``torch.Generator`` per object, so a
+seed fixes every episode and episodes of a batch are independent draws of one stream.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+from tensordict import TensorDict, TensorDictBase
+from torchrl.data import Categorical, Composite, Unbounded
+from torchrl.envs import EnvBase
+
+GROUP = "agents"
+
+
+@dataclass(frozen=True)
+class EnvInfo:
+    """What an algorithm may know about an environment before it starts (its capability check reads this)."""
+
+    name: str
+    n_agents: int
+    n_actions: tuple[int, ...]
+    """Number of discrete actions of each agent (agents may differ); the action spec uses the maximum."""
+    obs_dim: int
+    obs_cardinality: int | None
+    """Number of distinct observations of one agent when observations are discrete, else None."""
+    horizon: int
+    gamma: float
+    discrete_actions: bool = True
+
+    @property
+    def max_actions(self) -> int:
+        return max(self.n_actions)
+
+
+class BatchedDecPOMDP(EnvBase):
+    """TorchRL ``EnvBase`` stepping ``num_envs`` episodes of an n-agent Dec-POMDP at once (SPEC.md §2)."""
+
+    batch_locked = True
+    name = "dec_pomdp"
+
+    def __init__(
+        self,
+        *,
+        n_agents: int,
+        n_actions: tuple[int, ...],
+        obs_dim: int,
+        obs_cardinality: int | None,
+        horizon: int,
+        gamma: float,
+        num_envs: int = 1,
+        device: str | torch.device = "cpu",
+        seed: int | None = None,
+    ):
+        super().__init__(device=device, batch_size=torch.Size([num_envs]))
+        self.n_agents = n_agents
+        self.info = EnvInfo(self.name, n_agents, tuple(n_actions), obs_dim, obs_cardinality, horizon, gamma)
+        self.horizon = horizon
+        self.rng = torch.Generator(device=self.device)
+        self.rng.manual_seed(0 if seed is None else int(seed))
+        self.t = torch.zeros(num_envs, dtype=torch.long, device=self.device)
+        self._make_specs()
+        self._init_state(None)
+
+    # ------------------------------------------------------------------ specs
+    def _make_specs(self) -> None:
+        B, n, info = self.batch_size[0], self.n_agents, self.info
+        dev = self.device
+        self.observation_spec = Composite(
+            {
+                GROUP: Composite(
+                    observation=Unbounded(shape=(B, n, info.obs_dim), dtype=torch.float32, device=dev),
+                    observation_index=Unbounded(shape=(B, n), dtype=torch.int64, device=dev),
+                    shape=(B, n),
+                ),
+                "success": Categorical(2, shape=(B, 1), dtype=torch.bool, device=dev),
+            },
+            shape=(B,),
+        )
+        self.action_spec = Composite(
+            {GROUP: Composite(action=Categorical(info.max_actions, shape=(B, n), device=dev), shape=(B, n))},
+            shape=(B,),
+        )
+        self.reward_spec = Composite(
+            {GROUP: Composite(reward=Unbounded(shape=(B, n, 1), device=dev), shape=(B, n))}, shape=(B,)
+        )
+        flag = Categorical(2, shape=(B, 1), dtype=torch.bool, device=dev)
+        agent_flag = Categorical(2, shape=(B, n, 1), dtype=torch.bool, device=dev)
+        self.done_spec = Composite(
+            done=flag.clone(),
+            terminated=flag.clone(),
+            truncated=flag.clone(),
+            **{
+                GROUP: Composite(
+                    done=agent_flag.clone(), terminated=agent_flag.clone(), truncated=agent_flag.clone(), shape=(B, n)
+                )
+            },
+            shape=(B,),
+        )
+
+    # ------------------------------------------------------------- subclass API
+    def _init_state(self, idx: torch.Tensor | None) -> None:
+        raise NotImplementedError
+
+    def _transition(self, action: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        raise NotImplementedError
+
+    def _observe(self, idx: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+        raise NotImplementedError
+
+    def state_tensors(self) -> dict[str, torch.Tensor]:
+        """The episode state as named tensors (checkpointing and replay); subclasses extend it."""
+        return {"t": self.t}
+
+    # -------------------------------------------------------------- helpers
+    def rand(self, *shape: int) -> torch.Tensor:
+        return torch.rand(shape, generator=self.rng, device=self.device)
+
+    def randint(self, high: int, *shape: int) -> torch.Tensor:
+        return torch.randint(0, high, shape, generator=self.rng, device=self.device)
+
+    def episode_state(self) -> dict:
+        return {"rng": self.rng.get_state(), **{k: v.clone() for k, v in self.state_tensors().items()}}
+
+    def load_episode_state(self, state: dict) -> None:
+        self.rng.set_state(state["rng"])
+        for key, value in self.state_tensors().items():
+            value.copy_(state[key])
+
+    # -------------------------------------------------------------- EnvBase
+    def _output(self, reward, terminated, truncated, success) -> TensorDictBase:
+        B, n = self.batch_size[0], self.n_agents
+        obs, index = self._observe()
+        done = terminated | truncated
+        agents = {
+            "observation": obs,
+            "observation_index": index,
+            "done": done.view(B, 1, 1).expand(B, n, 1).clone(),
+            "terminated": terminated.view(B, 1, 1).expand(B, n, 1).clone(),
+            "truncated": truncated.view(B, 1, 1).expand(B, n, 1).clone(),
+        }
+        if reward is not None:
+            agents["reward"] = reward.view(B, 1, 1).expand(B, n, 1).clone()
+        return TensorDict(
+            {
+                GROUP: TensorDict(agents, batch_size=(B, n), device=self.device),
+                "done": done.view(B, 1),
+                "terminated": terminated.view(B, 1),
+                "truncated": truncated.view(B, 1),
+                "success": success.view(B, 1),
+            },
+            batch_size=(B,),
+            device=self.device,
+        )
+
+    def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
+        idx = None
+        if tensordict is not None:
+            mask = tensordict.get("_reset", None)
+            if mask is None and tensordict.get((GROUP, "_reset"), None) is not None:
+                mask = tensordict.get((GROUP, "_reset")).any(-2)
+            if mask is not None:
+                idx = mask.reshape(-1).nonzero().squeeze(-1)
+        self._restart(idx)
+        false = torch.zeros(self.batch_size[0], dtype=torch.bool, device=self.device)
+        return self._output(None, false, false, false)
+
+    def _restart(self, idx: torch.Tensor | None) -> None:
+        if idx is None:
+            self.t.zero_()
+        else:
+            self.t[idx] = 0
+        self._init_state(idx)
+
+    def step_and_maybe_reset(self, tensordict: TensorDictBase) -> tuple[TensorDictBase, TensorDictBase]:
+        """``EnvBase.step_and_maybe_reset`` with the reset restricted to the finished episodes."""
+        if tensordict.device != self.device:
+            tensordict = tensordict.to(self.device)
+        tensordict = self.step(tensordict)
+        tensordict_ = self._step_mdp(tensordict)
+        if self._post_step_mdp_hooks is not None:
+            tensordict, tensordict_ = self._post_step_mdp_hooks(tensordict, tensordict_)
+        done = tensordict_.get("done").reshape(-1)
+        idx = done.nonzero().squeeze(-1)
+        if idx.numel():
+            self._restart(idx)
+            obs, index = self._observe(idx)
+            # out-of-place: the root and "next" of the step share these tensors
+            agents = tensordict_.get(GROUP)
+            agents.set("observation", agents.get("observation").index_put((idx,), obs))
+            agents.set("observation_index", agents.get("observation_index").index_put((idx,), index))
+            for key in ("done", "terminated", "truncated"):
+                agents.set(key, torch.zeros_like(agents.get(key)))
+                tensordict_.set(key, torch.zeros_like(tensordict_.get(key)))
+            tensordict_.set("success", torch.zeros_like(tensordict_.get("success")))
+        return tensordict, tensordict_
+
+    def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
+        action = tensordict.get((GROUP, "action"))
+        reward, terminated, success = self._transition(action)
+        self.t += 1
+        truncated = (self.t >= self.horizon) & ~terminated
+        return self._output(reward, terminated, truncated, success)
+
+    def _set_seed(self, seed: int | None) -> None:
+        self.rng.manual_seed(0 if seed is None else int(seed))
