@@ -79,13 +79,15 @@ def build(schema: type[T], values: Mapping | None, prefix: str) -> T:
         merged = OmegaConf.merge(base, OmegaConf.create(dict(values or {})))
         obj = OmegaConf.to_object(merged)
     except OmegaConfBaseException as err:
-        key = getattr(err, "full_key", None) or getattr(err, "key", None) or "?"
+        key = str(getattr(err, "full_key", None) or getattr(err, "key", None) or "?")
+        name = f"{prefix}.{key}" if prefix else key
         allowed = ", ".join(f.name for f in dataclasses.fields(schema))
         msg = str(err).splitlines()[0]
         if "not in" in msg or "Key" in msg and "not" in msg:
-            raise ConfigError(f"{prefix}.{key} is not an option of {prefix} (allowed: {allowed}).") from None
+            where = f"'{prefix}'" if prefix else "the top-level config"
+            raise ConfigError(f"{name} is not an option of {where} (allowed: {allowed}).") from None
         expected = next((f.type for f in dataclasses.fields(schema) if f.name == key), "?")
-        raise ConfigError(f"{prefix}.{key} has the wrong type: {msg} (expected {expected}).") from None
+        raise ConfigError(f"{name} has the wrong type: {msg} (expected {expected}).") from None
     check_ranges(obj, prefix)
     return obj
 

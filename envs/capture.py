@@ -102,9 +102,9 @@ class CaptureEnv(BatchedDecPOMDP):
             target = torch.cat([own, torch.full((1, 2), -1.0)])  # row ``cells`` = not seen
         self._own_features, self._target_features = own.to(device), target.to(device)
 
-    def positions(self) -> tuple[torch.Tensor, torch.Tensor]:
+    def positions(self) -> dict[str, torch.Tensor]:
         """Agent and target (x, y) coordinates, [B, n, 2] and [B, k, 2]."""
-        return self.xy[self.agents], self.xy[self.targets]
+        return {"agents": self.xy[self.agents], "targets": self.xy[self.targets]}
 
     def state_tensors(self):
         return {"t": self.t, "agents": self.agents, "targets": self.targets}

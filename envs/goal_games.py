@@ -83,6 +83,10 @@ class GoalGameEnv(BatchedDecPOMDP):
             seed=seed,
         )
 
+    def positions(self) -> dict[str, torch.Tensor]:
+        """Agent and goal (x, y) coordinates, [B, n, 2] each."""
+        return {"agents": self.agents, "goals": self._goal.expand_as(self.agents)}
+
     def state_tensors(self):
         return {"t": self.t, "agents": self.agents}
 

@@ -1,0 +1,25 @@
+"""DecTL algorithms and their registry: ``ALGORITHMS[name]`` is a class implementing ``algorithms.base.Algorithm``."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+
+from algorithms.base import Algorithm
+from algorithms.random_policy import RandomPolicy
+from algorithms.tabular_q import TabularQ
+from dectl.schema import ConfigError, build
+
+ALGORITHMS: dict[str, type[Algorithm]] = {cls.name: cls for cls in (TabularQ, RandomPolicy)}
+
+
+def algo_config(values: Mapping):
+    """Validate an algo config mapping against its algorithm's schema (ConfigError if invalid)."""
+    if not isinstance(values, Mapping):
+        return values
+    name = values.get("name")
+    if name not in ALGORITHMS:
+        raise ConfigError(f"algo.name {name!r} is not a known algorithm (known: {', '.join(ALGORITHMS)}).")
+    return build(ALGORITHMS[name].Config, values, "algo")
+
+
+__all__ = ["ALGORITHMS", "Algorithm", "algo_config"]

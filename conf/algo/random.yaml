@@ -1,0 +1,3 @@
+# Uniformly random actions.
+name: random
+num_envs: 8

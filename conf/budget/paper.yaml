@@ -1,0 +1,7 @@
+# Longer runs for reproducing the thesis's curves.
+name: paper
+frames: 1000000
+eval_every: 10000
+eval_episodes: 500
+checkpoint_every: 50000
+progress: true

@@ -1,0 +1,12 @@
+# Multiagent multi-target capture (SPEC.md §2.2); n_targets null = one per agent.
+name: mamt
+n_agents: 2
+n_targets: null
+grid: 4
+agent_noise: 0.1
+flicker: 0.3
+wrap: false
+target_avoids_agents: false
+one_hot: false
+horizon: 50
+gamma: 0.95

@@ -1,0 +1,3 @@
+name: csv
+project: dectl
+replay_episodes: 1

@@ -1,0 +1,3 @@
+name: rerun
+project: dectl
+replay_episodes: 1

@@ -1,0 +1,3 @@
+name: tensorboard
+project: dectl
+replay_episodes: 1

@@ -1,0 +1,3 @@
+name: wandb
+project: dectl
+replay_episodes: 1

@@ -1,0 +1,43 @@
+"""Atomic, self-describing checkpoints (ARCHITECTURE.md "One run's outputs"; nothing lost on a crash).
+
+A checkpoint is a plain nested dict of tensors and Python scalars saved with ``torch.save`` to a temporary file and
+renamed over ``checkpoints/last.pt``, so a kill at any moment leaves either the previous or the new checkpoint. It
+loads with ``torch.load(weights_only=True)``; anything else (a truncated file, another program's pickle, a checkpoint
+of a different format) is refused with a :class:`CheckpointError`.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Any
+
+import torch
+
+FORMAT = "dectl-checkpoint-v1"
+
+
+class CheckpointError(RuntimeError):
+    """A checkpoint that cannot be resumed from; the message says why."""
+
+
+def save(path: Path, state: dict[str, Any]) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + f".tmp{os.getpid()}")
+    torch.save({"format": FORMAT, **state}, tmp)
+    with open(tmp, "rb") as f:
+        os.fsync(f.fileno())
+    os.replace(tmp, path)
+
+
+def load(path: Path) -> dict[str, Any]:
+    if not path.is_file():
+        raise CheckpointError(f"no checkpoint at {path}: the run has not written one yet, nothing to resume.")
+    try:
+        state = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as err:  # noqa: BLE001 - any unpickling failure means the same thing to the user
+        first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
+        raise CheckpointError(f"{path} is not a readable DecTL checkpoint (corrupt or foreign file: {first}).") from None
+    if not isinstance(state, dict) or state.get("format") != FORMAT:
+        raise CheckpointError(f"{path} is not a DecTL checkpoint of format {FORMAT}.")
+    return state

@@ -1,0 +1,90 @@
+"""The composed experiment config, validated before any work (ARCHITECTURE.md "Config composes, code computes").
+
+``validate(cfg)`` checks every group against its schema (unknown key, wrong type, out-of-range value) and the
+algorithm × environment pair against the algorithm's capability flags, and returns an :class:`Experiment` of typed
+dataclasses. Every failure is a :class:`~dectl.schema.ConfigError` with one sentence naming the key.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import torch
+from omegaconf import DictConfig, OmegaConf
+
+from algorithms import ALGORITHMS, algo_config
+from dectl.loggers import LoggerConfig
+from dectl.schema import ConfigError, build, param
+from envs import env_config, env_info
+from envs.base import EnvInfo
+
+
+@dataclass
+class BudgetConfig:
+    """How long a run trains and how often it evaluates and checkpoints (all in frames: one joint step of one
+    episode)."""
+
+    name: str = param("default", "budget preset name")
+    frames: int = param(60_000, "training frames", ge=1)
+    eval_every: int = param(2_000, "frames between greedy evaluations", ge=1)
+    eval_episodes: int = param(200, "episodes per evaluation (M, run as one batch)", ge=1)
+    checkpoint_every: int = param(10_000, "frames between checkpoints", ge=1)
+    progress: bool = param(True, "show a progress bar")
+
+
+@dataclass
+class TopConfig:
+    seed: int = param(0, "seed of the run (environments, learners, evaluation)", ge=0)
+    device: str = param("auto", "'auto' (CUDA when present, else CPU), 'cpu', 'cuda' or 'cuda:N'")
+    threads: int = param(0, "torch CPU threads (0: torch's default, or 1 per job in a multirun)", ge=0)
+    resume: str | None = param(None, "run directory to resume from its last checkpoint")
+
+    def check(self, prefix: str) -> None:
+        if not (self.device in ("auto", "cpu", "cuda") or self.device.startswith("cuda:")):
+            raise ConfigError(f"device must be 'auto', 'cpu', 'cuda' or 'cuda:N' (got {self.device!r}).")
+
+
+@dataclass
+class Experiment:
+    top: TopConfig
+    env: Any
+    algo: Any
+    budget: BudgetConfig
+    logger: LoggerConfig
+    info: EnvInfo
+
+    @property
+    def algorithm(self):
+        return ALGORITHMS[self.algo.name]
+
+    def device(self) -> torch.device:
+        if self.top.device == "auto":
+            return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+        if self.top.device.startswith("cuda") and not torch.cuda.is_available():
+            raise ConfigError(f"device={self.top.device} was asked for, but no CUDA device is available.")
+        return torch.device(self.top.device)
+
+
+def _group(cfg: Mapping, key: str) -> Mapping:
+    value = cfg.get(key)
+    if not isinstance(value, Mapping):
+        raise ConfigError(f"the config group '{key}' is missing; choose one with {key}=<name>.")
+    return value
+
+
+def validate(cfg: DictConfig | Mapping) -> Experiment:
+    """Check a composed config (Hydra's or a plain mapping) and return the typed experiment."""
+    if isinstance(cfg, DictConfig):
+        cfg = OmegaConf.to_container(cfg, resolve=True)
+    cfg = {k: v for k, v in cfg.items() if k != "hydra"}
+    groups = ("env", "algo", "budget", "logger")
+    top = build(TopConfig, {k: v for k, v in cfg.items() if k not in groups}, "")
+    env = env_config(_group(cfg, "env"))
+    algo = algo_config(_group(cfg, "algo"))
+    budget = build(BudgetConfig, _group(cfg, "budget"), "budget")
+    logger = build(LoggerConfig, _group(cfg, "logger"), "logger")
+    info = env_info(env)
+    ALGORITHMS[algo.name].check_env(info)
+    return Experiment(top, env, algo, budget, logger, info)

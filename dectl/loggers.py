@@ -1,0 +1,108 @@
+"""Experiment loggers chosen by ``logger=`` (csv, tensorboard, wandb, rerun).
+
+``metrics.csv`` in the run directory is always written by the trainer (it is what ``report.py`` reads); a logger adds
+a second sink. TensorBoard and W&B go through TorchRL's loggers. The rerun logger writes ``<run dir>/run.rrd`` with
+the training scalars on the ``frames`` timeline and, for each evaluation, a replay of the first evaluation episodes
+(agents' and targets' grid cells per step on the ``eval_step`` timeline).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+from dectl.schema import param
+
+
+@dataclass
+class LoggerConfig:
+    name: str = param("csv", "second sink besides metrics.csv", choices=("csv", "tensorboard", "wandb", "rerun"))
+    project: str = param("dectl", "W&B project name (offline mode: nothing leaves the machine)")
+    replay_episodes: int = param(1, "rerun: evaluation episodes replayed per evaluation", ge=0)
+
+
+class Logger:
+    """No second sink (``logger=csv``)."""
+
+    def log(self, row: dict[str, float], frames: int) -> None:
+        pass
+
+    def begin_eval(self, frames: int) -> None:
+        pass
+
+    def eval_step(self, env, t: int) -> None:
+        pass
+
+    def close(self) -> None:
+        pass
+
+
+class TorchRLLogger(Logger):
+    """Any TorchRL logger with ``log_scalar(name, value, step)``."""
+
+    def __init__(self, logger):
+        self.logger = logger
+
+    def log(self, row, frames):
+        for key, value in row.items():
+            if isinstance(value, int | float) and not (isinstance(value, float) and math.isnan(value)):
+                self.logger.log_scalar(key, float(value), step=frames)
+
+
+class RerunLogger(Logger):
+    def __init__(self, run_dir: Path, replay_episodes: int, run_name: str):
+        import rerun as rr
+
+        self.rr = rr
+        self.replay_episodes = replay_episodes
+        rr.init("dectl", recording_id=run_name, spawn=False)
+        self.path = run_dir / "run.rrd"
+        rr.save(str(self.path))
+        self._eval = 0
+
+    def log(self, row, frames):
+        self.rr.set_time("frames", sequence=frames)
+        for key, value in row.items():
+            if isinstance(value, int | float) and not (isinstance(value, float) and math.isnan(value)):
+                self.rr.log(f"metrics/{key}", self.rr.Scalars(float(value)))
+
+    def begin_eval(self, frames):
+        self._eval = frames
+
+    def eval_step(self, env, t):
+        positions = getattr(env, "positions", None)
+        if positions is None or self.replay_episodes == 0:
+            return
+        rr = self.rr
+        rr.set_time("eval_step", sequence=t)
+        groups = positions()
+        colors = {"agents": [40, 120, 255], "targets": [230, 60, 40], "goals": [60, 180, 80]}
+        for j in range(min(self.replay_episodes, env.batch_size[0])):
+            for group, xy in groups.items():
+                rr.log(
+                    f"eval/frames_{self._eval}/episode_{j}/{group}",
+                    rr.Points2D(xy[j].float().cpu().numpy() + 0.5, radii=0.3, colors=colors.get(group)),
+                )
+
+    def close(self):
+        self.rr.disconnect() if hasattr(self.rr, "disconnect") else None
+
+
+def make_logger(config: LoggerConfig, run_dir: Path, run_name: str) -> Logger:
+    if config.name == "tensorboard":
+        from torchrl.record.loggers import TensorboardLogger
+
+        return TorchRLLogger(TensorboardLogger(exp_name=run_name, log_dir=str(run_dir / "tensorboard")))
+    if config.name == "wandb":
+        os.environ.setdefault("WANDB_MODE", "offline")
+        os.environ.setdefault("WANDB_SILENT", "true")
+        from torchrl.record.loggers import WandbLogger
+
+        return TorchRLLogger(
+            WandbLogger(exp_name=run_name, offline=True, save_dir=str(run_dir), project=config.project)
+        )
+    if config.name == "rerun":
+        return RerunLogger(run_dir, config.replay_episodes, run_name)
+    return Logger()

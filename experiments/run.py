@@ -1,0 +1,74 @@
+"""DecTL entry point: compose a config with Hydra, validate it, train, evaluate and write the run directory.
+
+    python experiments/run.py algo=iql env=hallway                       # one run
+    python experiments/run.py -m algo=iql,random env=hallway seed='range(10)'   # a sweep
+    python experiments/run.py resume=outputs/2026-12-12/10-00-00         # continue a killed run
+"""
+
+from __future__ import annotations
+
+import logging
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+import hydra  # noqa: E402
+import torch  # noqa: E402
+from hydra.core.hydra_config import HydraConfig  # noqa: E402
+from hydra.types import RunMode  # noqa: E402
+from omegaconf import DictConfig, OmegaConf  # noqa: E402
+
+from dectl.checkpoint import CheckpointError  # noqa: E402
+from dectl.config import validate  # noqa: E402
+from dectl.schema import ConfigError  # noqa: E402
+from dectl.train import Trainer  # noqa: E402
+
+log = logging.getLogger("dectl")
+
+OmegaConf.register_new_resolver("dectl_run_dir", lambda resume, default: resume or default, replace=True)
+OmegaConf.register_new_resolver("dectl_output_subdir", lambda resume: None if resume else ".hydra", replace=True)
+
+
+def resolve_run(cfg: DictConfig) -> tuple[Path, DictConfig, bool]:
+    """(run directory, the config to run, whether this is a resume)."""
+    if cfg.get("resume"):
+        run_dir = Path(str(cfg.resume))
+        saved = run_dir / ".hydra" / "config.yaml"
+        if not saved.is_file():
+            raise ConfigError(f"resume={run_dir} is not a DecTL run directory (it has no .hydra/config.yaml).")
+        return run_dir, OmegaConf.load(saved), True
+    return Path(HydraConfig.get().runtime.output_dir), cfg, False
+
+
+def run(cfg: DictConfig) -> dict:
+    run_dir, cfg, resume = resolve_run(cfg)
+    exp = validate(cfg)
+    multirun = HydraConfig.initialized() and HydraConfig.get().mode == RunMode.MULTIRUN
+    if exp.top.threads or multirun:
+        torch.set_num_threads(exp.top.threads or 1)
+    name = f"{exp.algo.name}-{exp.info.name}-seed{exp.top.seed}"
+    log.info("%s %s in %s", "resuming" if resume else "running", name, run_dir)
+    summary = Trainer(exp, run_dir, name).run(resume=resume)
+    log.info(
+        "final return %.3f (discounted %.3f), success %.2f, AUC return %.3f | %d frames in %.1f s (%.0f frames/s)",
+        summary["final_return"], summary["final_discounted_return"], summary["final_success"],
+        summary["auc_return"], summary["frames"], summary["wall_time_s"], summary["frames_per_s"],
+    )
+    log.info("outputs: %s", run_dir)
+    return summary
+
+
+@hydra.main(version_base="1.3", config_path="../conf", config_name="config")
+def main(cfg: DictConfig) -> float:
+    try:
+        return run(cfg)["final_return"]
+    except (ConfigError, CheckpointError) as err:
+        if HydraConfig.get().mode == RunMode.MULTIRUN:
+            raise  # the sweep records this job as failed and carries on with the others
+        print(f"error: {err}", file=sys.stderr)
+        sys.exit(2)
+
+
+if __name__ == "__main__":
+    main()
