@@ -86,7 +86,8 @@ def build(schema: type[T], values: Mapping | None, prefix: str) -> T:
         if "not in" in msg or "Key" in msg and "not" in msg:
             where = f"'{prefix}'" if prefix else "the top-level config"
             raise ConfigError(f"{name} is not an option of {where} (allowed: {allowed}).") from None
-        expected = next((f.type for f in dataclasses.fields(schema) if f.name == key), "?")
+        field_name = key.split("[")[0].split(".")[0]
+        expected = next((f.type for f in dataclasses.fields(schema) if f.name == field_name), "?")
         raise ConfigError(f"{name} has the wrong type: {msg} (expected {expected}).") from None
     check_ranges(obj, prefix)
     return obj

@@ -19,7 +19,6 @@ import numpy as np
 import torch
 from gymnasium import spaces
 from pettingzoo import ParallelEnv
-from tensordict import TensorDict
 
 from dectl.schema import ConfigError, param
 from envs.base import GROUP, BatchedDecPOMDP, EnvInfo
@@ -39,11 +38,11 @@ class DecPOMDPParallelEnv(ParallelEnv):
         self.agents: list[str] = []
         self._td = None
 
-    @functools.lru_cache(maxsize=None)  # noqa: B019 - PettingZoo requires the same space object per agent
+    @functools.cache  # noqa: B019 - PettingZoo requires the same space object per agent
     def observation_space(self, agent: str) -> spaces.Space:
         return spaces.Box(-1.0, 1.0, shape=(self.env.info.obs_dim,), dtype=np.float32)
 
-    @functools.lru_cache(maxsize=None)  # noqa: B019
+    @functools.cache  # noqa: B019
     def action_space(self, agent: str) -> spaces.Space:
         return spaces.Discrete(self.env.info.n_actions[self.possible_agents.index(agent)])
 

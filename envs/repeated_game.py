@@ -8,6 +8,7 @@ matrix may be rectangular, which gives the two agents different action counts.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import torch
 
@@ -31,7 +32,7 @@ class RepeatedGameConfig:
 
     name: str = param("repeated_game", "environment name")
     preset: str = param("coordination", "payoff preset", choices=("coordination", "climbing", "penalty", "custom"))
-    payoff: list[list[float]] | None = param(None, "payoff matrix [rows = agent 0's actions] when preset=custom")
+    payoff: Any = param(None, "payoff matrix (list of rows; rows = agent 0's actions) when preset=custom")
     penalty_k: float = param(-10.0, "miscoordination penalty k of the penalty preset")
     n_agents: int = param(2, "number of agents (the game is defined for two)", ge=2, le=2)
     gamma: float = param(0.95, "discount factor (episodes have one step)", gt=0.0, le=1.0)
@@ -45,8 +46,11 @@ class RepeatedGameConfig:
 
     def check(self, prefix: str) -> None:
         rows = self.matrix()
-        if len({len(r) for r in rows}) != 1 or len(rows[0]) == 0:
-            raise ConfigError(f"{prefix}.payoff must be a rectangular matrix with at least one column.")
+        shaped = isinstance(rows, list) and all(isinstance(r, list) for r in rows)
+        if not shaped or len({len(r) for r in rows}) != 1 or len(rows[0]) == 0:
+            raise ConfigError(f"{prefix}.payoff must be a rectangular matrix (a list of equal-length rows).")
+        if not all(isinstance(v, int | float) and not isinstance(v, bool) for r in rows for v in r):
+            raise ConfigError(f"{prefix}.payoff must hold numbers only.")
 
 
 class RepeatedGameEnv(BatchedDecPOMDP):

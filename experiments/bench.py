@@ -1,0 +1,170 @@
+"""DecTL benchmarks: print tables (and ``--json PATH`` rows) of throughput and memory.
+
+    python experiments/bench.py envs       # batched domains at B in {1, 64, 1024, 16384} vs their PettingZoo views
+    python experiments/bench.py external   # env=pettingzoo (TorchRL PettingZooWrapper) vs the raw PettingZoo env
+    python experiments/bench.py memory     # MAST state size at B=65536 and resident memory over 10^4 steps
+
+An env-step is one joint step of one episode, measured through ``step_and_maybe_reset`` (the collectors' path,
+auto-reset included) with pre-drawn random actions. Each figure is the median of ``--repeats`` timings.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+import torch  # noqa: E402
+
+from envs import BATCHED, make_env, pettingzoo_env  # noqa: E402
+from envs.base import GROUP  # noqa: E402
+
+BATCHES = (1, 64, 1024, 16384)
+
+
+def _timed(step, min_seconds: float, min_steps: int, repeats: int) -> float:
+    """Median over ``repeats`` of calls/s of ``step()``."""
+    for _ in range(3):
+        step()
+    rates = []
+    for _ in range(repeats):
+        n, start = 0, time.perf_counter()
+        while n < min_steps or time.perf_counter() - start < min_seconds:
+            step()
+            n += 1
+        rates.append(n / (time.perf_counter() - start))
+    return statistics.median(rates)
+
+
+def batched_rate(name: str, batch: int, device: str, repeats: int, seconds: float) -> float:
+    env = make_env({"name": name}, num_envs=batch, device=device, seed=0)
+    n_actions = torch.tensor(env.info.n_actions, device=device)
+    pool = (torch.rand(64, batch, env.n_agents, device=device) * n_actions).long()
+    state = {"td": env.reset(), "i": 0}
+
+    def step():
+        td = state["td"]
+        td.set((GROUP, "action"), pool[state["i"] % 64])
+        state["i"] += 1
+        _, state["td"] = env.step_and_maybe_reset(td)
+        if device != "cpu":
+            torch.cuda.synchronize()
+
+    return batch * _timed(step, seconds, 20, repeats)
+
+
+def pettingzoo_rate(env, repeats: int, seconds: float) -> float:
+    """Steps/s of the one-episode-at-a-time PettingZoo loop (reset included when an episode ends)."""
+    for i, agent in enumerate(env.possible_agents):
+        env.action_space(agent).seed(i)
+    env.reset(seed=0)
+
+    def step():
+        if not env.agents:
+            env.reset()
+        env.step({a: env.action_space(a).sample() for a in env.agents})
+
+    return _timed(step, seconds, 200, repeats)
+
+
+def bench_envs(args) -> list[dict]:
+    rows = []
+    for name in BATCHED:
+        pz = pettingzoo_rate(pettingzoo_env(name), args.repeats, args.seconds)
+        for batch in args.batches:
+            rate = batched_rate(name, batch, args.device, args.repeats, args.seconds)
+            rows.append({"env": name, "batch": batch, "steps_per_s": rate, "pettingzoo_steps_per_s": pz,
+                         "ratio": rate / pz})
+    print_table(rows, ["env", "batch", "steps_per_s", "pettingzoo_steps_per_s", "ratio"])
+    return rows
+
+
+def bench_external(args) -> list[dict]:
+    """Raw PettingZoo loop vs the same env through env=pettingzoo (TorchRL's PettingZooWrapper)."""
+    rows = []
+    for name in ("hallway", "mast"):
+        raw = pettingzoo_rate(pettingzoo_env(name), args.repeats, args.seconds)
+        for batch in (1, 8):
+            env = make_env({"name": "pettingzoo", "factory": "envs:pettingzoo_env", "kwargs": {"name": name}},
+                           num_envs=batch, seed=0)
+            action_spec = env.full_action_spec[GROUP, "action"]
+            state = {"td": env.reset()}
+
+            def step(env=env, spec=action_spec, state=state):
+                td = state["td"]
+                td.set((GROUP, "action"), spec.rand())
+                _, state["td"] = env.step_and_maybe_reset(td)
+
+            wrapped = batch * _timed(step, args.seconds, 50, args.repeats)
+            env.close()
+            rows.append({"env": f"pettingzoo({name})", "batch": batch, "raw_steps_per_s": raw,
+                         "wrapped_steps_per_s": wrapped, "overhead": raw * batch / wrapped if batch == 1 else
+                         raw / wrapped})
+    print_table(rows, ["env", "batch", "raw_steps_per_s", "wrapped_steps_per_s", "overhead"])
+    return rows
+
+
+def _rss_mb() -> float:
+    with open("/proc/self/statm") as f:
+        return int(f.read().split()[1]) * 4096 / 2**20
+
+
+def bench_memory(args) -> list[dict]:
+    B = 65536
+    env = make_env({"name": "mast"}, num_envs=B, device=args.device, seed=0)
+    state_mb = sum(t.numel() * t.element_size() for t in env.state_tensors().values()) / 2**20
+    td = env.reset()
+    step_mb = sum(t.numel() * t.element_size() for t in td.values(True, True)) / 2**20
+    pool = torch.randint(0, 5, (64, B, env.n_agents), device=args.device)
+    rss = []
+    for i in range(args.memory_steps):
+        td.set((GROUP, "action"), pool[i % 64])
+        _, td = env.step_and_maybe_reset(td)
+        if i in (100, args.memory_steps - 1):
+            rss.append(_rss_mb())
+    rows = [{"env": "mast", "batch": B, "state_mb": state_mb, "step_tensordict_mb": step_mb,
+             "rss_after_100_mb": rss[0], f"rss_after_{args.memory_steps}_mb": rss[1],
+             "rss_growth_mb": rss[1] - rss[0]}]
+    print_table(rows, list(rows[0]))
+    return rows
+
+
+def print_table(rows: list[dict], keys: list[str]) -> None:
+    def cell(v):
+        if isinstance(v, float):
+            return f"{v:,.0f}" if abs(v) >= 100 else f"{v:.2f}"
+        return str(v)
+
+    widths = [max(len(k), *(len(cell(r[k])) for r in rows)) for k in keys]
+    print(" | ".join(k.rjust(w) for k, w in zip(keys, widths, strict=True)))
+    print("-|-".join("-" * w for w in widths))
+    for r in rows:
+        print(" | ".join(cell(r[k]).rjust(w) for k, w in zip(keys, widths, strict=True)))
+
+
+def main(argv=None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("what", choices=("envs", "external", "memory"))
+    parser.add_argument("--json", type=Path, default=None, help="also write the rows as JSON to this path")
+    parser.add_argument("--device", default="cpu")
+    parser.add_argument("--batches", type=int, nargs="+", default=list(BATCHES))
+    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--seconds", type=float, default=0.5, help="minimum seconds per timing")
+    parser.add_argument("--memory-steps", type=int, default=10_000)
+    parser.add_argument("--threads", type=int, default=0, help="torch threads (0: torch's default)")
+    args = parser.parse_args(argv)
+    if args.threads:
+        torch.set_num_threads(args.threads)
+    print(f"# bench {args.what}: torch {torch.__version__}, {torch.get_num_threads()} threads, device {args.device}")
+    rows = {"envs": bench_envs, "external": bench_external, "memory": bench_memory}[args.what](args)
+    if args.json:
+        args.json.write_text(json.dumps(rows, indent=2))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,179 @@
+"""Report a sweep: learning curves with 95% bootstrap CIs, AUC/final tables and pairwise Welch tests (SPEC.md §3.6).
+
+    python experiments/report.py outputs/multirun/2026-12-12/10-00-00 [--metric eval_return] [--out DIR]
+
+Runs are grouped by their Hydra overrides without ``seed``. Only the run directories' own files are read
+(``.hydra/overrides.yaml``, ``metrics.csv``, ``summary.json``), so partial sweeps work: a job that is missing or did
+not finish is counted under ``incomplete`` and left out of the statistics. Writes ``report.md``, ``report.csv``,
+``tests.csv`` and ``curves.png`` into the sweep directory (or ``--out``) and prints the Markdown table.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import itertools
+import json
+import math
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+import numpy as np  # noqa: E402
+import yaml  # noqa: E402
+
+from dectl.stats import bootstrap_ci, bootstrap_curve, curve_auc, curve_final, welch_test  # noqa: E402
+from dectl.train import read_metrics  # noqa: E402
+
+
+@dataclass
+class Group:
+    label: str
+    frames: list[np.ndarray] = field(default_factory=list)
+    curves: list[np.ndarray] = field(default_factory=list)
+    seeds: list[int] = field(default_factory=list)
+    success: list[float] = field(default_factory=list)
+    incomplete: int = 0
+
+    @property
+    def auc(self) -> list[float]:
+        return [curve_auc(c) for c in self.curves]
+
+    @property
+    def final(self) -> list[float]:
+        return [curve_final(c) for c in self.curves]
+
+
+def without_seed(overrides: list[str]) -> list[str]:
+    return sorted(o for o in overrides if o.split("=", 1)[0].lstrip("+~") != "seed")
+
+
+def collect(sweep: Path, metric: str) -> tuple[dict[str, Group], list[str]]:
+    """Groups keyed by the overrides that vary across the sweep, and the overrides common to all runs."""
+    runs = {}
+    for run in sorted(p for p in sweep.iterdir() if p.is_dir()):
+        overrides_file = run / ".hydra" / "overrides.yaml"
+        if overrides_file.is_file():
+            runs[run] = without_seed(yaml.safe_load(overrides_file.read_text()) or [])
+    common = sorted(set.intersection(*(set(o) for o in runs.values()))) if runs else []
+    groups: dict[str, Group] = {}
+    for run, overrides in runs.items():
+        label = " ".join(o for o in overrides if o not in common) or "(all runs)"
+        group = groups.setdefault(label, Group(label))
+        summary_file, metrics_file = run / "summary.json", run / "metrics.csv"
+        try:
+            summary = json.loads(summary_file.read_text())
+            rows = read_metrics(metrics_file)
+        except (OSError, ValueError):
+            group.incomplete += 1
+            continue
+        if summary.get("status") != "completed" or not rows or metric not in rows[0]:
+            group.incomplete += 1
+            continue
+        group.frames.append(np.array([r["frames"] for r in rows]))
+        group.curves.append(np.array([r[metric] for r in rows]))
+        group.seeds.append(int(summary.get("seed", -1)))
+        group.success.append(float(summary.get("final_success", math.nan)))
+    return groups, common
+
+
+def fmt_ci(values: list[float]) -> str:
+    mean, lo, hi = bootstrap_ci(values)
+    return "—" if math.isnan(mean) else f"{mean:.3f} [{lo:.3f}, {hi:.3f}]"
+
+
+def table_rows(groups: dict[str, Group]) -> list[dict[str, str]]:
+    rows = []
+    for g in groups.values():
+        rows.append({
+            "group": g.label, "seeds": str(len(g.curves)), "incomplete": str(g.incomplete),
+            "auc": fmt_ci(g.auc), "final": fmt_ci(g.final), "final_success": fmt_ci(g.success),
+        })
+    return rows
+
+
+def test_rows(groups: dict[str, Group]) -> list[dict[str, str]]:
+    rows = []
+    for a, b in itertools.combinations([g for g in groups.values() if g.curves], 2):
+        for stat in ("auc", "final"):
+            t, p = welch_test(getattr(a, stat), getattr(b, stat))
+            diff = float(np.mean(getattr(a, stat)) - np.mean(getattr(b, stat)))
+            verdict = "" if math.isnan(p) else ("A > B" if diff > 0 else "A < B") if p < 0.05 else "n.s."
+            rows.append({"A": a.label, "B": b.label, "stat": stat, "diff": f"{diff:+.3f}",
+                         "t": f"{t:.2f}", "p": f"{p:.3g}", "verdict": verdict})
+    return rows
+
+
+def markdown(rows: list[dict[str, str]]) -> str:
+    if not rows:
+        return "(nothing to report)\n"
+    keys = list(rows[0])
+    lines = ["| " + " | ".join(keys) + " |", "|" + "---|" * len(keys)]
+    lines += ["| " + " | ".join(r[k] for k in keys) + " |" for r in rows]
+    return "\n".join(lines) + "\n"
+
+
+def write_csv(path: Path, rows: list[dict[str, str]]) -> None:
+    with open(path, "w", newline="") as f:
+        if rows:
+            writer = csv.DictWriter(f, fieldnames=list(rows[0]))
+            writer.writeheader()
+            writer.writerows(rows)
+
+
+def plot(groups: dict[str, Group], metric: str, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7, 4))
+    for g in groups.values():
+        if not g.curves:
+            continue
+        n = min(len(c) for c in g.curves)
+        mean, lo, hi = bootstrap_curve(np.stack([c[:n] for c in g.curves]))
+        x = g.frames[0][:n]
+        ax.plot(x, mean, label=f"{g.label} (n={len(g.curves)})")
+        ax.fill_between(x, lo, hi, alpha=0.2)
+    ax.set_xlabel("frames")
+    ax.set_ylabel(metric.replace("_", " "))
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def report(sweep: Path, metric: str = "eval_return", out: Path | None = None) -> str:
+    out = out or sweep
+    out.mkdir(parents=True, exist_ok=True)
+    groups, common = collect(sweep, metric)
+    if not groups:
+        raise SystemExit(f"error: {sweep} holds no run directories (no */.hydra/overrides.yaml).")
+    table, tests = table_rows(groups), test_rows(groups)
+    text = (f"# Report: {sweep}\n\nCommon to all runs: `{' '.join(common) or '(nothing)'}`\n\nMetric: `{metric}`; AUC = mean over the curve, final = mean of the last 10% of "
+            "evaluations; mean [95% bootstrap CI] over seeds.\n\n" + markdown(table)
+            + "\n## Pairwise Welch t-tests (two-sided)\n\n" + markdown(tests))
+    (out / "report.md").write_text(text)
+    write_csv(out / "report.csv", table)
+    write_csv(out / "tests.csv", tests)
+    plot(groups, metric, out / "curves.png")
+    return text
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("sweep", type=Path, help="a multirun directory (outputs/multirun/<date>/<time>)")
+    parser.add_argument("--metric", default="eval_return", help="metrics.csv column to report")
+    parser.add_argument("--out", type=Path, default=None, help="where to write the report (default: the sweep dir)")
+    args = parser.parse_args(argv)
+    if not args.sweep.is_dir():
+        raise SystemExit(f"error: {args.sweep} is not a directory.")
+    print(report(args.sweep, args.metric, args.out))
+
+
+if __name__ == "__main__":
+    main()

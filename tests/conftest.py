@@ -1,0 +1,43 @@
+"""Shared test helpers."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import torch
+
+ROOT = Path(__file__).resolve().parents[1]
+os.environ.setdefault("WANDB_MODE", "offline")
+os.environ.setdefault("WANDB_SILENT", "true")
+
+DEVICES = ["cpu"] + (["cuda"] if torch.cuda.is_available() else [])
+
+
+def run_cli(*args: str, cwd: Path, timeout: float = 240) -> subprocess.CompletedProcess:
+    """Run ``experiments/<script>`` with the test interpreter; returns the completed process."""
+    script, *rest = args
+    return subprocess.run(
+        [sys.executable, str(ROOT / "experiments" / script), *rest],
+        cwd=cwd, capture_output=True, text=True, timeout=timeout,
+    )
+
+
+def smoke_config(env: dict, algo: dict, **budget) -> dict:
+    return {
+        "seed": 0,
+        "env": env,
+        "algo": algo,
+        "budget": {"frames": 400, "eval_every": 200, "eval_episodes": 8, "checkpoint_every": 200,
+                   "progress": False, **budget},
+        "logger": {"name": "csv"},
+    }
+
+
+@pytest.fixture
+def tmp_cwd(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    return tmp_path

@@ -1,0 +1,80 @@
+"""report.py on synthetic sweeps, and the statistics it uses (SPEC.md §3.6)."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from conftest import run_cli
+
+from dectl.stats import bootstrap_ci, curve_auc, curve_final, welch_test
+
+
+def write_run(path, overrides, seed, curve, status="completed"):
+    (path / ".hydra").mkdir(parents=True)
+    (path / ".hydra" / "overrides.yaml").write_text("\n".join(f"- {o}" for o in [*overrides, f"seed={seed}"]))
+    lines = ["frames,episodes,wall_time_s,eval_return,eval_success"]
+    lines += [f"{i * 100},{i},{i * 0.1},{v},{min(v, 1.0)}" for i, v in enumerate(curve)]
+    (path / "metrics.csv").write_text("\n".join(lines) + "\n")
+    if status:
+        (path / "summary.json").write_text(json.dumps({"status": status, "seed": seed,
+                                                       "final_success": curve[-1]}))
+
+
+@pytest.fixture
+def sweep(tmp_path):
+    rng = np.random.default_rng(0)
+    job = 0
+    for algo, level in (("good", 0.8), ("bad", 0.2)):
+        for seed in range(10):
+            curve = list(np.clip(np.linspace(0, level, 20) + rng.normal(0, 0.05, 20), 0, 1))
+            write_run(tmp_path / str(job), [f"algo={algo}", "env=hallway"], seed, curve)
+            job += 1
+    write_run(tmp_path / str(job), ["algo=good", "env=hallway"], 10, [0.1, 0.2], status=None)  # crashed job
+    (tmp_path / str(job + 1)).mkdir()  # a job that never started
+    return tmp_path
+
+
+def test_report_groups_by_overrides_without_seed_and_tests_the_difference(sweep):
+    proc = run_cli("report.py", str(sweep), cwd=sweep)
+    assert proc.returncode == 0, proc.stderr
+    summary_table = proc.stdout.split("## Pairwise")[0]
+    rows = {r.split("|")[1].strip(): r for r in summary_table.splitlines() if r.startswith("| algo=")}
+    assert set(rows) == {"algo=good", "algo=bad"}
+    good = [c.strip() for c in rows["algo=good"].split("|")]
+    assert good[2] == "10" and good[3] == "1", "10 seeds, one incomplete job"
+    assert "env=hallway" in proc.stdout.split("Common to all runs:")[1].splitlines()[0]
+    tests = (sweep / "tests.csv").read_text().splitlines()
+    assert any("algo=good" in t and ",auc," in t and "A > B" in t for t in tests)
+    for name in ("report.md", "report.csv", "curves.png"):
+        assert (sweep / name).stat().st_size > 0
+
+
+def test_report_of_an_empty_directory_is_a_clear_error(tmp_path):
+    proc = run_cli("report.py", str(tmp_path), cwd=tmp_path)
+    assert proc.returncode != 0 and "holds no run directories" in proc.stderr
+
+
+def test_auc_and_final_follow_the_definitions():
+    curve = list(range(20))
+    assert curve_auc(curve) == pytest.approx(9.5)
+    assert curve_final(curve) == pytest.approx(18.5)  # the last 10% = last 2 evaluations
+    assert curve_final([3.0]) == 3.0
+
+
+def test_bootstrap_ci_covers_the_true_mean_about_95_percent_of_the_time():
+    rng = np.random.default_rng(1)
+    hits = 0
+    for i in range(200):
+        _, lo, hi = bootstrap_ci(rng.normal(1.0, 1.0, 30), resamples=2000, seed=i)
+        hits += lo <= 1.0 <= hi
+    assert 0.88 <= hits / 200 <= 0.99
+
+
+def test_welch_test_separates_different_means_and_not_equal_ones():
+    rng = np.random.default_rng(2)
+    _, p_diff = welch_test(rng.normal(0, 1, 20), rng.normal(1.5, 2, 20))
+    _, p_same = welch_test(rng.normal(0, 1, 20), rng.normal(0, 3, 20))
+    assert p_diff < 0.05 and p_same > 0.05
+    assert np.isnan(welch_test([1.0], [2.0, 3.0])[1])

@@ -1,0 +1,142 @@
+"""End to end: the smoke matrix of every algorithm × environment, the CLI, loggers, sweeps, resume after a kill."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+import torch
+from conftest import ROOT, run_cli, smoke_config
+
+from algorithms import ALGORITHMS
+from dectl import checkpoint
+from dectl.config import validate
+from dectl.schema import ConfigError
+from dectl.train import Trainer, read_metrics
+from envs import BATCHED
+
+EXTERNAL = {"name": "pettingzoo", "factory": "envs:pettingzoo_env", "kwargs": {"name": "hallway", "length": 3},
+            "horizon": 6}
+ENVS = [{"name": n} for n in BATCHED] + [EXTERNAL]
+PAIRS = [(a, e) for a in ALGORITHMS for e in ENVS]
+
+
+def _compatible(algo: str, env: dict) -> bool:
+    return not (ALGORITHMS[algo].needs_discrete_observations and env["name"] == "pettingzoo")
+
+
+@pytest.mark.parametrize("algo,env", PAIRS, ids=[f"{a}-{e['name']}" for a, e in PAIRS])
+def test_smoke_matrix(algo, env, tmp_path):
+    cfg = smoke_config(env, {"name": algo})
+    if not _compatible(algo, env):
+        with pytest.raises(ConfigError, match=f"algo={algo} .*needs discrete observations"):
+            validate(cfg)
+        return
+    summary = Trainer(validate(cfg), tmp_path).run()
+    rows = read_metrics(tmp_path / "metrics.csv")
+    assert [r["frames"] for r in rows][0] == 0 and rows[-1]["frames"] >= 400
+    assert summary["status"] == "completed" and summary["frames"] == rows[-1]["frames"]
+    for key in ("final_return", "final_success", "auc_return", "frames", "wall_time_s", "frames_per_s", "seed"):
+        assert key in summary
+    assert summary["versions"]["torch"] == torch.__version__.split("+")[0] or summary["versions"]["torch"]
+    assert (tmp_path / "curve.png").stat().st_size > 0
+    assert checkpoint.load(tmp_path / "checkpoints" / "last.pt")["counters"]["frames"] == summary["frames"]
+
+
+def test_main_job_defaults_run_from_the_cli(tmp_path):
+    proc = run_cli("run.py", "budget=smoke", cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    (run_dir,) = tmp_path.glob("outputs/*/*")
+    summary = json.loads((run_dir / "summary.json").read_text())
+    assert summary["algo"] == "iql" and summary["env"] == "hallway"
+    assert (run_dir / ".hydra" / "config.yaml").is_file()
+
+
+@pytest.mark.parametrize("logger", ["tensorboard", "wandb", "rerun"])
+def test_loggers_write_their_files(logger, tmp_path):
+    proc = run_cli("run.py", "budget=smoke", "env=mast", f"logger={logger}", cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    (run_dir,) = tmp_path.glob("outputs/*/*")
+    if logger == "tensorboard":
+        assert list(run_dir.glob("tensorboard/**/events.out.tfevents.*"))
+    elif logger == "wandb":
+        assert list(run_dir.glob("wandb/offline-run-*"))
+    else:
+        rrd = run_dir / "run.rrd"
+        rerun = shutil.which("rerun", path=os.path.dirname(sys.executable)) or shutil.which("rerun")
+        verify = subprocess.run([rerun, "rrd", "verify", str(rrd)], capture_output=True, text=True, timeout=60)
+        assert verify.returncode == 0, verify.stderr
+        printed = subprocess.run([rerun, "rrd", "print", "-v", str(rrd)], capture_output=True, text=True,
+                                 timeout=60).stdout
+        assert "metrics/eval_return" in printed and "eval/frames_0/episode_0/targets" in printed
+
+
+@pytest.mark.parametrize("launcher", ["basic", "joblib"])
+def test_sweep_keeps_results_when_one_job_fails(launcher, tmp_path):
+    proc = run_cli("run.py", "-m", "budget=smoke", "env=mast", "env.grid=1,3", f"hydra/launcher={launcher}",
+                   cwd=tmp_path)
+    assert "env.grid must be ≥ 2 (got 1)" in proc.stderr
+    sweep = next(tmp_path.glob("outputs/multirun/*/*"))
+    assert not (sweep / "0" / "summary.json").exists()
+    assert json.loads((sweep / "1" / "summary.json").read_text())["status"] == "completed"
+
+
+def _rows_without_time(path):
+    return [{k: (None if math.isnan(v) else v) for k, v in r.items() if k != "wall_time_s"}
+            for r in read_metrics(path)]
+
+
+def test_resume_after_sigkill_continues_without_duplicates_and_reproduces_the_run(tmp_path):
+    args = ["env.length=3", "budget.frames=16000", "budget.eval_every=500", "budget.checkpoint_every=2000",
+            "budget.progress=false"]
+    killed_dir, full_dir = tmp_path / "killed", tmp_path / "full"
+    cmd = [sys.executable, str(ROOT / "experiments" / "run.py"), *args]
+    proc = subprocess.Popen(cmd + [f"hydra.run.dir={killed_dir}"], cwd=tmp_path, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL)
+    ckpt = killed_dir / "checkpoints" / "last.pt"
+    deadline = time.time() + 120
+    while not ckpt.exists() and time.time() < deadline and proc.poll() is None:
+        time.sleep(0.02)
+    time.sleep(0.3)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    partial = read_metrics(killed_dir / "metrics.csv")
+    assert not (killed_dir / "summary.json").exists(), "killed before the end"
+    assert len(partial) >= 5
+
+    resumed = run_cli("run.py", f"resume={killed_dir}", cwd=tmp_path)
+    assert resumed.returncode == 0, resumed.stderr
+    full = run_cli("run.py", *args, f"hydra.run.dir={full_dir}", cwd=tmp_path)
+    assert full.returncode == 0, full.stderr
+    a, b = _rows_without_time(killed_dir / "metrics.csv"), _rows_without_time(full_dir / "metrics.csv")
+    assert [r["frames"] for r in a] == sorted({r["frames"] for r in a}), "no duplicated rows"
+    assert a == b, "the resumed run reproduces the uninterrupted one"
+
+
+def test_resume_refuses_a_corrupt_or_foreign_checkpoint(tmp_path):
+    proc = run_cli("run.py", "budget=smoke", "hydra.run.dir=run", cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    ckpt = tmp_path / "run" / "checkpoints" / "last.pt"
+    ckpt.write_bytes(ckpt.read_bytes()[:100])
+    proc = run_cli("run.py", "resume=run", cwd=tmp_path)
+    assert proc.returncode == 2
+    assert "is not a readable DecTL checkpoint" in proc.stderr
+    torch.save({"weights": torch.zeros(3)}, ckpt)
+    proc = run_cli("run.py", "resume=run", cwd=tmp_path)
+    assert proc.returncode == 2 and "is not a DecTL checkpoint" in proc.stderr
+    proc = run_cli("run.py", "resume=nowhere", cwd=tmp_path)
+    assert proc.returncode == 2 and "is not a DecTL run directory" in proc.stderr
+
+
+def test_checkpoint_of_another_environment_is_refused(tmp_path):
+    Trainer(validate(smoke_config({"name": "hallway"}, {"name": "iql"})), tmp_path).run()
+    other = Trainer(validate(smoke_config({"name": "mast"}, {"name": "iql"})), tmp_path)
+    with pytest.raises(checkpoint.CheckpointError, match="does not match"):
+        other.run(resume=True)
