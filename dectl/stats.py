@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import warnings
 from collections.abc import Sequence
 
 import numpy as np
@@ -58,5 +59,7 @@ def welch_test(a: Sequence[float], b: Sequence[float]) -> tuple[float, float]:
         return math.nan, math.nan
     if np.all(a == a[0]) and np.all(b == b[0]):
         return (0.0, 1.0) if a[0] == b[0] else (math.copysign(math.inf, a[0] - b[0]), 0.0)
-    t, p = sps.ttest_ind(a, b, equal_var=False)
+    with warnings.catch_warnings():  # near-identical samples only cost precision, which p already reflects
+        warnings.simplefilter("ignore", RuntimeWarning)
+        t, p = sps.ttest_ind(a, b, equal_var=False)
     return float(t), float(p)

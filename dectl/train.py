@@ -154,7 +154,7 @@ class Trainer:
     def _state(self, td) -> dict:
         return {
             "algo": self.algo.state_dict(),
-            "env": self.env.episode_state() if hasattr(self.env, "episode_state") else {},
+            "env": self.env.episode_state() if getattr(self.env, "restorable", False) else {},
             "td": td.to_dict(),
             "counters": dict(self.c),
             "running": {"ep_return": self.ep_return, "ep_success": self.ep_success, "win_return": self.win_return,
@@ -167,7 +167,7 @@ class Trainer:
         state = checkpoint.load(self.ckpt_path)
         try:
             self.algo.load_state_dict(state["algo"])
-            restored_env = bool(state["env"]) and hasattr(self.env, "load_episode_state")
+            restored_env = bool(state["env"]) and getattr(self.env, "restorable", False)
             if restored_env:
                 self.env.load_episode_state(state["env"])
                 td = TensorDict(state["td"], batch_size=self.env.batch_size, device=self.device)

@@ -54,6 +54,8 @@ class BatchedDecPOMDP(EnvBase):
 
     batch_locked = True
     name = "dec_pomdp"
+    restorable = True
+    """Whether ``episode_state``/``load_episode_state`` capture the in-flight episodes (exact resume)."""
 
     def __init__(
         self,
@@ -118,7 +120,8 @@ class BatchedDecPOMDP(EnvBase):
     def _init_state(self, idx: torch.Tensor | None) -> None:
         raise NotImplementedError
 
-    def _transition(self, action: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    def _transition(self, action: torch.Tensor) -> tuple[torch.Tensor, ...]:
+        """(reward [B], terminated [B], success [B]) and optionally the environment's own truncated [B]."""
         raise NotImplementedError
 
     def _observe(self, idx: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
@@ -157,15 +160,16 @@ class BatchedDecPOMDP(EnvBase):
         }
         if reward is not None:
             agents["reward"] = reward.view(B, 1, 1).expand(B, n, 1).clone()
-        return TensorDict(
+        # ``_new_unsafe`` skips per-entry validation: every entry here is built with the spec's shape and dtype
+        return TensorDict._new_unsafe(
             {
-                GROUP: TensorDict(agents, batch_size=(B, n), device=self.device),
+                GROUP: TensorDict._new_unsafe(agents, batch_size=torch.Size((B, n)), device=self.device),
                 "done": done.view(B, 1),
                 "terminated": terminated.view(B, 1),
                 "truncated": truncated.view(B, 1),
                 "success": success.view(B, 1),
             },
-            batch_size=(B,),
+            batch_size=torch.Size((B,)),
             device=self.device,
         )
 
@@ -192,7 +196,11 @@ class BatchedDecPOMDP(EnvBase):
         """``EnvBase.step_and_maybe_reset`` with the reset restricted to the finished episodes."""
         if tensordict.device != self.device:
             tensordict = tensordict.to(self.device)
-        tensordict = self.step(tensordict)
+        if "_step" in tensordict.keys() or "next" in tensordict.keys():
+            tensordict = self.step(tensordict)  # partial steps or preset outputs: TorchRL's general path
+        else:  # ``_output`` is complete and typed, so EnvBase.step's post-processing has nothing to add
+            self._assert_tensordict_shape(tensordict)
+            tensordict.set("next", self._step(tensordict))
         tensordict_ = self._step_mdp(tensordict)
         if self._post_step_mdp_hooks is not None:
             tensordict, tensordict_ = self._post_step_mdp_hooks(tensordict, tensordict_)
@@ -213,10 +221,13 @@ class BatchedDecPOMDP(EnvBase):
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
         action = tensordict.get((GROUP, "action"))
-        reward, terminated, success = self._transition(action)
+        result = self._transition(action)
+        reward, terminated, success = result[:3]
         self.t += 1
-        truncated = (self.t >= self.horizon) & ~terminated
-        return self._output(reward, terminated, truncated, success)
+        truncated = self.t >= self.horizon
+        if len(result) == 4:  # the environment's own truncation (external simulators)
+            truncated = truncated | result[3]
+        return self._output(reward, terminated, truncated & ~terminated, success)
 
     def _set_seed(self, seed: int | None) -> None:
         self.rng.manual_seed(0 if seed is None else int(seed))

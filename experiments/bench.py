@@ -1,7 +1,7 @@
 """DecTL benchmarks: print tables (and ``--json PATH`` rows) of throughput and memory.
 
     python experiments/bench.py envs       # batched domains at B in {1, 64, 1024, 16384} vs their PettingZoo views
-    python experiments/bench.py external   # env=pettingzoo (TorchRL PettingZooWrapper) vs the raw PettingZoo env
+    python experiments/bench.py external   # env=pettingzoo (both adapters) vs the raw PettingZoo env
     python experiments/bench.py memory     # MAST state size at B=65536 and resident memory over 10^4 steps
 
 An env-step is one joint step of one episode, measured through ``step_and_maybe_reset`` (the collectors' path,
@@ -84,28 +84,41 @@ def bench_envs(args) -> list[dict]:
     return rows
 
 
+EXTERNAL = {  # label -> (factory, kwargs)
+    "mpe2 simple_spread": ("mpe2.simple_spread_v3:parallel_env", {"continuous_actions": False}),
+    "dectl hallway view": ("envs:pettingzoo_env", {"name": "hallway"}),
+    "dectl mast view": ("envs:pettingzoo_env", {"name": "mast"}),
+}
+
+
 def bench_external(args) -> list[dict]:
     """Raw PettingZoo loop vs the same env through env=pettingzoo (TorchRL's PettingZooWrapper)."""
+    from envs.pettingzoo_view import load_factory
+
     rows = []
-    for name in ("hallway", "mast"):
-        raw = pettingzoo_rate(pettingzoo_env(name), args.repeats, args.seconds)
-        for batch in (1, 8):
-            env = make_env({"name": "pettingzoo", "factory": "envs:pettingzoo_env", "kwargs": {"name": name}},
+    for label, (factory, kwargs) in EXTERNAL.items():
+        try:
+            raw_env = load_factory(factory)(**kwargs)
+        except Exception as err:  # noqa: BLE001 - an optional package missing: skip its row
+            print(f"skipping {label}: {err}")
+            continue
+        raw = pettingzoo_rate(raw_env, args.repeats, args.seconds)
+        for adapter, batch in (("dectl", 1), ("dectl", 8), ("torchrl", 1), ("torchrl", 8)):
+            env = make_env({"name": "pettingzoo", "factory": factory, "kwargs": kwargs, "adapter": adapter},
                            num_envs=batch, seed=0)
-            action_spec = env.full_action_spec[GROUP, "action"]
+            n_actions = torch.tensor(env.info.n_actions)
             state = {"td": env.reset()}
 
-            def step(env=env, spec=action_spec, state=state):
+            def step(env=env, n_actions=n_actions, state=state):
                 td = state["td"]
-                td.set((GROUP, "action"), spec.rand())
+                td.set((GROUP, "action"), (torch.rand(td.batch_size[0], len(n_actions)) * n_actions).long())
                 _, state["td"] = env.step_and_maybe_reset(td)
 
             wrapped = batch * _timed(step, args.seconds, 50, args.repeats)
             env.close()
-            rows.append({"env": f"pettingzoo({name})", "batch": batch, "raw_steps_per_s": raw,
-                         "wrapped_steps_per_s": wrapped, "overhead": raw * batch / wrapped if batch == 1 else
-                         raw / wrapped})
-    print_table(rows, ["env", "batch", "raw_steps_per_s", "wrapped_steps_per_s", "overhead"])
+            rows.append({"env": label, "adapter": adapter, "batch": batch, "raw_steps_per_s": raw,
+                         "wrapped_steps_per_s": wrapped, "overhead": raw / wrapped})
+    print_table(rows, ["env", "adapter", "batch", "raw_steps_per_s", "wrapped_steps_per_s", "overhead"])
     return rows
 
 

@@ -31,8 +31,9 @@ def test_view_reports_team_reward_and_ends_the_episode_for_all():
     assert infos["agent_0"]["success"]
 
 
-def test_external_env_runs_in_the_canonical_layout():
-    env = make_env(EXTERNAL, num_envs=3, seed=0)
+@pytest.mark.parametrize("adapter", ["dectl", "torchrl"])
+def test_external_env_runs_in_the_canonical_layout(adapter):
+    env = make_env({**EXTERNAL, "adapter": adapter}, num_envs=3, seed=0)
     td = env.reset()
     assert td.get((GROUP, "observation")).shape == (3, 2, 3)
     for _ in range(10):
@@ -43,9 +44,10 @@ def test_external_env_runs_in_the_canonical_layout():
     env.close()
 
 
-def test_external_env_matches_the_native_env_step_for_step():
+@pytest.mark.parametrize("adapter", ["dectl", "torchrl"])
+def test_external_env_matches_the_native_env_step_for_step(adapter):
     native = make_env({"name": "hallway", "length": 3}, num_envs=1, seed=0)
-    external = make_env(EXTERNAL, num_envs=1, seed=0)
+    external = make_env({**EXTERNAL, "adapter": adapter}, num_envs=1, seed=0)
     a, b = native.reset(), external.reset()
     for actions in ([2, 2], [2, 1], [1, 2], [2, 2]):
         action = torch.tensor([actions])
@@ -64,3 +66,29 @@ def test_bad_factory_is_a_clear_error():
         make_env({**EXTERNAL, "factory": "no_such_module:make"})
     with pytest.raises(ConfigError, match="module:callable"):
         make_env({**EXTERNAL, "factory": "no colon"})
+
+
+def test_thin_adapter_batches_independent_seeded_copies():
+    config = {"name": "pettingzoo", "factory": "envs:pettingzoo_env", "kwargs": {"name": "mast"}}
+    a, b = make_env(config, num_envs=4, seed=7), make_env(config, num_envs=4, seed=7)
+    ta, tb = a.reset(), b.reset()
+    obs = ta.get((GROUP, "observation"))
+    assert torch.equal(obs, tb.get((GROUP, "observation")))
+    assert not torch.equal(obs[0], obs[1]), "copies are seeded differently"
+    for _ in range(60):
+        action = torch.randint(0, 5, (4, 2))
+        ta.set((GROUP, "action"), action)
+        tb.set((GROUP, "action"), action)
+        out_a, ta = a.step_and_maybe_reset(ta)
+        out_b, tb = b.step_and_maybe_reset(tb)
+        assert (out_a == out_b).all()
+    assert out_a.get(("next", GROUP, "reward")).shape == (4, 2, 1)
+
+
+def test_thin_adapter_gives_discrete_observations_an_index():
+    config = {"name": "pettingzoo", "factory": "discrete_pz:make"}
+    env = make_env(config, num_envs=2, seed=0)
+    td = env.reset()
+    assert env.info.obs_cardinality == 3
+    assert td.get((GROUP, "observation_index")).tolist() == [[0, 0], [0, 0]]
+    assert td.get((GROUP, "observation"))[0, 0].tolist() == [1.0, 0.0, 0.0]

@@ -122,3 +122,14 @@ def test_random_policy_is_uniform_over_actions():
     algo = ALGORITHMS["random"](algo_config({"name": "random"}), env.info, "cpu", 0)
     counts = torch.bincount(algo.act(env.reset(), True).get((GROUP, "action")).reshape(-1), minlength=5)
     assert (counts.float() / counts.sum() - 0.2).abs().max() < 0.01
+
+
+def test_an_agents_update_reads_nothing_of_its_teammates():
+    """Decentralization guard: changing agent 1's observation, action and table leaves agent 0's update alone."""
+    a, b = learner(lr=0.5), learner(lr=0.5)
+    b.q[0, 1] = torch.randn(2, 2)  # teammate's table differs
+    ta = transition([0, 0], [1, 0], 1.0, [1, 0], False)
+    tb = transition([0, 1], [1, 1], 1.0, [1, 1], False)
+    a.learn(ta)
+    b.learn(tb)
+    assert torch.equal(a.q[0, 0], b.q[0, 0])
