@@ -5,11 +5,12 @@ from __future__ import annotations
 from collections.abc import Mapping
 
 from algorithms.base import Algorithm
+from algorithms.dec_hdrqn import DecDRQN, DecHDRQN
 from algorithms.random_policy import RandomPolicy
 from algorithms.tabular_q import TabularQ
 from dectl.schema import ConfigError, build
 
-ALGORITHMS: dict[str, type[Algorithm]] = {cls.name: cls for cls in (TabularQ, RandomPolicy)}
+ALGORITHMS: dict[str, type[Algorithm]] = {cls.name: cls for cls in (TabularQ, RandomPolicy, DecDRQN, DecHDRQN)}
 
 
 def algo_config(values: Mapping):

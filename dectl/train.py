@@ -148,7 +148,7 @@ class Trainer:
         self.win_success = torch.zeros((), device=self.device)
         self.win_episodes = torch.zeros((), device=self.device)
         self.learn_sums: dict[str, float] = defaultdict(float)
-        self.learn_calls = 0
+        self.learn_counts: dict[str, int] = defaultdict(int)
 
     # ------------------------------------------------------------ checkpoints
     def _state(self, td) -> dict:
@@ -159,7 +159,7 @@ class Trainer:
             "counters": dict(self.c),
             "running": {"ep_return": self.ep_return, "ep_success": self.ep_success, "win_return": self.win_return,
                         "win_success": self.win_success, "win_episodes": self.win_episodes,
-                        "learn_sums": dict(self.learn_sums), "learn_calls": self.learn_calls},
+                        "learn_sums": dict(self.learn_sums), "learn_counts": dict(self.learn_counts)},
             "torch_rng": torch.get_rng_state(),
         }
 
@@ -180,7 +180,7 @@ class Trainer:
             self.win_return, self.win_success = run["win_return"], run["win_success"]
             self.win_episodes = run["win_episodes"]
             self.learn_sums = defaultdict(float, run["learn_sums"])
-            self.learn_calls = run["learn_calls"]
+            self.learn_counts = defaultdict(int, run["learn_counts"])
             torch.set_rng_state(state["torch_rng"])
         except (KeyError, RuntimeError, TypeError, ValueError) as err:
             raise checkpoint.CheckpointError(
@@ -199,7 +199,7 @@ class Trainer:
             "frames": self.c["frames"], "episodes": self.c["episodes"], "wall_time_s": wall_time, **stats.means(),
             "train_return": float(self.win_return) / episodes if episodes else math.nan,
             "train_success": float(self.win_success) / episodes if episodes else math.nan,
-            **{k: v / self.learn_calls for k, v in self.learn_sums.items()}, **self.algo.diagnostics(),
+            **{k: v / self.learn_counts[k] for k, v in self.learn_sums.items()}, **self.algo.diagnostics(),
         }
         self.metrics.append(row)
         logger.log(row, self.c["frames"])
@@ -232,7 +232,7 @@ class Trainer:
                 out, td = self.env.step_and_maybe_reset(td)
                 for key, value in self.algo.learn(out).items():
                     self.learn_sums[key] += value
-                self.learn_calls += 1
+                    self.learn_counts[key] += 1
                 self._count_episodes(out)
                 self.c["frames"] += B
                 bar.update(B)

@@ -92,6 +92,7 @@ class BatchedDecPOMDP(EnvBase):
                     shape=(B, n),
                 ),
                 "success": Categorical(2, shape=(B, 1), dtype=torch.bool, device=dev),
+                "is_init": Categorical(2, shape=(B, 1), dtype=torch.bool, device=dev),
             },
             shape=(B,),
         )
@@ -148,6 +149,7 @@ class BatchedDecPOMDP(EnvBase):
 
     # -------------------------------------------------------------- EnvBase
     def _output(self, reward, terminated, truncated, success) -> TensorDictBase:
+        """The step's TensorDict; ``reward=None`` marks a reset (``is_init`` true)."""
         B, n = self.batch_size[0], self.n_agents
         obs, index = self._observe()
         done = terminated | truncated
@@ -168,6 +170,7 @@ class BatchedDecPOMDP(EnvBase):
                 "terminated": terminated.view(B, 1),
                 "truncated": truncated.view(B, 1),
                 "success": success.view(B, 1),
+                "is_init": torch.full((B, 1), reward is None, dtype=torch.bool, device=self.device),
             },
             batch_size=torch.Size((B,)),
             device=self.device,
@@ -196,11 +199,15 @@ class BatchedDecPOMDP(EnvBase):
         """``EnvBase.step_and_maybe_reset`` with the reset restricted to the finished episodes."""
         if tensordict.device != self.device:
             tensordict = tensordict.to(self.device)
-        if "_step" in tensordict.keys() or "next" in tensordict.keys():
-            tensordict = self.step(tensordict)  # partial steps or preset outputs: TorchRL's general path
+        if "_step" in tensordict.keys():
+            tensordict = self.step(tensordict)  # partial steps: TorchRL's general path
         else:  # ``_output`` is complete and typed, so EnvBase.step's post-processing has nothing to add
             self._assert_tensordict_shape(tensordict)
-            tensordict.set("next", self._step(tensordict))
+            out = self._step(tensordict)
+            preset = tensordict.get("next", None)  # e.g. a recurrent policy's next state: kept, as EnvBase.step does
+            if preset is not None:
+                out.update(preset.exclude(*out.keys(True, True)))
+            tensordict.set("next", out)
         tensordict_ = self._step_mdp(tensordict)
         if self._post_step_mdp_hooks is not None:
             tensordict, tensordict_ = self._post_step_mdp_hooks(tensordict, tensordict_)
@@ -217,6 +224,7 @@ class BatchedDecPOMDP(EnvBase):
                 agents.set(key, torch.zeros_like(agents.get(key)))
                 tensordict_.set(key, torch.zeros_like(tensordict_.get(key)))
             tensordict_.set("success", torch.zeros_like(tensordict_.get("success")))
+            tensordict_.set("is_init", done.view(-1, 1).clone())
         return tensordict, tensordict_
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:

@@ -26,6 +26,9 @@ EXTERNAL = {"name": "pettingzoo", "factory": "envs:pettingzoo_env", "kwargs": {"
             "horizon": 6}
 ENVS = [{"name": n} for n in BATCHED] + [EXTERNAL]
 PAIRS = [(a, e) for a in ALGORITHMS for e in ENVS]
+# small learner settings so that a smoke budget exercises learning, not only collection
+SMOKE_ALGO = {name: {"num_envs": 4, "batch_size": 8, "buffer_episodes": 16, "warmup_episodes": 2,
+                     "updates_per_frame": 0.05} for name in ("dec_drqn", "dec_hdrqn")}
 
 
 def _compatible(algo: str, env: dict) -> bool:
@@ -34,7 +37,7 @@ def _compatible(algo: str, env: dict) -> bool:
 
 @pytest.mark.parametrize("algo,env", PAIRS, ids=[f"{a}-{e['name']}" for a, e in PAIRS])
 def test_smoke_matrix(algo, env, tmp_path):
-    cfg = smoke_config(env, {"name": algo})
+    cfg = smoke_config(env, {"name": algo, **SMOKE_ALGO.get(algo, {})})
     if not _compatible(algo, env):
         with pytest.raises(ConfigError, match=f"algo={algo} .*needs discrete observations"):
             validate(cfg)
@@ -48,6 +51,8 @@ def test_smoke_matrix(algo, env, tmp_path):
     assert summary["versions"]["torch"] == torch.__version__.split("+")[0] or summary["versions"]["torch"]
     assert (tmp_path / "curve.png").stat().st_size > 0
     assert checkpoint.load(tmp_path / "checkpoints" / "last.pt")["counters"]["frames"] == summary["frames"]
+    if algo in SMOKE_ALGO:
+        assert rows[-1]["updates"] > 0, "the smoke budget reached the learning phase"
 
 
 def test_main_job_defaults_run_from_the_cli(tmp_path):

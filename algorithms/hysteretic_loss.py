@@ -1,0 +1,66 @@
+"""The hysteretic double-DQN loss over recurrent traces (SPEC.md §3.1), as a TorchRL ``LossModule``.
+
+For each agent i and valid (unpadded) step t of a sampled trace:
+
+    y_t = r_t + γ(1 − d_t) Q̄(h_{t+1}, argmax_a Q(h_{t+1}, a)),   δ_t = y_t − Q(h_t, a_t)
+    L⁽ⁱ⁾ = Σ_t mask_t · w(δ_t) · δ_t² / Σ_t mask_t,   w = 1 if δ ≥ 0 else β
+
+The returned ``loss`` is Σ_i L⁽ⁱ⁾: with parameters stacked per agent, agent i's gradient is exactly the gradient of
+its own L⁽ⁱ⁾. β = 1 is the plain double-DQN squared loss (Dec-DRQN). Both networks run on the trace's τ + 1
+observations from a zero recurrent state. The target network is TorchRL's target-parameter copy, updated with
+``torchrl.objectives.HardUpdate``.
+"""
+
+from __future__ import annotations
+
+import torch
+from tensordict import TensorDict, TensorDictBase
+from torchrl.objectives import LossModule
+
+
+class HystereticDQNLoss(LossModule):
+    """Inputs (TensorDict [batch]): ``obs`` [b, τ+1, n, d], ``action``/``reward``/``terminated``/``mask``
+    [b, τ, n]. Outputs: ``loss`` (to minimise), ``td_error`` (mean |δ| over valid steps), ``q`` (mean Q taken)."""
+
+    value_network: torch.nn.Module
+    value_network_params: TensorDictBase
+    target_value_network_params: TensorDictBase
+
+    def __init__(self, value_network: torch.nn.Module, gamma: float, beta: float = 1.0,
+                 valid_actions: torch.Tensor | None = None):
+        super().__init__()
+        self.convert_to_functional(value_network, "value_network", create_target_params=True)
+        self.gamma = gamma
+        self.beta = beta
+        self.register_buffer("valid_actions", valid_actions if valid_actions is not None else torch.ones(0))
+
+    def _q(self, params, obs):
+        with params.to_module(self.value_network):
+            q, _ = self.value_network(obs)
+        return q
+
+    def forward(self, batch: TensorDictBase) -> TensorDictBase:
+        obs, action = batch.get("obs"), batch.get("action")
+        reward, terminated, mask = batch.get("reward"), batch.get("terminated"), batch.get("mask")
+        q = self._q(self.value_network_params, obs)  # [b, τ+1, n, A]
+        with torch.no_grad():
+            q_target = self._q(self.target_value_network_params, obs)
+            q_next = q[:, 1:].detach()
+            if self.valid_actions.numel():
+                q_next = q_next.masked_fill(~self.valid_actions, -torch.inf)
+            best = q_next.argmax(-1, keepdim=True)
+            target = reward + self.gamma * (~terminated).float() * q_target[:, 1:].gather(-1, best).squeeze(-1)
+        taken = q[:, :-1].gather(-1, action.unsqueeze(-1)).squeeze(-1)  # [b, τ, n]
+        delta = target - taken
+        weight = torch.where(delta < 0, self.beta, 1.0) * mask
+        valid = mask.sum((0, 1)).clamp(min=1.0)  # per agent
+        per_agent = (weight * delta.pow(2)).sum((0, 1)) / valid
+        return TensorDict(
+            {
+                "loss": per_agent.sum(),
+                "loss_value": per_agent.sum().detach(),
+                "td_error": ((delta.abs() * mask).sum() / mask.sum().clamp(min=1.0)).detach(),
+                "q": ((taken * mask).sum() / mask.sum().clamp(min=1.0)).detach(),
+            },
+            batch_size=[],
+        )

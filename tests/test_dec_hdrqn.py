@@ -1,0 +1,186 @@
+"""Dec-HDRQN pieces: the hysteretic loss, the per-agent recurrent network and the CERT buffer (SPEC.md §3.1–3.2)."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+from conftest import smoke_config
+from tensordict import TensorDict
+from torch import nn
+
+from algorithms.cert import CERTBuffer
+from algorithms.hysteretic_loss import HystereticDQNLoss
+from algorithms.recurrent_q import RecurrentQNetwork
+from dectl.config import validate
+from dectl.schema import ConfigError
+
+
+class LinearQ(nn.Module):
+    """Q(o) = o @ W per agent, no recurrence: makes losses computable by hand."""
+
+    def __init__(self, weight):
+        super().__init__()
+        self.weight = nn.Parameter(weight.clone())  # [n, d, A]
+
+    def forward(self, obs, state=None, reset=None):
+        return torch.einsum("btnd,nda->btna", obs, self.weight), state
+
+
+def batch_of(obs, action, reward, terminated, mask):
+    b = obs.shape[0]
+    return TensorDict({"obs": obs, "action": action, "reward": reward, "terminated": terminated, "mask": mask},
+                      batch_size=[b])
+
+
+def one_step(q_now, q_next, action, reward, terminated=False):
+    """A trace of τ = 1 for one agent with 2 actions: one-hot observations pick the rows of W."""
+    weight = torch.tensor([[q_now, q_next]], dtype=torch.float32)  # [n=1, d=2, A=2]
+    obs = torch.tensor([[[[1.0, 0.0]], [[0.0, 1.0]]]])  # [b=1, τ+1=2, n=1, d=2]
+    return LinearQ(weight), batch_of(obs, torch.tensor([[[action]]]), torch.tensor([[[reward]]]),
+                                     torch.tensor([[[terminated]]]), torch.ones(1, 1, 1))
+
+
+def test_loss_equals_the_hand_computed_value():
+    net, batch = one_step([0.5, 2.0], [1.0, 3.0], action=1, reward=1.0)
+    loss = HystereticDQNLoss(net, gamma=0.9, beta=0.4)
+    # double DQN: argmax of online Q at the next step is action 1 (3.0); the target copy equals it at creation
+    delta = 1.0 + 0.9 * 3.0 - 2.0
+    assert loss(batch)["loss"].item() == pytest.approx(delta**2)
+    net, batch = one_step([0.5, 5.0], [1.0, 3.0], action=1, reward=1.0)  # δ = 3.7 − 5 = −1.3 < 0
+    loss = HystereticDQNLoss(net, gamma=0.9, beta=0.4)
+    assert loss(batch)["loss"].item() == pytest.approx(0.4 * 1.3**2)
+
+
+def test_terminal_steps_do_not_bootstrap():
+    net, batch = one_step([0.5, 2.0], [1.0, 3.0], action=0, reward=1.0, terminated=True)
+    assert HystereticDQNLoss(net, gamma=0.9)(batch)["loss"].item() == pytest.approx((1.0 - 0.5) ** 2)
+
+
+@pytest.mark.parametrize("q_taken,scale", [(5.0, 0.25), (0.0, 1.0)])
+def test_negative_td_gradients_are_scaled_by_beta(q_taken, scale):
+    grads = []
+    for beta in (1.0, 0.25):
+        net, batch = one_step([0.0, q_taken], [1.0, 3.0], action=1, reward=1.0)
+        HystereticDQNLoss(net, gamma=0.9, beta=beta)(batch)["loss"].backward()
+        grads.append(net.weight.grad[0, 0, 1].item())
+    assert grads[1] == pytest.approx(scale * grads[0])
+
+
+def test_padded_steps_add_no_loss_and_no_gradient():
+    torch.manual_seed(0)
+    net = LinearQ(torch.randn(1, 3, 2))
+    obs = torch.randn(4, 3, 1, 3)
+    action = torch.randint(0, 2, (4, 2, 1))
+    reward = torch.randn(4, 2, 1)
+    term = torch.zeros(4, 2, 1, dtype=torch.bool)
+    mask = torch.ones(4, 2, 1)
+    mask[:, 1] = 0.0
+    padded = HystereticDQNLoss(net, 0.9)(batch_of(obs, action, reward * 1, term, mask))["loss"]
+    reward2 = reward.clone()
+    reward2[:, 1] = 100.0  # garbage in padded steps
+    padded2 = HystereticDQNLoss(net, 0.9)(batch_of(obs, action, reward2, term, mask))["loss"]
+    assert padded.item() == pytest.approx(padded2.item())
+
+
+def test_agent_loss_has_no_gradient_wrt_teammate_parameters():
+    torch.manual_seed(0)
+    net = RecurrentQNetwork(n_agents=3, obs_dim=4, n_actions=5)
+    q, _ = net(torch.randn(8, 5, 3, 4))
+    q[..., 1, :].sum().backward()  # agent 1's outputs only
+    for p in net.parameters():
+        assert p.grad[1].abs().sum() > 0
+        assert p.grad[0].abs().sum() == 0 and p.grad[2].abs().sum() == 0
+
+
+def test_recurrent_state_resets_where_episodes_start():
+    torch.manual_seed(0)
+    net = RecurrentQNetwork(n_agents=2, obs_dim=3, n_actions=4)
+    obs = torch.randn(1, 4, 2, 3)
+    reset = torch.zeros(1, 4, 2, dtype=torch.bool)
+    reset[:, 2] = True
+    q_full, _ = net(obs, reset=reset)
+    q_tail, _ = net(obs[:, 2:])
+    assert torch.allclose(q_full[:, 2:], q_tail, atol=1e-6)
+
+
+def filled_buffer(concurrent=True, episodes=30, capacity=50, streams=2, seed=0, order=None):
+    """Two streams with episodes of length 3 and 5; obs encode (episode id · 100 + step). ``order`` collects the
+    ids of finished episodes in completion order."""
+    buf = CERTBuffer(capacity, horizon=6, n_agents=2, obs_dim=1, streams=streams, seed=seed, concurrent=concurrent)
+    step = torch.zeros(streams, dtype=torch.long)
+    lengths = torch.tensor([3, 5])
+    finished = 0
+    episode_id = torch.arange(streams)
+    next_id = streams
+    while finished < episodes:
+        done = step + 1 >= lengths
+        obs = (episode_id * 100 + step).float().view(streams, 1, 1).expand(streams, 2, 1)
+        buf.add(obs, torch.zeros(streams, 2, dtype=torch.long), torch.ones(streams, 2), obs + 1,
+                done.unsqueeze(-1).expand(streams, 2), done)
+        for s in done.nonzero().squeeze(-1).tolist():
+            if order is not None:
+                order.append(int(episode_id[s]))
+            episode_id[s] = next_id
+            next_id += 1
+        step = torch.where(done, 0, step + 1)
+        finished += int(done.sum())
+    return buf
+
+
+def test_cert_samples_are_concurrent_across_agents():
+    s = filled_buffer().sample(256, trace=4)
+    assert torch.equal(s["episode"][:, 0], s["episode"][:, 1])
+    assert torch.equal(s["start"][:, 0], s["start"][:, 1])
+    assert torch.equal(s["obs"][..., 0, :], s["obs"][..., 1, :])
+
+
+def test_non_concurrent_ablation_samples_independently():
+    s = filled_buffer(concurrent=False).sample(256, trace=4)
+    assert (s["episode"][:, 0] != s["episode"][:, 1]).float().mean() > 0.5
+
+
+def test_traces_past_the_episode_end_are_zero_padded_and_masked():
+    s = filled_buffer().sample(512, trace=4)
+    mask = s["mask"][:, :, 0]
+    assert (mask[:, 0] == 1).all(), "a trace starts on a real step"
+    assert (mask[:, 1:] <= mask[:, :-1]).all(), "padding only at the end"
+    assert (mask == 0).any() and (mask == 1).all(1).any()
+    assert (s["reward"][:, :, 0][mask == 0] == 0).all()
+    # the observation after the last real step is kept (bootstrapping on truncation), later ones are zero
+    last = mask.sum(1).long()
+    obs = s["obs"][:, :, 0, 0]
+    assert (obs.gather(1, last.unsqueeze(1)) != 0).all()
+    after = torch.arange(5).unsqueeze(0) > last.unsqueeze(1)
+    assert (obs[after] == 0).all()
+
+
+def test_fifo_evicts_whole_oldest_episodes():
+    order = []
+    buf = filled_buffer(episodes=200, capacity=10, order=order)
+    kept = buf.complete.nonzero().squeeze(-1)
+    ids = (buf.obs[kept, 0, 0, 0] // 100).long().tolist()
+    assert sorted(ids) == sorted(order[-len(ids):]), "the buffer holds the most recent finished episodes"
+    assert len(ids) >= 10 - 2, "all slots but those of the episodes in progress"
+    for e in kept.tolist():  # whole episodes: every step of each kept episode is still there
+        L = int(buf.length[e])
+        assert torch.equal(buf.obs[e, :L, 0, 0] % 100, torch.arange(L).float())
+
+
+def test_bad_hyperparameters_are_refused():
+    env = {"name": "mast"}
+    with pytest.raises(ConfigError, match="algo.trace_length must be ≥ 1"):
+        validate(smoke_config(env, {"name": "dec_hdrqn", "trace_length": 0}))
+    with pytest.raises(ConfigError, match=r"algo.beta must be > 0.0 and ≤ 1.0"):
+        validate(smoke_config(env, {"name": "dec_hdrqn", "beta": 0.0}))
+    with pytest.raises(ConfigError, match="algo.buffer_episodes .* must hold at least one minibatch"):
+        validate(smoke_config(env, {"name": "dec_hdrqn", "buffer_episodes": 8}))
+
+
+def test_dec_hdrqn_learns_the_coordination_game(tmp_path):
+    from dectl.train import Trainer
+
+    algo = {"name": "dec_hdrqn", "num_envs": 16, "batch_size": 16, "buffer_episodes": 400, "warmup_episodes": 16,
+            "epsilon_frames": 1500, "updates_per_frame": 0.1, "trace_length": 1, "target_update_every": 20}
+    cfg = smoke_config({"name": "repeated_game", "preset": "coordination"}, algo, frames=3000, eval_every=500)
+    summary = Trainer(validate(cfg), tmp_path).run()
+    assert summary["final_success"] == 1.0
