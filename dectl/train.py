@@ -108,8 +108,10 @@ def plot_curve(rows: list[dict[str, float]], path: Path, title: str) -> None:
     import matplotlib.pyplot as plt
 
     frames = [r["frames"] for r in rows]
-    fig, axes = plt.subplots(1, 2, figsize=(9, 3.2))
-    for ax, key, label in ((axes[0], "eval_return", "greedy return"), (axes[1], "eval_success", "greedy success")):
+    fig, axes = plt.subplots(1, 3, figsize=(12, 3.2))
+    panels = (("eval_return", "greedy return"), ("eval_discounted_return", "greedy discounted return"),
+              ("eval_success", "greedy success"))
+    for ax, (key, label) in zip(axes, panels, strict=True):
         ax.plot(frames, [r[key] for r in rows], marker=".")
         ax.set_xlabel("frames")
         ax.set_ylabel(label)
