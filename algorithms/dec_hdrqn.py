@@ -77,7 +77,7 @@ class DecHDRQN(Algorithm):
         self._valid = self.valid_actions()
         self.loss = HystereticDQNLoss(self.net, info.gamma, config.beta, self._valid).to(self.device)
         self.target_updater = HardUpdate(self.loss, value_network_update_interval=config.target_update_every)
-        self.optimizer = torch.optim.Adam(self.loss.parameters(), lr=config.lr)
+        self.optimizer = torch.optim.Adam(self.loss.parameters(), lr=config.lr, fused=True)
         self.buffer = CERTBuffer(config.buffer_episodes, info.horizon, info.n_agents, info.obs_dim,
                                  streams=config.num_envs, seed=seed, concurrent=config.concurrent,
                                  device=self.device)

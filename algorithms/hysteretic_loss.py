@@ -34,17 +34,21 @@ class HystereticDQNLoss(LossModule):
         self.beta = beta
         self.register_buffer("valid_actions", valid_actions if valid_actions is not None else torch.ones(0))
 
-    def _q(self, params, obs):
-        with params.to_module(self.value_network):
-            q, _ = self.value_network(obs)
-        return q
+    def _online_and_target_q(self, obs):
+        """Both networks in one call: the target's weights join the online ones as n extra "agents"."""
+        online = dict(self.value_network_params.flatten_keys(".").items())
+        target = dict(self.target_value_network_params.flatten_keys(".").items())
+        n = obs.shape[2]
+        weights = {k: torch.cat([online[k].expand(n, *online[k].shape[1:]),
+                                 target[k].detach().expand(n, *target[k].shape[1:])]) for k in online}
+        q, _ = self.value_network(torch.cat([obs, obs], 2), weights=weights)
+        return q[:, :, :n], q[:, :, n:].detach()
 
     def forward(self, batch: TensorDictBase) -> TensorDictBase:
         obs, action = batch.get("obs"), batch.get("action")
         reward, terminated, mask = batch.get("reward"), batch.get("terminated"), batch.get("mask")
-        q = self._q(self.value_network_params, obs)  # [b, τ+1, n, A]
+        q, q_target = self._online_and_target_q(obs)  # [b, τ+1, n, A]
         with torch.no_grad():
-            q_target = self._q(self.target_value_network_params, obs)
             q_next = q[:, 1:].detach()
             if self.valid_actions.numel():
                 q_next = q_next.masked_fill(~self.valid_actions, -torch.inf)

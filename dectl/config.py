@@ -31,6 +31,7 @@ class BudgetConfig:
     eval_every: int = param(2_000, "frames between greedy evaluations", ge=1)
     eval_episodes: int = param(200, "episodes per evaluation (M, run as one batch)", ge=1)
     checkpoint_every: int = param(10_000, "frames between checkpoints", ge=1)
+    max_seconds: float = param(0.0, "stop early after this much wall-clock time (0 = no limit)", ge=0.0)
     progress: bool = param(True, "show a progress bar")
 
 

@@ -238,7 +238,7 @@ class Trainer:
                 self._count_episodes(out)
                 self.c["frames"] += B
                 bar.update(B)
-                last = self.c["frames"] >= budget.frames
+                last = self.c["frames"] >= budget.frames or 0 < budget.max_seconds <= wall()
                 if self.c["frames"] >= self.c["next_eval"] or last:
                     row = self._evaluate(logger, wall())
                     self.c["next_eval"] = (self.c["frames"] // budget.eval_every + 1) * budget.eval_every
@@ -249,6 +249,8 @@ class Trainer:
                     self.c["next_checkpoint"] = (
                         self.c["frames"] // budget.checkpoint_every + 1
                     ) * budget.checkpoint_every
+                if last:
+                    break
         finally:
             bar.close()
             logger.close()

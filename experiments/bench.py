@@ -3,6 +3,7 @@
     python experiments/bench.py envs       # batched domains at B in {1, 64, 1024, 16384} vs their PettingZoo views
     python experiments/bench.py external   # env=pettingzoo (both adapters) vs the raw PettingZoo env
     python experiments/bench.py memory     # MAST state size at B=65536 and resident memory over 10^4 steps
+    python experiments/bench.py train      # dec_hdrqn on mast_reference 4x4 and 6x6: speed and time to target
 
 An env-step is one joint step of one episode, measured through ``step_and_maybe_reset`` (the collectors' path,
 auto-reset included) with pre-drawn random actions. Each figure is the median of ``--repeats`` timings.
@@ -12,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import statistics
 import sys
 import time
@@ -147,8 +149,58 @@ def bench_memory(args) -> list[dict]:
     return rows
 
 
+# The public Dec-HDRQN reference implementation on this machine class (one core, seed 0), SPEC-style return
+ANCHOR = {4: {"frames_per_s": 160, "updates_per_s": 32, "seconds_to_target": 290, "plateau_return": 0.70},
+          6: {"frames_per_s": 160, "updates_per_s": 32, "seconds_to_target": None, "plateau_return": 0.25}}
+TARGETS = {4: 0.63, 6: 0.25}
+
+
+def bench_train(args) -> list[dict]:
+    """Greedy discounted return Σγᵗrₜ (200 episodes per evaluation) over wall-clock time, median over seeds."""
+    import tempfile
+
+    import yaml
+
+    from dectl.config import validate
+    from dectl.train import Trainer, read_metrics
+
+    env_cfg = yaml.safe_load((Path(__file__).resolve().parents[1] / "conf/env/mast_reference.yaml").read_text())
+    rows = []
+    for grid in args.grids:
+        runs = []
+        for seed in range(args.seeds):
+            cfg = {"seed": seed, "env": {**env_cfg, "grid": grid}, "algo": {"name": "dec_hdrqn"},
+                   "logger": {"name": "csv"},
+                   "budget": {"frames": 10**9, "eval_every": 2000, "eval_episodes": 200, "checkpoint_every": 10**9,
+                              "max_seconds": args.train_seconds, "progress": False}}
+            with tempfile.TemporaryDirectory() as run_dir:
+                trainer = Trainer(validate(cfg), run_dir)
+                summary = trainer.run()
+                metrics = read_metrics(Path(run_dir) / "metrics.csv")
+            hit = next((r["wall_time_s"] for r in metrics if r["eval_discounted_return"] >= TARGETS[grid]), None)
+            runs.append({"frames_per_s": summary["frames_per_s"],
+                         "updates_per_s": trainer.algo.updates / summary["wall_time_s"],
+                         "seconds_to_target": hit, "plateau_return": summary["final_discounted_return"]})
+        reached = [r["seconds_to_target"] for r in runs if r["seconds_to_target"] is not None]
+        row = {"env": "mast_reference", "grid": grid, "target_return": TARGETS[grid], "seeds": args.seeds}
+        for key in ("frames_per_s", "updates_per_s", "plateau_return"):
+            row[key] = statistics.median(r[key] for r in runs)
+        # median over seeds, a seed that never reached the target counting as infinitely slow
+        row["seconds_to_target"] = (statistics.median(reached + [math.inf] * (len(runs) - len(reached)))
+                                    if reached else None)
+        if row["seconds_to_target"] == math.inf:
+            row["seconds_to_target"] = None
+        anchor = ANCHOR[grid]
+        row.update({f"anchor_{k}": v for k, v in anchor.items()})
+        rows.append(row)
+    print_table([{k: ("never" if v is None else v) for k, v in r.items()} for r in rows], list(rows[0]))
+    return rows
+
+
 def print_table(rows: list[dict], keys: list[str]) -> None:
     def cell(v):
+        if isinstance(v, float) and not math.isfinite(v):
+            return str(v)
         if isinstance(v, float):
             return f"{v:,.0f}" if abs(v) >= 100 else f"{v:.2f}"
         return str(v)
@@ -162,7 +214,7 @@ def print_table(rows: list[dict], keys: list[str]) -> None:
 
 def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("what", choices=("envs", "external", "memory"))
+    parser.add_argument("what", choices=("envs", "external", "memory", "train"))
     parser.add_argument("--json", type=Path, default=None, help="also write the rows as JSON to this path")
     parser.add_argument("--device", default="cpu")
     parser.add_argument("--batches", type=int, nargs="+", default=list(BATCHES))
@@ -170,11 +222,15 @@ def main(argv=None) -> None:
     parser.add_argument("--seconds", type=float, default=0.5, help="minimum seconds per timing")
     parser.add_argument("--memory-steps", type=int, default=10_000)
     parser.add_argument("--threads", type=int, default=0, help="torch threads (0: torch's default)")
+    parser.add_argument("--grids", type=int, nargs="+", default=[4, 6], help="train: grid sizes")
+    parser.add_argument("--seeds", type=int, default=3, help="train: seeds per grid (median reported)")
+    parser.add_argument("--train-seconds", type=float, default=120.0, help="train: wall-clock per run")
     args = parser.parse_args(argv)
     if args.threads:
         torch.set_num_threads(args.threads)
     print(f"# bench {args.what}: torch {torch.__version__}, {torch.get_num_threads()} threads, device {args.device}")
-    rows = {"envs": bench_envs, "external": bench_external, "memory": bench_memory}[args.what](args)
+    benches = {"envs": bench_envs, "external": bench_external, "memory": bench_memory, "train": bench_train}
+    rows = benches[args.what](args)
     if args.json:
         args.json.write_text(json.dumps(rows, indent=2))
 

@@ -22,8 +22,9 @@ class LinearQ(nn.Module):
         super().__init__()
         self.weight = nn.Parameter(weight.clone())  # [n, d, A]
 
-    def forward(self, obs, state=None, reset=None):
-        return torch.einsum("btnd,nda->btna", obs, self.weight), state
+    def forward(self, obs, state=None, reset=None, weights=None):
+        weight = self.weight if weights is None else weights["weight"]
+        return torch.einsum("btnd,nda->btna", obs, weight), state
 
 
 def batch_of(obs, action, reward, terminated, mask):
@@ -184,3 +185,33 @@ def test_dec_hdrqn_learns_the_coordination_game(tmp_path):
     cfg = smoke_config({"name": "repeated_game", "preset": "coordination"}, algo, frames=3000, eval_every=500)
     summary = Trainer(validate(cfg), tmp_path).run()
     assert summary["final_success"] == 1.0
+
+
+def test_beta_one_matches_torchrl_double_dqn_loss():
+    from torchrl.data import Categorical
+    from torchrl.modules import QValueActor
+    from torchrl.objectives import DQNLoss
+    from torchrl.objectives.utils import ValueEstimators
+
+    torch.manual_seed(0)
+    b, d, A, gamma = 16, 3, 4, 0.9
+    weight = torch.randn(1, d, A)
+    obs, next_obs = torch.randn(b, d), torch.randn(b, d)
+    action = torch.randint(0, A, (b,))
+    reward = torch.randn(b)
+    terminated = torch.rand(b) < 0.3
+    ours = HystereticDQNLoss(LinearQ(weight), gamma, beta=1.0)
+    trace = batch_of(torch.stack([obs, next_obs], 1).unsqueeze(2), action.view(b, 1, 1), reward.view(b, 1, 1),
+                     terminated.view(b, 1, 1), torch.ones(b, 1, 1))
+
+    linear = nn.Linear(d, A, bias=False)
+    linear.weight.data.copy_(weight[0].T)
+    actor = QValueActor(linear, in_keys=["observation"], spec=Categorical(A))
+    theirs = DQNLoss(actor, loss_function="l2", delay_value=True, double_dqn=True)
+    theirs.make_value_estimator(ValueEstimators.TD0, gamma=gamma)
+    td = TensorDict({
+        "observation": obs, "action": action,
+        "next": {"observation": next_obs, "reward": reward.view(b, 1), "done": terminated.view(b, 1),
+                 "terminated": terminated.view(b, 1)},
+    }, batch_size=[b])
+    assert ours(trace)["loss"].item() == pytest.approx(theirs(td)["loss"].item(), rel=1e-5)

@@ -156,3 +156,14 @@ def test_cpu_and_gpu_agree_on_deterministic_dynamics(name):
         r1, d1, _ = cpu._transition(action)
         r2, d2, _ = gpu._transition(action.cuda())
         assert torch.equal(r1, r2.cpu()) and torch.equal(d1, d2.cpu())
+
+
+def test_is_init_marks_exactly_the_first_observation_of_each_episode():
+    env = make_env({"name": "hallway", "length": 3}, num_envs=4, seed=0)
+    td = env.reset()
+    assert td.get("is_init").all()
+    for step in range(6):
+        td.set((GROUP, "action"), torch.full((4, 2), 2))
+        out, td = env.step_and_maybe_reset(td)
+        assert torch.equal(td.get("is_init"), out.get(("next", "done"))), f"step {step}"
+        assert not out.get(("next", "is_init")).any()

@@ -145,3 +145,10 @@ def test_checkpoint_of_another_environment_is_refused(tmp_path):
     other = Trainer(validate(smoke_config({"name": "mast"}, {"name": "iql"})), tmp_path)
     with pytest.raises(checkpoint.CheckpointError, match="does not match"):
         other.run(resume=True)
+
+
+def test_max_seconds_stops_a_run_early_with_complete_outputs(tmp_path):
+    cfg = smoke_config({"name": "mast"}, {"name": "iql"}, frames=10**9, eval_every=500, max_seconds=1.0)
+    summary = Trainer(validate(cfg), tmp_path).run()
+    assert summary["status"] == "completed" and summary["frames"] < 10**9
+    assert 1.0 <= summary["wall_time_s"] < 30
