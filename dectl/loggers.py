@@ -87,7 +87,7 @@ class RerunLogger(Logger):
                 )
 
     def close(self):
-        self.rr.disconnect() if hasattr(self.rr, "disconnect") else None
+        self.rr.disconnect()  # flushes and closes run.rrd
 
 
 def make_logger(config: LoggerConfig, run_dir: Path, run_name: str) -> Logger:

@@ -215,3 +215,28 @@ def test_beta_one_matches_torchrl_double_dqn_loss():
                  "terminated": terminated.view(b, 1)},
     }, batch_size=[b])
     assert ours(trace)["loss"].item() == pytest.approx(theirs(td)["loss"].item(), rel=1e-5)
+
+
+def test_resume_mid_training_reproduces_the_uninterrupted_run(tmp_path):
+    import math
+
+    from dectl.train import Trainer, read_metrics
+
+    algo = {"name": "dec_hdrqn", "num_envs": 4, "batch_size": 8, "buffer_episodes": 16, "warmup_episodes": 2,
+            "updates_per_frame": 0.1, "target_update_every": 5}
+
+    def cfg(frames):
+        return smoke_config({"name": "mast", "grid": 3}, algo, frames=frames, eval_every=200, checkpoint_every=200)
+
+    Trainer(validate(cfg(600)), tmp_path / "split").run()
+    Trainer(validate(cfg(1200)), tmp_path / "split").run(resume=True)
+    Trainer(validate(cfg(1200)), tmp_path / "whole").run()
+
+    def rows(name):
+        return [{k: None if math.isnan(v) else v for k, v in r.items() if k != "wall_time_s"}
+                for r in read_metrics(tmp_path / name / "metrics.csv")]
+
+    split, whole = rows("split"), rows("whole")
+    assert [r["frames"] for r in split] == [0, 200, 400, 600, 800, 1000, 1200]
+    assert split[-1]["updates"] > 0
+    assert split == whole

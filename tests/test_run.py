@@ -48,7 +48,7 @@ def test_smoke_matrix(algo, env, tmp_path):
     assert summary["status"] == "completed" and summary["frames"] == rows[-1]["frames"]
     for key in ("final_return", "final_success", "auc_return", "frames", "wall_time_s", "frames_per_s", "seed"):
         assert key in summary
-    assert summary["versions"]["torch"] == torch.__version__.split("+")[0] or summary["versions"]["torch"]
+    assert summary["versions"]["torch"] == torch.__version__
     assert (tmp_path / "curve.png").stat().st_size > 0
     assert checkpoint.load(tmp_path / "checkpoints" / "last.pt")["counters"]["frames"] == summary["frames"]
     if algo in SMOKE_ALGO:
