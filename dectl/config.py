@@ -77,8 +77,8 @@ def _group(cfg: Mapping, key: str) -> Mapping:
 
 def validate(cfg: DictConfig | Mapping) -> Experiment:
     """Check a composed config (Hydra's or a plain mapping) and return the typed experiment."""
-    if isinstance(cfg, DictConfig):
-        cfg = OmegaConf.to_container(cfg, resolve=True)
+    if isinstance(cfg, DictConfig):  # Hydra's own node resolves only inside a running job: leave it out
+        cfg = OmegaConf.to_container(OmegaConf.masked_copy(cfg, [k for k in cfg if k != "hydra"]), resolve=True)
     cfg = {k: v for k, v in cfg.items() if k != "hydra"}
     groups = ("env", "algo", "budget", "logger")
     top = build(TopConfig, {k: v for k, v in cfg.items() if k not in groups}, "")
