@@ -1,7 +1,9 @@
 """Multiagent target capture: MAST (single target) and MAMT (multiple targets), SPEC.md §2.1–2.2.
 
 Coordinates are (x, y) on an m×m grid; actions are 0 north (y+1), 1 south (y−1), 2 west (x−1), 3 east (x+1),
-4 stay. Agents and targets move simultaneously; capture is checked on the new positions. With
+4 stay. By default (``capture_before_target_moves``, as in the public reference implementation of this domain) the
+agents move first, a capture is checked, and only then do uncaptured targets move, a capture being checked again; with
+the option off, agents and targets move simultaneously and capture is checked once on the new positions. With
 ``target_avoids_agents`` the target chooses uniformly among the moves that do not land on an agent's new cell
 (uniformly among all five if every one does) — this project's definition, SPEC.md leaves it open.
 """
@@ -30,6 +32,8 @@ class MastConfig:
     flicker: float = prob(0.3, "probability, per agent, target and step, that a target is observed as (-1, -1)")
     wrap: bool = param(False, "torus grid instead of walls")
     target_avoids_agents: bool = param(False, "targets never step onto an agent's cell when they can avoid it")
+    capture_before_target_moves: bool = param(True, "agents move and capture is checked before targets move "
+                                                    "(off: everyone moves simultaneously)")
     one_hot: bool = param(False, "one-hot cell encodings instead of normalised (x, y)")
     horizon: int = param(50, "episode length before truncation (steps)", ge=1)
     gamma: float = param(0.95, "discount factor", gt=0.0, le=1.0)
@@ -132,6 +136,8 @@ class CaptureEnv(BatchedDecPOMDP):
         noise = self.config.agent_noise
         slip = (u[:, :n] < noise).long() + (u[:, :n] < 0.5 * noise).long()  # 0 none, 1 or 2 perpendicular
         self.agents = self._next_cell[(self.agents * 5 + action) * 3 + slip]
+        caught_first = self._captured(self.agents, self.targets) if self.config.capture_before_target_moves else None
+        before = self.targets
         if self.config.target_avoids_agents:
             dest = self._next_cell[(self.targets.unsqueeze(-1) * 5 + torch.arange(5, device=self.device)) * 3]
             occupied = (dest.unsqueeze(-1) == self.agents.view(B, 1, 1, n)).any(-1)  # [B, k, 5]
@@ -140,7 +146,11 @@ class CaptureEnv(BatchedDecPOMDP):
         else:
             target_move = (u[:, n:] * 5).long().clamp_(max=4)
             self.targets = self._next_cell[(self.targets * 5 + target_move) * 3]
-        captured = self._captured(self.agents, self.targets)
+        if caught_first is not None:  # a captured target stays where it was caught
+            self.targets = torch.where(caught_first.unsqueeze(-1), before, self.targets)
+            captured = caught_first | self._captured(self.agents, self.targets)
+        else:
+            captured = self._captured(self.agents, self.targets)
         return captured.float(), captured, captured
 
     def _observe(self, idx=None):

@@ -107,8 +107,10 @@ def test_walls_keep_agents_on_the_grid_and_wrap_makes_a_torus():
     assert torch.equal(torus.positions()["agents"][0], torch.tensor([[3, 0], [0, 3]]))
 
 
-def test_capture_gives_plus_one_and_terminates_only_when_all_agents_are_on_the_target():
-    env = make_env({"name": "mast", "agent_noise": 0.0, "target_avoids_agents": False}, num_envs=2, seed=0)
+@pytest.mark.parametrize("capture_first", [True, False])
+def test_capture_gives_plus_one_and_terminates_only_when_all_agents_are_on_the_target(capture_first):
+    env = make_env({"name": "mast", "agent_noise": 0.0, "capture_before_target_moves": capture_first},
+                   num_envs=2, seed=0)
     td = env.reset()
     hits = {0: 0, 1: 0}
     for _ in range(200):
@@ -123,7 +125,20 @@ def test_capture_gives_plus_one_and_terminates_only_when_all_agents_are_on_the_t
         assert torch.equal(out.get("terminated").squeeze(-1), captured)
         for b in (0, 1):
             hits[b] += int(captured[b])
-    assert hits[1] == 0 and 0 < hits[0] < 200  # captured exactly when the target stayed or was blocked
+    assert hits[1] == 0
+    if capture_first:  # agents reach the target's cell before it moves: always a capture, target stays
+        assert hits[0] == 200
+    else:  # simultaneous moves: captured only when the target stayed or bumped into the walls
+        assert 0 < hits[0] < 200
+
+
+def test_target_can_walk_into_the_agents_and_be_captured():
+    env = make_env({"name": "mast", "agent_noise": 0.0}, num_envs=B, seed=0)
+    place(env, [(1, 1), (1, 1)], [(1, 2)])  # both agents just south of the target, staying
+    reward, terminated, _ = env._transition(torch.full((B, 2), STAY))
+    # the target steps south onto them with probability 1/5
+    assert binomial_ok(int(reward.sum()), B, 0.2)
+    assert torch.equal(terminated, reward.bool())
 
 
 def test_mamt_needs_every_target_covered():

@@ -7,6 +7,7 @@ agent_noise: 0.1
 flicker: 0.3
 wrap: true
 target_avoids_agents: false
+capture_before_target_moves: true
 one_hot: false
 horizon: 60
 gamma: 0.95
