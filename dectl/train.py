@@ -197,6 +197,7 @@ class Trainer:
         policy = lambda td: self.algo.act(td, explore=False)  # noqa: E731
         stats = evaluate(policy, self.eval_env, self.exp.info.gamma, self.eval_seed, on_step=logger.eval_step)
         episodes = float(self.win_episodes)
+        self.c["episodes"] += int(episodes)
         row = {
             "frames": self.c["frames"], "episodes": self.c["episodes"], "wall_time_s": wall_time, **stats.means(),
             "train_return": float(self.win_return) / episodes if episodes else math.nan,
@@ -264,9 +265,7 @@ class Trainer:
             self.ep_success |= nxt.get("success").view(-1)
         self.win_return += (self.ep_return * done).sum()
         self.win_success += (self.ep_success & done).sum()
-        n_done = done.sum()
-        self.win_episodes += n_done
-        self.c["episodes"] += int(n_done)
+        self.win_episodes += done.sum()  # added to the total at the next evaluation: no device sync per step
         self.ep_return.masked_fill_(done, 0.0)
         self.ep_success.masked_fill_(done, False)
 
