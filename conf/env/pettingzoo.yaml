@@ -5,4 +5,5 @@ factory: ???
 kwargs: {}
 horizon: 100
 gamma: 0.99
-parallel: false
+adapter: dectl      # dectl: thin batched adapter; torchrl: TorchRL PettingZooWrapper + SerialEnv
+parallel: false     # adapter=torchrl only: copies in worker processes
