@@ -94,6 +94,9 @@ class PettingZooConfig:
     parallel: bool = param(False, "adapter=torchrl: copies in worker processes (TorchRL ParallelEnv)")
 
     def check(self, prefix: str) -> None:
+        if not self.factory or self.factory == "???":
+            raise ConfigError(f"{prefix}.factory must be set to an import path 'module:callable' "
+                              f"(e.g. {prefix}.factory=envs:pettingzoo_env).")
         if ":" not in self.factory:
             raise ConfigError(f"{prefix}.factory must be an import path 'module:callable' (got {self.factory!r}).")
 

@@ -66,6 +66,8 @@ def test_bad_factory_is_a_clear_error():
         make_env({**EXTERNAL, "factory": "no_such_module:make"})
     with pytest.raises(ConfigError, match="module:callable"):
         make_env({**EXTERNAL, "factory": "no colon"})
+    with pytest.raises(ConfigError, match="env.factory must be set"):
+        make_env({**EXTERNAL, "factory": ""})
 
 
 def test_thin_adapter_batches_independent_seeded_copies():
