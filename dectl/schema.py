@@ -91,12 +91,3 @@ def build(schema: type[T], values: Mapping | None, prefix: str) -> T:
         raise ConfigError(f"{name} has the wrong type: {msg} (expected {expected}).") from None
     check_ranges(obj, prefix)
     return obj
-
-
-def describe(schema: type) -> list[tuple[str, Any, str, str]]:
-    """Rows (name, default, allowed range, help) of a schema, for ``--help``-like listings and the README."""
-    rows = []
-    for f in dataclasses.fields(schema):
-        default = f.default if f.default is not dataclasses.MISSING else "(required)"
-        rows.append((f.name, default, _range_text(f.metadata), f.metadata.get("help", "")))
-    return rows
