@@ -6,6 +6,7 @@ same seed) face the same episodes: learning curves compare policies on common ra
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -22,14 +23,37 @@ class EpisodeStats:
     discounted_return: torch.Tensor
     success: torch.Tensor
     length: torch.Tensor
+    covered: torch.Tensor | None = None
+    """[M, n] target each agent stood on when its episode succeeded (−1: none, or no success); multi-target only."""
+    n_targets: int = 0
 
     def means(self) -> dict[str, float]:
-        return {
+        out = {
             "eval_return": float(self.ret.mean()),
             "eval_discounted_return": float(self.discounted_return.mean()),
             "eval_success": float(self.success.float().mean()),
             "eval_length": float(self.length.float().mean()),
         }
+        if self.covered is not None:
+            out["eval_specialization"] = specialization_index(self.covered[self.success], self.n_targets)
+        return out
+
+
+def specialization_index(covered: torch.Tensor, n_targets: int) -> float:
+    """How consistently each agent covers the same target, over successful episodes (SPEC.md claim C4).
+
+    ``covered`` [E, n]: the target index each agent stood on at the capture. For agent i with target frequencies
+    p_ij the index is (max_j p_ij − 1/k) / (1 − 1/k): 1 when agent i always takes the same target, 0 when it spreads
+    evenly over the k targets; averaged over agents. NaN without successful episodes. This project's definition.
+    """
+    if covered.shape[0] == 0 or n_targets < 2:
+        return math.nan
+    valid = covered >= 0
+    counts = torch.zeros(covered.shape[1], n_targets)
+    counts.scatter_add_(1, covered.clamp(min=0).T.cpu(), valid.T.float().cpu())
+    p = counts / counts.sum(1, keepdim=True).clamp(min=1)
+    chance = 1.0 / n_targets
+    return float(((p.max(1).values - chance) / (1 - chance)).mean())
 
 
 @torch.no_grad()
@@ -48,6 +72,8 @@ def evaluate(policy: Callable, env, gamma: float, seed: int, on_step: Callable |
     success = torch.zeros(M, dtype=torch.bool, device=dev)
     length = torch.zeros(M, dtype=torch.long, device=dev)
     running = torch.ones(M, dtype=torch.bool, device=dev)
+    tracks_targets = "eval_specialization" in getattr(env, "eval_metric_keys", ())
+    covered = torch.full((M, env.n_agents), -1, dtype=torch.long, device=dev) if tracks_targets else None
     t = 0
     while bool(running.any()) and t < env.horizon:
         if on_step is not None:
@@ -59,8 +85,11 @@ def evaluate(policy: Callable, env, gamma: float, seed: int, on_step: Callable |
         ret += reward * running
         disc += reward * running * gamma**t
         if "success" in nxt.keys():
-            success |= nxt.get("success").view(M) & running
+            succeeded = nxt.get("success").view(M) & running
+            success |= succeeded
+            if covered is not None:
+                covered = torch.where(succeeded.unsqueeze(-1), env.covered_targets(), covered)
         length += running.long()
         running &= ~nxt.get("done").view(M)
         t += 1
-    return EpisodeStats(ret, disc, success, length)
+    return EpisodeStats(ret, disc, success, length, covered, getattr(env, "k", 0))

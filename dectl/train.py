@@ -93,8 +93,10 @@ def versions() -> dict[str, str]:
 def summarize(rows: list[dict[str, float]]) -> dict[str, float]:
     """AUC (mean over the curve) and final (mean of the last 10%) of each evaluation metric (SPEC.md §3.6)."""
     out = {}
+    extra = [(k, k.removeprefix("eval_")) for k in (rows[0] if rows else {})
+             if k.startswith("eval_") and k not in BASE_COLUMNS]  # a domain's own metrics
     for key, name in (("eval_return", "return"), ("eval_discounted_return", "discounted_return"),
-                      ("eval_success", "success")):
+                      ("eval_success", "success"), *extra):
         values = [r[key] for r in rows]
         out[f"final_{name}"] = curve_final(values)
         out[f"auc_{name}"] = curve_auc(values)
@@ -134,7 +136,8 @@ class Trainer:
                                  seed=seed + EVAL_SEED_OFFSET)
         self.eval_seed = seed + EVAL_SEED_OFFSET
         self.metrics = MetricsFile(self.run_dir / "metrics.csv",
-                                   list(BASE_COLUMNS) + list(self.algo.metric_keys))
+                                   list(BASE_COLUMNS) + list(getattr(self.eval_env, "eval_metric_keys", ()))
+                                   + list(self.algo.metric_keys))
         self.ckpt_path = self.run_dir / "checkpoints" / "last.pt"
         B = self.algo.num_envs
         self.c = {  # counters and running sums: everything here goes into the checkpoint

@@ -118,6 +118,9 @@ class BatchedDecPOMDP(EnvBase):
         )
 
     # ------------------------------------------------------------- subclass API
+    eval_metric_keys: tuple[str, ...] = ()
+    """Extra per-evaluation metrics this domain reports (see ``dectl.evaluation``)."""
+
     def _init_state(self, idx: torch.Tensor | None) -> None:
         raise NotImplementedError
 

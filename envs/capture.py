@@ -106,6 +106,18 @@ class CaptureEnv(BatchedDecPOMDP):
             target = torch.cat([own, torch.full((1, 2), -1.0)])  # row ``cells`` = not seen
         self._own_features, self._target_features = own.to(device), target.to(device)
 
+    @property
+    def eval_metric_keys(self) -> tuple[str, ...]:
+        return () if self.all_agents_on_target else ("eval_specialization",)
+
+    def covered_targets(self) -> torch.Tensor:
+        """[B, n] index of the (lowest-numbered) target each agent stood on after the last transition, −1 where
+        none (read before any auto-reset: the cells are kept from ``_transition``)."""
+        agents, targets = self._after_transition
+        on = agents.unsqueeze(2) == targets.unsqueeze(1)  # [B, n, k]
+        first = on.float().argmax(-1)
+        return torch.where(on.any(-1), first, torch.full_like(first, -1))
+
     def positions(self) -> dict[str, torch.Tensor]:
         """Agent and target (x, y) coordinates, [B, n, 2] and [B, k, 2]."""
         return {"agents": self.xy[self.agents], "targets": self.xy[self.targets]}
@@ -151,6 +163,8 @@ class CaptureEnv(BatchedDecPOMDP):
             captured = caught_first | self._captured(self.agents, self.targets)
         else:
             captured = self._captured(self.agents, self.targets)
+        if not self.all_agents_on_target:  # MAMT keeps the cells for covered_targets (resets write in place)
+            self._after_transition = (self.agents.clone(), self.targets.clone())
         return captured.float(), captured, captured
 
     def _observe(self, idx=None):

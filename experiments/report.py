@@ -1,6 +1,7 @@
 """Report a sweep: learning curves with 95% bootstrap CIs, AUC/final tables and pairwise Welch tests (SPEC.md §3.6).
 
-    python experiments/report.py outputs/multirun/2026-12-12/10-00-00 [--metric eval_return] [--out DIR]
+    python experiments/report.py outputs/multirun/2026-12-12/10-00-00 [--metric eval_return] [--also COLUMN ...]
+                                                                      [--out DIR]
 
 Runs are grouped by their Hydra overrides without ``seed``. Only the run directories' own files are read
 (``.hydra/overrides.yaml``, ``metrics.csv``, ``summary.json``), so partial sweeps work: a job that is missing or did
@@ -35,6 +36,8 @@ class Group:
     curves: list[np.ndarray] = field(default_factory=list)
     seeds: list[int] = field(default_factory=list)
     success: list[float] = field(default_factory=list)
+    also: dict[str, list[float]] = field(default_factory=dict)
+    """Final value (mean of the last 10% of evaluations) of each ``--also`` column, per seed."""
     incomplete: int = 0
 
     @property
@@ -50,7 +53,7 @@ def without_seed(overrides: list[str]) -> list[str]:
     return sorted(o for o in overrides if o.split("=", 1)[0].lstrip("+~") != "seed")
 
 
-def collect(sweep: Path, metric: str) -> tuple[dict[str, Group], list[str]]:
+def collect(sweep: Path, metric: str, also: tuple[str, ...] = ()) -> tuple[dict[str, Group], list[str]]:
     """Groups keyed by the overrides that vary across the sweep, and the overrides common to all runs."""
     runs = {}
     for run in sorted(p for p in sweep.iterdir() if p.is_dir()):
@@ -76,6 +79,9 @@ def collect(sweep: Path, metric: str) -> tuple[dict[str, Group], list[str]]:
         group.curves.append(np.array([r[metric] for r in rows]))
         group.seeds.append(int(summary.get("seed", -1)))
         group.success.append(float(summary.get("final_success", math.nan)))
+        for column in also:
+            values = [r.get(column, math.nan) for r in rows]
+            group.also.setdefault(column, []).append(curve_final(values))
     return groups, common
 
 
@@ -90,6 +96,7 @@ def table_rows(groups: dict[str, Group]) -> list[dict[str, str]]:
         rows.append({
             "group": g.label, "seeds": str(len(g.curves)), "incomplete": str(g.incomplete),
             "auc": fmt_ci(g.auc), "final": fmt_ci(g.final), "final_success": fmt_ci(g.success),
+            **{f"final {column}": fmt_ci(values) for column, values in g.also.items()},
         })
     return rows
 
@@ -147,10 +154,10 @@ def plot(groups: dict[str, Group], metric: str, path: Path) -> None:
     plt.close(fig)
 
 
-def report(sweep: Path, metric: str = "eval_return", out: Path | None = None) -> str:
+def report(sweep: Path, metric: str = "eval_return", out: Path | None = None, also: tuple[str, ...] = ()) -> str:
     out = out or sweep
     out.mkdir(parents=True, exist_ok=True)
-    groups, common = collect(sweep, metric)
+    groups, common = collect(sweep, metric, tuple(also))
     if not groups:
         raise SystemExit(f"error: {sweep} holds no run directories (no */.hydra/overrides.yaml).")
     table, tests = table_rows(groups), test_rows(groups)
@@ -168,11 +175,13 @@ def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("sweep", type=Path, help="a multirun directory (outputs/multirun/<date>/<time>)")
     parser.add_argument("--metric", default="eval_return", help="metrics.csv column to report")
+    parser.add_argument("--also", nargs="*", default=[], metavar="COLUMN",
+                        help="further metrics.csv columns whose final values join the table")
     parser.add_argument("--out", type=Path, default=None, help="where to write the report (default: the sweep dir)")
     args = parser.parse_args(argv)
     if not args.sweep.is_dir():
         raise SystemExit(f"error: {args.sweep} is not a directory.")
-    print(report(args.sweep, args.metric, args.out))
+    print(report(args.sweep, args.metric, args.out, tuple(args.also)))
 
 
 if __name__ == "__main__":

@@ -187,6 +187,18 @@ def test_dec_hdrqn_learns_the_coordination_game(tmp_path):
     assert summary["final_success"] == 1.0
 
 
+def test_seeded_dec_hdrqn_solves_mast_3x3_with_a_small_budget(tmp_path):
+    from dectl.train import Trainer
+
+    budget = {"frames": 8000, "eval_every": 2000, "eval_episodes": 100, "checkpoint_every": 8000}
+    env = {"name": "mast", "grid": 3}
+    algo = {"name": "dec_hdrqn", "num_envs": 32, "epsilon_frames": 4000, "warmup_episodes": 32}
+    learned = Trainer(validate(smoke_config(env, algo, **budget)), tmp_path / "learned").run()
+    chance = Trainer(validate(smoke_config(env, {"name": "random"}, **budget)), tmp_path / "random").run()
+    assert learned["final_success"] >= 0.95
+    assert learned["final_discounted_return"] > 2 * chance["final_discounted_return"]  # ≈ 0.7 vs ≈ 0.25
+
+
 def test_beta_one_matches_torchrl_double_dqn_loss():
     from torchrl.data import Categorical
     from torchrl.modules import QValueActor

@@ -51,6 +51,16 @@ def test_report_groups_by_overrides_without_seed_and_tests_the_difference(sweep)
         assert (sweep / name).stat().st_size > 0
 
 
+def test_also_adds_the_final_value_of_another_column(sweep):
+    proc = run_cli("report.py", str(sweep), "--metric", "eval_return", "--also", "eval_success", cwd=sweep)
+    assert proc.returncode == 0, proc.stderr
+    header = next(r for r in proc.stdout.splitlines() if r.startswith("| group"))
+    assert "final eval_success" in header
+    good = next(r for r in proc.stdout.splitlines() if r.startswith("| algo=good"))
+    mean = float(good.split("|")[-2].split()[0])
+    assert 0.7 < mean <= 0.9  # the last 10% of curves rising to 0.8
+
+
 def test_report_of_an_empty_directory_is_a_clear_error(tmp_path):
     proc = run_cli("report.py", str(tmp_path), cwd=tmp_path)
     assert proc.returncode != 0 and "holds no run directories" in proc.stderr
