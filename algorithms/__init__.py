@@ -8,9 +8,12 @@ from algorithms.base import Algorithm
 from algorithms.dec_hdrqn import DecDRQN, DecHDRQN
 from algorithms.random_policy import RandomPolicy
 from algorithms.tabular_q import TabularQ
+from algorithms.teaching import TEACHING_ALGORITHMS
 from dectl.schema import ConfigError, build
 
-ALGORITHMS: dict[str, type[Algorithm]] = {cls.name: cls for cls in (TabularQ, RandomPolicy, DecDRQN, DecHDRQN)}
+ALGORITHMS: dict[str, type[Algorithm]] = {
+    cls.name: cls for cls in (TabularQ, RandomPolicy, DecDRQN, DecHDRQN, *TEACHING_ALGORITHMS)
+}
 
 
 def algo_config(values: Mapping):

@@ -21,6 +21,7 @@ import torch
 from tensordict import TensorDictBase
 
 from algorithms.base import Algorithm, greedy, linear_schedule
+from algorithms.learners import apply_tabular_update
 from dectl.schema import ConfigError, param, prob
 from envs.base import GROUP, EnvInfo
 
@@ -112,11 +113,7 @@ class TabularQ(Algorithm):
         flat = (rows * A + action).reshape(-1)
         delta = (target - table.view(-1)[flat].view_as(target)).reshape(-1)
         rate = torch.where(delta < 0, c.lr * c.beta, c.lr)
-        size = table.numel()
-        weighted = torch.zeros(size, device=self.device).index_add_(0, flat, rate * delta)
-        rates = torch.zeros(size, device=self.device).index_add_(0, flat, rate)
-        keep = torch.zeros(size, device=self.device).index_add_(0, flat, torch.log1p(-rate))  # log Π(1 − α_j)
-        self.q.view(-1).add_((1 - keep.exp()) * weighted / rates.clamp(min=1e-12))
+        apply_tabular_update(self.q, flat, delta, rate)
         return {"td_error": float(delta.abs().mean())}
 
     def diagnostics(self) -> dict[str, float]:

@@ -17,7 +17,7 @@ from dectl.schema import ConfigError, param
 from envs.base import BatchedDecPOMDP
 from envs.capture import MOVES
 
-HALLWAY_MOVES = ((-1, 0), (0, 0), (1, 0))  # left, stay, right
+HALLWAY_MOVES = ((-1, 0), (0, 0), (1, 0), (2, 0))  # left, stay, right; jump (+2) for ``jumpers`` only
 
 
 @dataclass
@@ -29,6 +29,13 @@ class HallwayConfig:
     length: int = param(6, "hallway length L in cells (start 0, goal L-1)", ge=2)
     horizon: int | None = param(None, "episode length before truncation (default 2L)", ge=1)
     gamma: float = param(0.95, "discount factor", gt=0.0, le=1.0)
+    jumpers: list[int] = param(help="agents with a fourth action, jump (two cells right): a heterogeneous team",
+                               factory=list)
+
+    def check(self, prefix: str) -> None:
+        bad = [i for i in self.jumpers if not 0 <= i < self.n_agents]
+        if bad:
+            raise ConfigError(f"{prefix}.jumpers lists agents {bad} outside 0..{self.n_agents - 1}.")
 
 
 @dataclass
@@ -53,12 +60,14 @@ class GoalGameEnv(BatchedDecPOMDP):
         if config.name == "hallway":
             self.width, self.height = config.length, 1
             moves = HALLWAY_MOVES
+            n_actions = tuple(4 if i in config.jumpers else 3 for i in range(n))
             starts = [(0, 0)] * n
             goals = [(config.length - 1, 0)] * n
             horizon = config.horizon or 2 * config.length
         else:
             self.width, self.height = config.width, config.height
             moves = MOVES
+            n_actions = (len(moves),) * n
             corners = [(0, 0), (self.width - 1, 0), (self.width - 1, self.height - 1), (0, self.height - 1)]
             if n > len(corners):
                 raise ConfigError(f"env.n_agents must be ≤ 4 in the room game (got {n}).")
@@ -73,7 +82,7 @@ class GoalGameEnv(BatchedDecPOMDP):
         cells = self.width * self.height
         super().__init__(
             n_agents=n,
-            n_actions=(len(moves),) * n,
+            n_actions=n_actions,
             obs_dim=cells,
             obs_cardinality=cells,
             horizon=horizon,

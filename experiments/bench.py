@@ -4,6 +4,7 @@
     python experiments/bench.py external   # env=pettingzoo (both adapters) vs the raw PettingZoo env
     python experiments/bench.py memory     # MAST state size at B=65536 and resident memory over 10^4 steps
     python experiments/bench.py train      # dec_hdrqn on mast_reference 4x4 and 6x6: speed and time to target
+    python experiments/bench.py advising   # a training step (act, step, learn) of every teaching baseline vs none
 
 An env-step is one joint step of one episode, measured through ``step_and_maybe_reset`` (the collectors' path,
 auto-reset included) with pre-drawn random actions. Each figure is the median of ``--repeats`` timings.
@@ -197,6 +198,32 @@ def bench_train(args) -> list[dict]:
     return rows
 
 
+def bench_advising(args) -> list[dict]:
+    """Training steps/s of each teaching algorithm on Hallway with B sessions, and its cost over no_teaching."""
+    from algorithms.teaching import TEACHING_ALGORITHMS
+    from dectl.config import validate
+
+    rows = []
+    for batch in args.batches:
+        base = None
+        for cls in TEACHING_ALGORITHMS:
+            cfg = validate({"env": {"name": "hallway"}, "algo": {"name": cls.name, "sessions": batch, "budget": None},
+                            "budget": {"eval_episodes": batch}, "logger": {"name": "csv"}})
+            algo = cls(cfg.algo, cfg.info, torch.device(args.device), 0)
+            env = make_env(cfg.env, num_envs=batch, device=args.device, seed=0)
+            state = {"td": env.reset()}
+
+            def step(algo=algo, env=env, state=state):
+                out, state["td"] = env.step_and_maybe_reset(algo.act(state["td"], explore=True))
+                algo.learn(out)
+
+            rate = batch * _timed(step, args.seconds, 20, args.repeats)
+            base = base or rate
+            rows.append({"algo": cls.name, "B": batch, "steps_per_s": rate, "cost_vs_no_teaching": base / rate})
+    print_table(rows, list(rows[0]))
+    return rows
+
+
 def print_table(rows: list[dict], keys: list[str]) -> None:
     def cell(v):
         if isinstance(v, float) and not math.isfinite(v):
@@ -214,10 +241,11 @@ def print_table(rows: list[dict], keys: list[str]) -> None:
 
 def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("what", choices=("envs", "external", "memory", "train"))
+    parser.add_argument("what", choices=("envs", "external", "memory", "train", "advising"))
     parser.add_argument("--json", type=Path, default=None, help="also write the rows as JSON to this path")
     parser.add_argument("--device", default="cpu")
-    parser.add_argument("--batches", type=int, nargs="+", default=list(BATCHES))
+    parser.add_argument("--batches", type=int, nargs="+", default=None,
+                        help=f"batch sizes (default {list(BATCHES)}; advising: 1024)")
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--seconds", type=float, default=0.5, help="minimum seconds per timing")
     parser.add_argument("--memory-steps", type=int, default=10_000)
@@ -226,10 +254,12 @@ def main(argv=None) -> None:
     parser.add_argument("--seeds", type=int, default=3, help="train: seeds per grid (median reported)")
     parser.add_argument("--train-seconds", type=float, default=120.0, help="train: wall-clock per run")
     args = parser.parse_args(argv)
+    args.batches = args.batches or ([1024] if args.what == "advising" else list(BATCHES))
     if args.threads:
         torch.set_num_threads(args.threads)
     print(f"# bench {args.what}: torch {torch.__version__}, {torch.get_num_threads()} threads, device {args.device}")
-    benches = {"envs": bench_envs, "external": bench_external, "memory": bench_memory, "train": bench_train}
+    benches = {"envs": bench_envs, "external": bench_external, "memory": bench_memory, "train": bench_train,
+               "advising": bench_advising}
     rows = benches[args.what](args)
     if args.json:
         args.json.write_text(json.dumps(rows, indent=2))

@@ -12,10 +12,16 @@ from dectl.config import validate
 
 CONF = Path(__file__).resolve().parents[1] / "conf"
 PRESETS = sorted(p.stem for p in (CONF / "experiment").glob("*.yaml"))
-SWEEPS = {
-    "c1_hysteresis": {"algo": "dec_drqn,dec_hdrqn", "env.grid": "3,4,5,6", "seed": "range(10)"},
-    "c2_cert": {"algo.concurrent": "true,false", "seed": "range(10)"},
-    "c3_beta": {"algo.beta": "0.1,0.2,0.4,0.6,0.8,1.0", "seed": "range(10)"},
+SWEEPS = {  # preset: (env, algo, budget, sweeper params)
+    "c1_hysteresis": ("mast", "dec_hdrqn", "paper",
+                      {"algo": "dec_drqn,dec_hdrqn", "env.grid": "3,4,5,6", "seed": "range(10)"}),
+    "c2_cert": ("mast", "dec_hdrqn", "paper", {"algo.concurrent": "true,false", "seed": "range(10)"}),
+    "c3_beta": ("mast", "dec_hdrqn", "paper", {"algo.beta": "0.1,0.2,0.4,0.6,0.8,1.0", "seed": "range(10)"}),
+    "c4_specialization": ("mamt", "dec_hdrqn", "paper", {"seed": "range(10)"}),
+    "teaching_baselines": ("hallway", "no_teaching", "teaching", {
+        "algo": "no_teaching,ask_important,ask_uncertain,early_advising,importance_advising,early_correcting,"
+                "correct_important,q_teaching,adhoc_visit,adhoc_td",
+        "env": "hallway,room,repeated_game", "seed": "range(10)"}),
 }
 
 
@@ -34,7 +40,12 @@ def test_every_preset_is_listed():
 def test_preset_composes_validates_and_sweeps_its_comparison(preset):
     with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
         cfg = compose("config", overrides=[f"+experiment={preset}"], return_hydra_config=True)
+    env, algo, budget, sweep = SWEEPS[preset]
     params = {k: str(v) for k, v in cfg.hydra.sweeper.params.items()}
-    assert params == SWEEPS[preset]
+    assert params == sweep
     exp = validate(cfg)
-    assert exp.env.name == "mast" and exp.algo.name == "dec_hdrqn" and exp.budget.name == "paper"
+    assert (exp.env.name, exp.algo.name, exp.budget.name) == (env, algo, budget)
+    if "algo" in sweep and "," in sweep["algo"]:  # every swept algorithm composes with the preset
+        for name in sweep["algo"].split(","):
+            with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
+                validate(compose("config", overrides=[f"+experiment={preset}", f"algo={name}"]))

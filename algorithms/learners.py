@@ -1,0 +1,230 @@
+"""Task-level learners behind one interface (SPEC.md §3.4–3.5): what advising reads from and feeds into.
+
+A :class:`TaskLearner` is one agent's learner, batched over ``sessions`` independent instances (episode b of a batch
+of B belongs to session b // (B / sessions)), each with its own table: a learner of shape [sessions, states, actions]
+is still one tensor. Every learner answers
+
+* ``q_values(obs_index [B]) -> [B, A]``: its action values at those observations (also at a *teammate's*
+  observation, which is how a teacher evaluates a student's state);
+* ``act(obs_index, explore) -> [B]``: its own action;
+* ``update(obs, action, reward, next_obs, terminated) -> |δ| [B]``: one learning step on one transition per episode;
+* ``reset()``: a fresh learner in every session (LeCTR's sessions); ``state_dict`` / ``load_state_dict``.
+
+It also keeps, per session and observation, the visit count and an exponential moving average of |δ| — the
+confidence the AdHoc advisers (Silva et al. 2017) read. Learners of different kinds and action counts can be teamed:
+``make_learner`` builds each agent's from ``kind``.
+
+A recurrent learner (the DRQN of ``algorithms/recurrent_q.py``) fits the same interface by keeping its recurrent state
+per episode inside the learner and replaying its own CERT buffer in ``update``; it is not wired in yet.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+
+from algorithms.base import greedy, linear_schedule
+from dectl.schema import param, prob
+
+LEARNER_KINDS = ("q", "hysteretic_q", "actor_critic")
+
+
+@dataclass
+class LearnerConfig:
+    """Hyperparameters of the task-level learners (one block shared by the team; ``kind`` per agent)."""
+
+    kind: str = param("q", "q (tabular Q-learning), hysteretic_q, or actor_critic (softmax policy + state values)",
+                      choices=LEARNER_KINDS)
+    lr: float = param(0.1, "learning rate α of Q-learning (and of the actor-critic's critic)", gt=0.0, le=1.0)
+    beta: float = param(0.2, "hysteretic_q: learning-rate factor for negative TD errors", gt=0.0, le=1.0)
+    epsilon_start: float = prob(1.0, "initial ε of ε-greedy exploration (Q-learners)")
+    epsilon_end: float = prob(0.05, "final ε")
+    epsilon_frames: int = param(18_000, "steps (per session) over which ε decays linearly", ge=0)
+    actor_lr: float = param(0.1, "actor_critic: step size of the softmax policy's preferences", gt=0.0)
+    td_ema: float = param(0.1, "rate of the moving average of |TD error| per observation (AdHocTD's confidence)",
+                          gt=0.0, le=1.0)
+
+
+def session_rows(batch: int, sessions: int, device) -> torch.Tensor:
+    """Session of each of ``batch`` episodes: [B] (episode b -> b // (B / sessions))."""
+    if sessions == 1:
+        return torch.zeros(batch, dtype=torch.long, device=device)
+    return torch.arange(batch, device=device) // (batch // sessions)
+
+
+def apply_tabular_update(table: torch.Tensor, flat: torch.Tensor, delta: torch.Tensor, rate: torch.Tensor) -> None:
+    """Add rate·δ at flat indices of ``table``, samples hitting one entry applied as sequential updates would be.
+
+    The c samples of one entry, with rates α_j, move it by (1 − Π_j(1 − α_j)) · Σ_j α_j δ_j / Σ_j α_j: with one
+    sample this is the classic online update, so a frame is worth the same however many episodes share a table.
+    """
+    size = table.numel()
+    weighted = torch.zeros(size, device=table.device).index_add_(0, flat, rate * delta)
+    rates = torch.zeros(size, device=table.device).index_add_(0, flat, rate)
+    keep = torch.zeros(size, device=table.device).index_add_(0, flat, torch.log1p(-rate))
+    table.view(-1).add_((1 - keep.exp()) * weighted / rates.clamp(min=1e-12))
+
+
+class TaskLearner:
+    """One agent's tabular learner over ``sessions`` instances; see the module docstring for the interface."""
+
+    kind = ""
+
+    def __init__(self, config: LearnerConfig, n_obs: int, n_actions: int, gamma: float, sessions: int = 1,
+                 device="cpu", generator: torch.Generator | None = None):
+        self.config, self.n_obs, self.n_actions, self.gamma = config, n_obs, n_actions, gamma
+        self.sessions, self.device = sessions, torch.device(device)
+        self.rng = generator or torch.Generator(device=self.device)
+        self.visits = torch.zeros(sessions, n_obs, device=self.device)
+        self.td_avg = torch.zeros(sessions, n_obs, device=self.device)
+        self.steps = 0
+        self._all_valid = torch.ones(n_actions, dtype=torch.bool, device=self.device)
+
+    def _rows(self, obs_index: torch.Tensor) -> torch.Tensor:
+        return session_rows(obs_index.shape[0], self.sessions, self.device) * self.n_obs + obs_index
+
+    def _record(self, rows: torch.Tensor, delta: torch.Tensor) -> None:
+        """Visit counts and the moving average of |δ| (set to |δ| on the first visit)."""
+        visits, avg = self.visits.view(-1), self.td_avg.view(-1)
+        visits.index_add_(0, rows, torch.ones_like(delta))
+        rate = torch.where(visits[rows] <= 1, 1.0, self.config.td_ema)
+        avg.index_add_(0, rows, rate * (delta.abs() - avg[rows]))
+
+    def q_values(self, obs_index: torch.Tensor) -> torch.Tensor:
+        raise NotImplementedError
+
+    def act(self, obs_index: torch.Tensor, explore: bool) -> torch.Tensor:
+        raise NotImplementedError
+
+    def update(self, obs, action, reward, next_obs, terminated) -> torch.Tensor:
+        raise NotImplementedError
+
+    def confidence(self, obs_index: torch.Tensor, use_td: bool) -> torch.Tensor:
+        """ψ(s) of the AdHoc advisers: √visits(s), divided by the recent mean |δ| at s when ``use_td``."""
+        rows = self._rows(obs_index)
+        psi = self.visits.view(-1)[rows].sqrt()
+        if use_td:
+            psi = psi / self.td_avg.view(-1)[rows].clamp(min=1e-6)
+        return psi
+
+    def reset(self) -> None:
+        self.visits.zero_()
+        self.td_avg.zero_()
+        self.steps = 0
+
+    def _tables(self) -> dict[str, torch.Tensor]:
+        return {"visits": self.visits, "td_avg": self.td_avg}
+
+    def state_dict(self) -> dict:
+        return {"steps": self.steps, **{k: v.clone() for k, v in self._tables().items()}}
+
+    def load_state_dict(self, state: dict) -> None:
+        self.steps = int(state["steps"])
+        for key, table in self._tables().items():
+            table.copy_(state[key])
+
+
+class TabularQLearner(TaskLearner):
+    """Tabular Q-learning with ε-greedy exploration; β < 1 makes it hysteretic (``kind=hysteretic_q``)."""
+
+    kind = "q"
+
+    def __init__(self, config: LearnerConfig, *args, beta: float = 1.0, **kwargs):
+        super().__init__(config, *args, **kwargs)
+        self.beta = beta
+        self.q = torch.zeros(self.sessions, self.n_obs, self.n_actions, device=self.device)
+
+    @property
+    def epsilon(self) -> float:
+        c = self.config
+        return linear_schedule(c.epsilon_start, c.epsilon_end, c.epsilon_frames, self.steps)
+
+    def q_values(self, obs_index):
+        return self.q.view(-1, self.n_actions)[self._rows(obs_index)]
+
+    def act(self, obs_index, explore):
+        action = greedy(self.q_values(obs_index), self._all_valid, self.rng)
+        if explore:
+            B = action.shape[0]
+            random = torch.randint(self.n_actions, (B,), generator=self.rng, device=self.device)
+            action = torch.where(torch.rand(B, generator=self.rng, device=self.device) < self.epsilon, random, action)
+        return action
+
+    def update(self, obs, action, reward, next_obs, terminated):
+        self.steps += 1
+        table = self.q.view(-1, self.n_actions)
+        rows, next_rows = self._rows(obs), self._rows(next_obs)
+        target = reward + self.gamma * table[next_rows].max(-1).values * (~terminated).float()
+        flat = rows * self.n_actions + action
+        delta = target - self.q.view(-1)[flat]
+        rate = torch.where(delta < 0, self.config.lr * self.beta, self.config.lr)
+        apply_tabular_update(self.q, flat, delta, rate)
+        self._record(rows, delta)
+        return delta.abs()
+
+    def reset(self):
+        super().reset()
+        self.q.zero_()
+
+    def _tables(self):
+        return {**super()._tables(), "q": self.q}
+
+
+class TabularActorCritic(TaskLearner):
+    """Softmax policy over action preferences θ(s, ·) with a state-value critic V(s) (one-step TD actor-critic).
+
+    δ = r + γ(1 − d)V(s') − V(s); V(s) += α δ; θ(s, ·) += α_actor δ (1[· = a] − π(·|s)). Its ``q_values`` are the
+    preferences θ(s, ·): the softmax policy ranks actions by them, so they play the Q-values' role in importance and
+    advice (this project's choice; the thesis does not define Q for its actor-critic learners).
+    """
+
+    kind = "actor_critic"
+
+    def __init__(self, config: LearnerConfig, *args, **kwargs):
+        super().__init__(config, *args, **kwargs)
+        self.theta = torch.zeros(self.sessions, self.n_obs, self.n_actions, device=self.device)
+        self.v = torch.zeros(self.sessions, self.n_obs, device=self.device)
+
+    def q_values(self, obs_index):
+        return self.theta.view(-1, self.n_actions)[self._rows(obs_index)]
+
+    def act(self, obs_index, explore):
+        prefs = self.q_values(obs_index)
+        if not explore:
+            return greedy(prefs, self._all_valid, self.rng)
+        return torch.multinomial(torch.softmax(prefs, -1), 1, generator=self.rng).squeeze(-1)
+
+    def update(self, obs, action, reward, next_obs, terminated):
+        self.steps += 1
+        rows, next_rows = self._rows(obs), self._rows(next_obs)
+        v = self.v.view(-1)
+        delta = reward + self.gamma * v[next_rows] * (~terminated).float() - v[rows]
+        pi = torch.softmax(self.theta.view(-1, self.n_actions)[rows], -1)
+        grad = torch.nn.functional.one_hot(action, self.n_actions).float() - pi
+        self.theta.view(-1, self.n_actions).index_add_(0, rows, self.config.actor_lr * delta.unsqueeze(-1) * grad)
+        v.index_add_(0, rows, self.config.lr * delta)
+        self._record(rows, delta)
+        return delta.abs()
+
+    def reset(self):
+        super().reset()
+        self.theta.zero_()
+        self.v.zero_()
+
+    def _tables(self):
+        return {**super()._tables(), "theta": self.theta, "v": self.v}
+
+
+def make_learner(kind: str, config: LearnerConfig, n_obs: int, n_actions: int, gamma: float, sessions: int,
+                 device, generator: torch.Generator) -> TaskLearner:
+    """A learner of ``kind`` (one of LEARNER_KINDS) for one agent."""
+    args = (config, n_obs, n_actions, gamma)
+    kwargs = {"sessions": sessions, "device": device, "generator": generator}
+    if kind == "q":
+        return TabularQLearner(*args, beta=1.0, **kwargs)
+    if kind == "hysteretic_q":
+        return TabularQLearner(*args, beta=config.beta, **kwargs)
+    if kind == "actor_critic":
+        return TabularActorCritic(*args, **kwargs)
+    raise ValueError(f"unknown learner kind {kind!r} (known: {', '.join(LEARNER_KINDS)})")

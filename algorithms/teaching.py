@@ -1,0 +1,191 @@
+"""Teaching algorithms: task-level learners + the advising protocol + one adviser (SPEC.md §3.4).
+
+``algo=<heuristic>`` for each baseline of ``algorithms/heuristics.py``. A run trains ``sessions`` independent teams
+at once (one episode stream per session; a batch slot per session), each team of task-level learners from scratch
+with advising on; evaluations are greedy task-level policies with advising off, episode b of the evaluation batch
+being played by session b // (M / sessions). Every evaluation row also carries the advising accounting (per session,
+summed over agents, since the start): advice requested / given / used, budget left and communication cost paid.
+"""
+
+from __future__ import annotations
+
+import importlib
+from dataclasses import dataclass
+from typing import ClassVar
+
+import torch
+from tensordict import TensorDictBase
+
+from algorithms.advising import Adviser, AdvisingProtocol
+from algorithms.base import Algorithm
+from algorithms.heuristics import (
+    AdHoc,
+    AskImportant,
+    AskUncertain,
+    CorrectImportant,
+    EarlyAdvising,
+    EarlyCorrecting,
+    ImportanceAdvising,
+    NoTeaching,
+    QTeaching,
+)
+from algorithms.learners import LEARNER_KINDS, LearnerConfig, TabularQLearner, make_learner
+from dectl.schema import ConfigError, check_ranges, param, prob
+from envs.base import GROUP, EnvInfo
+
+
+@dataclass
+class TeachingConfig:
+    """Independent task-level learners that may advise each other (no_teaching: they do not)."""
+
+    name: str = param("no_teaching", "algorithm name")
+    sessions: int = param(1, "independent sessions (teams) trained at once, one batch slot each", ge=1)
+    learner: LearnerConfig = param(help="the task-level learners' hyperparameters", factory=LearnerConfig)
+    team: list[str] = param(help="per-agent learner kinds (q, hysteretic_q, actor_critic); [] = learner.kind for "
+                                 "every agent", factory=list)
+    budget: int | None = param(1000, "advice each agent may give per session (null = unlimited)", ge=0)
+    cost: float = param(0.0, "communication cost c per advice exchanged (accounted in the metrics)", ge=0.0)
+    priority: list[int] | None = param(None, "fixed order in which teammates answer a student (null: i+1, i+2, …)")
+    share_intended: bool = param(True, "students announce their intended action to teachers (for I_T(s, â))")
+    obs_map: str | None = param(None, "module:callable (student, teacher, obs_index) -> teacher's obs_index")
+
+    def check(self, prefix: str) -> None:
+        check_ranges(self.learner, f"{prefix}.learner")
+        bad = [k for k in self.team if k not in LEARNER_KINDS]
+        if bad:
+            raise ConfigError(f"{prefix}.team has unknown learner kinds {bad} (known: {', '.join(LEARNER_KINDS)}).")
+
+
+@dataclass
+class ThresholdConfig(TeachingConfig):
+    threshold: float = param(0.05, "importance threshold k of the rule")
+
+
+@dataclass
+class QTeachingConfig(ThresholdConfig):
+    threshold: float = param(0.0, "k: the teacher is rewarded I_T(s, â) − k when it advises")
+    teach_lr: float = param(0.1, "step size of the teacher's advise/silent values", gt=0.0, le=1.0)
+    teach_epsilon: float = prob(0.1, "the teacher's exploration rate over advise/silent")
+
+
+@dataclass
+class AdHocConfig(TeachingConfig):
+    upsilon_ask: float = param(0.5, "υ_a: the student asks with probability (1 + υ_a)^(−ψ(s))", gt=0.0)
+    upsilon_give: float = param(1.5, "υ_b: the teacher gives with probability 1 − (1 + υ_b)^(−ψ(s))", gt=0.0)
+
+
+def load_callable(spec: str, key: str):
+    module, _, attr = spec.partition(":")
+    try:
+        return getattr(importlib.import_module(module), attr)
+    except (ImportError, AttributeError, ValueError) as err:
+        raise ConfigError(f"{key}={spec!r} is not an importable module:callable ({err}).") from None
+
+
+class TeachingAlgorithm(Algorithm):
+    """Base of the ``algo=<heuristic>`` classes; subclasses set ``name``, ``Config`` and ``make_adviser``."""
+
+    Config: ClassVar[type] = TeachingConfig
+    needs_discrete_observations = True
+    metric_keys = ("td_error", "epsilon", "advice_requested", "advice_given", "advice_used", "budget_left",
+                   "comm_cost")
+
+    @classmethod
+    def check_env(cls, info: EnvInfo) -> None:
+        super().check_env(info)
+        if info.n_agents < 2:
+            raise ConfigError(f"algo={cls.name} needs a team of at least two agents (env={info.name} has one).")
+
+    def __init__(self, config: TeachingConfig, info: EnvInfo, device, seed: int):
+        super().__init__(config, info, device, seed)
+        n = info.n_agents
+        kinds = list(config.team) or [config.learner.kind] * n
+        if len(kinds) != n:
+            raise ConfigError(f"algo.team lists {len(kinds)} learners for the {n} agents of env={info.name}.")
+        self.learners = [
+            make_learner(kind, config.learner, info.obs_cardinality, info.n_actions[i], info.gamma, config.sessions,
+                         self.device, self.rng)
+            for i, kind in enumerate(kinds)
+        ]
+        obs_map = load_callable(config.obs_map, "algo.obs_map") if config.obs_map else None
+        self.protocol = AdvisingProtocol(self.learners, config.sessions, config.budget, config.cost,
+                                         config.priority, config.share_intended, obs_map, self.device)
+        self.adviser = self.make_adviser()
+
+    def make_adviser(self) -> Adviser:
+        return NoTeaching()
+
+    @property
+    def num_envs(self) -> int:
+        return int(self.config.sessions)
+
+    def act(self, td: TensorDictBase, explore: bool) -> TensorDictBase:
+        obs = td.get((GROUP, "observation_index"))
+        intended = torch.stack([lrn.act(obs[:, i], explore) for i, lrn in enumerate(self.learners)], 1)
+        if not explore:  # greedy evaluation of the task-level policies, no advising
+            td.set((GROUP, "action"), intended)
+            return td
+        step = self.protocol.step(self.adviser, obs, intended)
+        td.set((GROUP, "action"), step.action)
+        td.set((GROUP, "intended_action"), step.intended)
+        td.set((GROUP, "advised"), step.advised)
+        return td
+
+    def learn(self, td: TensorDictBase) -> dict[str, float]:
+        super().learn(td)
+        obs = td.get((GROUP, "observation_index"))
+        next_obs = td.get(("next", GROUP, "observation_index"))
+        action = td.get((GROUP, "action"))
+        reward = td.get(("next", GROUP, "reward"))[..., 0]
+        terminated = td.get(("next", GROUP, "terminated"))[..., 0]
+        td_errors = [lrn.update(obs[:, i], action[:, i], reward[:, i], next_obs[:, i], terminated[:, i])
+                     for i, lrn in enumerate(self.learners)]
+        return {"td_error": float(torch.stack(td_errors).mean())}
+
+    def diagnostics(self) -> dict[str, float]:
+        eps = [lrn.epsilon for lrn in self.learners if isinstance(lrn, TabularQLearner)]
+        return {"epsilon": eps[0] if eps else float("nan"), **self.protocol.metrics()}
+
+    def state_dict(self):
+        return {**super().state_dict(), "learners": [lrn.state_dict() for lrn in self.learners],
+                "protocol": self.protocol.state_dict(), "adviser": self.adviser.state_dict()}
+
+    def load_state_dict(self, state):
+        super().load_state_dict(state)
+        for lrn, s in zip(self.learners, state["learners"], strict=True):
+            lrn.load_state_dict(s)
+        self.protocol.load_state_dict(state["protocol"])
+        self.adviser.load_state_dict(state["adviser"])
+
+
+def _teaching(name: str, config: type, adviser, doc: str) -> type[TeachingAlgorithm]:
+    cls = type(name, (TeachingAlgorithm,), {"name": name, "Config": config, "make_adviser": adviser, "__doc__": doc})
+    return cls
+
+
+TEACHING_ALGORITHMS = [
+    _teaching("no_teaching", TeachingConfig, lambda self: NoTeaching(), "Independent learners, no advising."),
+    _teaching("ask_important", ThresholdConfig, lambda self: AskImportant(self.config.threshold, self.rng),
+              "Student asks when I_S(s, â) > k."),
+    _teaching("ask_uncertain", ThresholdConfig, lambda self: AskUncertain(self.config.threshold, self.rng),
+              "Student asks when I_S(s, â) < k."),
+    _teaching("early_advising", TeachingConfig, lambda self: EarlyAdvising(self.rng),
+              "Teacher advises until its budget is spent."),
+    _teaching("importance_advising", ThresholdConfig,
+              lambda self: ImportanceAdvising(self.config.threshold, self.rng), "Teacher advises when I_T ≥ k."),
+    _teaching("early_correcting", TeachingConfig, lambda self: EarlyCorrecting(self.rng),
+              "Teacher advises when π_S(s) ≠ π_T(s)."),
+    _teaching("correct_important", ThresholdConfig, lambda self: CorrectImportant(self.config.threshold, self.rng),
+              "Teacher advises when I_T(s) ≥ k and π_S(s) ≠ π_T(s)."),
+    _teaching("q_teaching", QTeachingConfig,
+              lambda self: QTeaching(self.config.threshold, self.config.teach_lr, self.config.teach_epsilon,
+                                     self.config.sessions, self.info.n_agents, self.info.obs_cardinality, self.rng,
+                                     self.device),
+              "Teacher learns when to advise, rewarded I_T(s, â) − k."),
+    _teaching("adhoc_visit", AdHocConfig,
+              lambda self: AdHoc(self.config.upsilon_ask, self.config.upsilon_give, False, self.rng),
+              "AdHocVisit: confidence from visit counts."),
+    _teaching("adhoc_td", AdHocConfig,
+              lambda self: AdHoc(self.config.upsilon_ask, self.config.upsilon_give, True, self.rng),
+              "AdHocTD: confidence from visit counts and TD errors."),
+]
