@@ -6,13 +6,14 @@ from collections.abc import Mapping
 
 from algorithms.base import Algorithm
 from algorithms.dec_hdrqn import DecDRQN, DecHDRQN
+from algorithms.lectr import Lectr
 from algorithms.random_policy import RandomPolicy
 from algorithms.tabular_q import TabularQ
 from algorithms.teaching import TEACHING_ALGORITHMS
 from dectl.schema import ConfigError, build
 
 ALGORITHMS: dict[str, type[Algorithm]] = {
-    cls.name: cls for cls in (TabularQ, RandomPolicy, DecDRQN, DecHDRQN, *TEACHING_ALGORITHMS)
+    cls.name: cls for cls in (TabularQ, RandomPolicy, DecDRQN, DecHDRQN, *TEACHING_ALGORITHMS, Lectr)
 }
 
 

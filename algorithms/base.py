@@ -34,6 +34,8 @@ class Algorithm:
     needs_discrete_observations: ClassVar[bool] = False
     metric_keys: ClassVar[tuple[str, ...]] = ()
     """Columns this algorithm adds to metrics.csv (means of ``learn`` outputs and ``diagnostics``)."""
+    runner: ClassVar[type | None] = None
+    """A run loop of its own, ``runner(exp, run_dir, name).run(resume)``, instead of ``dectl.train.Trainer``."""
 
     def __init__(self, config: Any, info: EnvInfo, device: torch.device, seed: int):
         self.config = config
@@ -57,6 +59,10 @@ class Algorithm:
                 f"algo={cls.name} is tabular and needs discrete observations, but env={info.name} has "
                 f"continuous {info.obs_dim}-dimensional observations."
             )
+
+    @classmethod
+    def check_config(cls, config: Any, info: EnvInfo) -> None:
+        """Raise ConfigError where the algorithm's options do not fit this environment (after ``check_env``)."""
 
     @property
     def num_envs(self) -> int:

@@ -7,7 +7,8 @@ is still one tensor. Every learner answers
 * ``q_values(obs_index [B]) -> [B, A]``: its action values at those observations (also at a *teammate's*
   observation, which is how a teacher evaluates a student's state);
 * ``act(obs_index, explore) -> [B]``: its own action;
-* ``update(obs, action, reward, next_obs, terminated) -> |δ| [B]``: one learning step on one transition per episode;
+* ``update(obs, action, reward, next_obs, terminated) -> |δ| [B]``: one learning step on one transition per episode
+  (``td_error`` gives δ of a transition without learning);
 * ``reset()``: a fresh learner in every session (LeCTR's sessions); ``state_dict`` / ``load_state_dict``.
 
 It also keeps, per session and observation, the visit count and an exponential moving average of |δ| — the
@@ -97,6 +98,10 @@ class TaskLearner:
     def act(self, obs_index: torch.Tensor, explore: bool) -> torch.Tensor:
         raise NotImplementedError
 
+    def td_error(self, obs, action, reward, next_obs, terminated) -> torch.Tensor:
+        """δ [B] of one transition per episode under the current tables (no update)."""
+        raise NotImplementedError
+
     def update(self, obs, action, reward, next_obs, terminated) -> torch.Tensor:
         raise NotImplementedError
 
@@ -115,6 +120,16 @@ class TaskLearner:
 
     def _tables(self) -> dict[str, torch.Tensor]:
         return {"visits": self.visits, "td_avg": self.td_avg}
+
+    def transplant(self, state: dict, session: int = 0) -> None:
+        """Start every session from session ``session`` of a learner trained elsewhere (``state_dict()`` of the
+        same kind). A source with a different number of observations is mapped row by row, observation s reading
+        row min(s, S_source − 1) — e.g. hallways of different lengths; this project's choice for transfer."""
+        for key, table in self._tables().items():
+            src = state[key][session]
+            rows = torch.arange(self.n_obs, device=self.device).clamp(max=src.shape[0] - 1)
+            table.copy_(src.to(self.device)[rows].expand_as(table))
+        self.steps = int(state["steps"])
 
     def state_dict(self) -> dict:
         return {"steps": self.steps, **{k: v.clone() for k, v in self._tables().items()}}
@@ -151,13 +166,16 @@ class TabularQLearner(TaskLearner):
             action = torch.where(torch.rand(B, generator=self.rng, device=self.device) < self.epsilon, random, action)
         return action
 
+    def td_error(self, obs, action, reward, next_obs, terminated):
+        table = self.q.view(-1, self.n_actions)
+        target = reward + self.gamma * table[self._rows(next_obs)].max(-1).values * (~terminated).float()
+        return target - self.q.view(-1)[self._rows(obs) * self.n_actions + action]
+
     def update(self, obs, action, reward, next_obs, terminated):
         self.steps += 1
-        table = self.q.view(-1, self.n_actions)
-        rows, next_rows = self._rows(obs), self._rows(next_obs)
-        target = reward + self.gamma * table[next_rows].max(-1).values * (~terminated).float()
+        rows = self._rows(obs)
         flat = rows * self.n_actions + action
-        delta = target - self.q.view(-1)[flat]
+        delta = self.td_error(obs, action, reward, next_obs, terminated)
         rate = torch.where(delta < 0, self.config.lr * self.beta, self.config.lr)
         apply_tabular_update(self.q, flat, delta, rate)
         self._record(rows, delta)
@@ -195,11 +213,14 @@ class TabularActorCritic(TaskLearner):
             return greedy(prefs, self._all_valid, self.rng)
         return torch.multinomial(torch.softmax(prefs, -1), 1, generator=self.rng).squeeze(-1)
 
+    def td_error(self, obs, action, reward, next_obs, terminated):
+        v = self.v.view(-1)
+        return reward + self.gamma * v[self._rows(next_obs)] * (~terminated).float() - v[self._rows(obs)]
+
     def update(self, obs, action, reward, next_obs, terminated):
         self.steps += 1
-        rows, next_rows = self._rows(obs), self._rows(next_obs)
-        v = self.v.view(-1)
-        delta = reward + self.gamma * v[next_rows] * (~terminated).float() - v[rows]
+        rows, v = self._rows(obs), self.v.view(-1)
+        delta = self.td_error(obs, action, reward, next_obs, terminated)
         pi = torch.softmax(self.theta.view(-1, self.n_actions)[rows], -1)
         grad = torch.nn.functional.one_hot(action, self.n_actions).float() - pi
         self.theta.view(-1, self.n_actions).index_add_(0, rows, self.config.actor_lr * delta.unsqueeze(-1) * grad)

@@ -113,7 +113,7 @@ class TeachingAlgorithm(Algorithm):
         self.adviser = self.make_adviser()
 
     def make_adviser(self) -> Adviser:
-        return NoTeaching()
+        return make_heuristic(self.name, self.config, self.info, self.config.sessions, self.rng, self.device)
 
     @property
     def num_envs(self) -> int:
@@ -158,34 +158,39 @@ class TeachingAlgorithm(Algorithm):
         self.adviser.load_state_dict(state["adviser"])
 
 
-def _teaching(name: str, config: type, adviser, doc: str) -> type[TeachingAlgorithm]:
-    cls = type(name, (TeachingAlgorithm,), {"name": name, "Config": config, "make_adviser": adviser, "__doc__": doc})
-    return cls
+HEURISTICS: dict[str, tuple[type, object, str]] = {  # name: (config schema, adviser builder, summary)
+    "no_teaching": (TeachingConfig, lambda c, info, g, rng, dev: NoTeaching(), "Independent learners, no advising."),
+    "ask_important": (ThresholdConfig, lambda c, info, g, rng, dev: AskImportant(c.threshold, rng),
+                      "Student asks when I_S(s, â) > k."),
+    "ask_uncertain": (ThresholdConfig, lambda c, info, g, rng, dev: AskUncertain(c.threshold, rng),
+                      "Student asks when I_S(s, â) < k."),
+    "early_advising": (TeachingConfig, lambda c, info, g, rng, dev: EarlyAdvising(rng),
+                       "Teacher advises until its budget is spent."),
+    "importance_advising": (ThresholdConfig, lambda c, info, g, rng, dev: ImportanceAdvising(c.threshold, rng),
+                            "Teacher advises when I_T ≥ k."),
+    "early_correcting": (TeachingConfig, lambda c, info, g, rng, dev: EarlyCorrecting(rng),
+                         "Teacher advises when π_S(s) ≠ π_T(s)."),
+    "correct_important": (ThresholdConfig, lambda c, info, g, rng, dev: CorrectImportant(c.threshold, rng),
+                          "Teacher advises when I_T(s) ≥ k and π_S(s) ≠ π_T(s)."),
+    "q_teaching": (QTeachingConfig,
+                   lambda c, info, g, rng, dev: QTeaching(c.threshold, c.teach_lr, c.teach_epsilon, g, info.n_agents,
+                                                          info.obs_cardinality, rng, dev),
+                   "Teacher learns when to advise, rewarded I_T(s, â) − k."),
+    "adhoc_visit": (AdHocConfig, lambda c, info, g, rng, dev: AdHoc(c.upsilon_ask, c.upsilon_give, False, rng),
+                    "AdHocVisit: confidence from visit counts."),
+    "adhoc_td": (AdHocConfig, lambda c, info, g, rng, dev: AdHoc(c.upsilon_ask, c.upsilon_give, True, rng),
+                 "AdHocTD: confidence from visit counts and TD errors."),
+}
+
+
+def make_heuristic(name: str, config, info: EnvInfo, sessions: int, generator: torch.Generator,
+                   device) -> Adviser:
+    """The adviser of heuristic ``name``; ``config`` None takes that heuristic's defaults."""
+    schema, build_adviser, _ = HEURISTICS[name]
+    return build_adviser(config if config is not None else schema(name=name), info, sessions, generator, device)
 
 
 TEACHING_ALGORITHMS = [
-    _teaching("no_teaching", TeachingConfig, lambda self: NoTeaching(), "Independent learners, no advising."),
-    _teaching("ask_important", ThresholdConfig, lambda self: AskImportant(self.config.threshold, self.rng),
-              "Student asks when I_S(s, â) > k."),
-    _teaching("ask_uncertain", ThresholdConfig, lambda self: AskUncertain(self.config.threshold, self.rng),
-              "Student asks when I_S(s, â) < k."),
-    _teaching("early_advising", TeachingConfig, lambda self: EarlyAdvising(self.rng),
-              "Teacher advises until its budget is spent."),
-    _teaching("importance_advising", ThresholdConfig,
-              lambda self: ImportanceAdvising(self.config.threshold, self.rng), "Teacher advises when I_T ≥ k."),
-    _teaching("early_correcting", TeachingConfig, lambda self: EarlyCorrecting(self.rng),
-              "Teacher advises when π_S(s) ≠ π_T(s)."),
-    _teaching("correct_important", ThresholdConfig, lambda self: CorrectImportant(self.config.threshold, self.rng),
-              "Teacher advises when I_T(s) ≥ k and π_S(s) ≠ π_T(s)."),
-    _teaching("q_teaching", QTeachingConfig,
-              lambda self: QTeaching(self.config.threshold, self.config.teach_lr, self.config.teach_epsilon,
-                                     self.config.sessions, self.info.n_agents, self.info.obs_cardinality, self.rng,
-                                     self.device),
-              "Teacher learns when to advise, rewarded I_T(s, â) − k."),
-    _teaching("adhoc_visit", AdHocConfig,
-              lambda self: AdHoc(self.config.upsilon_ask, self.config.upsilon_give, False, self.rng),
-              "AdHocVisit: confidence from visit counts."),
-    _teaching("adhoc_td", AdHocConfig,
-              lambda self: AdHoc(self.config.upsilon_ask, self.config.upsilon_give, True, self.rng),
-              "AdHocTD: confidence from visit counts and TD errors."),
+    type(name, (TeachingAlgorithm,), {"name": name, "Config": schema, "__doc__": doc})
+    for name, (schema, _, doc) in HEURISTICS.items()
 ]

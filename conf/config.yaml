@@ -1,7 +1,8 @@
 # DecTL experiment config: one option from each group, then the run's own settings.
+# The main job: python experiments/run.py   (= algo=lectr env=hallway: LeCTR meta-training, then meta-testing)
 # Example: python experiments/run.py algo=iql env=hallway env.length=3 seed=1
 defaults:
-  - algo: iql
+  - algo: lectr
   - env: hallway
   - logger: csv
   - budget: default

@@ -88,8 +88,9 @@ def validate(cfg: DictConfig | Mapping) -> Experiment:
     logger = build(LoggerConfig, _group(cfg, "logger"), "logger")
     info = env_info(env)
     ALGORITHMS[algo.name].check_env(info)
+    ALGORITHMS[algo.name].check_config(algo, info)
     sessions = getattr(algo, "sessions", 1)
-    if budget.eval_episodes % sessions:
+    if ALGORITHMS[algo.name].runner is None and budget.eval_episodes % sessions:
         raise ConfigError(f"budget.eval_episodes ({budget.eval_episodes}) must be a multiple of algo.sessions "
                           f"({sessions}): each session plays an equal share of the evaluation episodes.")
     return Experiment(top, env, algo, budget, logger, info)

@@ -3,7 +3,9 @@
     python experiments/report.py outputs/multirun/2026-12-12/10-00-00 [--metric eval_return] [--also COLUMN ...]
                                                                       [--out DIR]
 
-Runs are grouped by their Hydra overrides without ``seed``. Only the run directories' own files are read
+Runs are grouped by their Hydra overrides without ``seed``. A LeCTR run (``algo=lectr``) meta-tests several sessions
+on held-out seeds; its ``summary.json`` lists them, and the table's statistics then count every meta-test session as
+a sample (seeds × test sessions), with the advice each exchanged as an extra column. Only the run directories' own files are read
 (``.hydra/overrides.yaml``, ``metrics.csv``, ``summary.json``), so partial sweeps work: a job that is missing or did
 not finish is counted under ``incomplete`` and left out of the statistics. Writes ``report.md``, ``report.csv``,
 ``tests.csv`` and ``curves.png`` into the sweep directory (or ``--out``) and prints the Markdown table.
@@ -37,16 +39,18 @@ class Group:
     seeds: list[int] = field(default_factory=list)
     success: list[float] = field(default_factory=list)
     also: dict[str, list[float]] = field(default_factory=dict)
+    sessions: dict[str, list[float]] = field(default_factory=dict)
+    """LeCTR runs: per meta-test session AUC, final return and advice exchanged (summary.json ``per_session``)."""
     """Final value (mean of the last 10% of evaluations) of each ``--also`` column, per seed."""
     incomplete: int = 0
 
     @property
     def auc(self) -> list[float]:
-        return [curve_auc(c) for c in self.curves]
+        return self.sessions.get("auc_return") or [curve_auc(c) for c in self.curves]
 
     @property
     def final(self) -> list[float]:
-        return [curve_final(c) for c in self.curves]
+        return self.sessions.get("final_return") or [curve_final(c) for c in self.curves]
 
 
 def without_seed(overrides: list[str]) -> list[str]:
@@ -79,6 +83,10 @@ def collect(sweep: Path, metric: str, also: tuple[str, ...] = ()) -> tuple[dict[
         group.curves.append(np.array([r[metric] for r in rows]))
         group.seeds.append(int(summary.get("seed", -1)))
         group.success.append(float(summary.get("final_success", math.nan)))
+        lectr = summary.get("per_session", {}).get("lectr")
+        if lectr and metric == "eval_return":  # the per-session lists are of the (undiscounted) return
+            for key in ("auc_return", "final_return", "advice_given"):
+                group.sessions.setdefault(key, []).extend(lectr[key])
         for column in also:
             values = [r.get(column, math.nan) for r in rows]
             group.also.setdefault(column, []).append(curve_final(values))
@@ -97,6 +105,8 @@ def table_rows(groups: dict[str, Group]) -> list[dict[str, str]]:
             "group": g.label, "seeds": str(len(g.curves)), "incomplete": str(g.incomplete),
             "auc": fmt_ci(g.auc), "final": fmt_ci(g.final), "final_success": fmt_ci(g.success),
             **{f"final {column}": fmt_ci(values) for column, values in g.also.items()},
+            **({"sessions": str(len(g.sessions["auc_return"])), "advice exchanged": fmt_ci(g.sessions["advice_given"])}
+               if g.sessions else {}),
         })
     return rows
 
@@ -116,16 +126,16 @@ def test_rows(groups: dict[str, Group]) -> list[dict[str, str]]:
 def markdown(rows: list[dict[str, str]]) -> str:
     if not rows:
         return "(nothing to report)\n"
-    keys = list(rows[0])
+    keys = list(dict.fromkeys(k for r in rows for k in r))
     lines = ["| " + " | ".join(keys) + " |", "|" + "---|" * len(keys)]
-    lines += ["| " + " | ".join(r[k] for k in keys) + " |" for r in rows]
+    lines += ["| " + " | ".join(r.get(k, "—") for k in keys) + " |" for r in rows]
     return "\n".join(lines) + "\n"
 
 
 def write_csv(path: Path, rows: list[dict[str, str]]) -> None:
     with open(path, "w", newline="") as f:
         if rows:
-            writer = csv.DictWriter(f, fieldnames=list(rows[0]))
+            writer = csv.DictWriter(f, fieldnames=list(dict.fromkeys(k for r in rows for k in r)), restval="")
             writer.writeheader()
             writer.writerows(rows)
 

@@ -49,7 +49,16 @@ def run(cfg: DictConfig) -> dict:
         torch.set_num_threads(exp.top.threads or 1)
     name = f"{exp.algo.name}-{exp.info.name}-seed{exp.top.seed}"
     log.info("%s %s in %s", "resuming" if resume else "running", name, run_dir)
-    summary = Trainer(exp, run_dir, name).run(resume=resume)
+    runner = (exp.algorithm.runner or Trainer)(exp, run_dir, name)
+    summary = runner.run(resume=resume)
+    if hasattr(runner, "table"):
+        print(runner.table)
+        if "meta_training_steps_per_s" in summary:
+            log.info("meta-training: %.0f batched steps/s (%.0f session-steps/s) | run %.1f s",
+                     summary["meta_training_steps_per_s"], summary["meta_training_session_steps_per_s"],
+                     summary["wall_time_s"])
+        log.info("outputs: %s", run_dir)
+        return summary
     log.info(
         "final return %.3f (discounted %.3f), success %.2f, AUC return %.3f | %d frames in %.1f s (%.0f frames/s)",
         summary["final_return"], summary["final_discounted_return"], summary["final_success"],

@@ -22,6 +22,11 @@ SWEEPS = {  # preset: (env, algo, budget, sweeper params)
         "algo": "no_teaching,ask_important,ask_uncertain,early_advising,importance_advising,early_correcting,"
                 "correct_important,q_teaching,adhoc_visit,adhoc_td",
         "env": "hallway,room,repeated_game", "seed": "range(10)"}),
+    "c6_lectr_vs_baselines": ("hallway", "lectr", "default", {"env": "hallway,room,repeated_game"}),
+    "c7_meta_rewards": ("hallway", "lectr", "default", {"algo.meta_reward": "veg,jvg,qtr,tdg"}),
+    "c8_transfer_heterogeneous": ("hallway", "lectr", "default",
+                                  {"scenario": "same,transfer,heterogeneous_learners,heterogeneous_actions"}),
+    "c9_comm_cost": ("hallway", "lectr", "default", {"algo.cost": "0.0,0.05,0.2,0.5,1.0,2.0"}),
 }
 
 
@@ -45,7 +50,7 @@ def test_preset_composes_validates_and_sweeps_its_comparison(preset):
     assert params == sweep
     exp = validate(cfg)
     assert (exp.env.name, exp.algo.name, exp.budget.name) == (env, algo, budget)
-    if "algo" in sweep and "," in sweep["algo"]:  # every swept algorithm composes with the preset
-        for name in sweep["algo"].split(","):
+    for key in ("algo", "env", "scenario"):  # every swept option of a group composes with the preset
+        for name in sweep.get(key, "").split(",") if "," in sweep.get(key, "") else []:
             with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
-                validate(compose("config", overrides=[f"+experiment={preset}", f"algo={name}"]))
+                validate(compose("config", overrides=[f"+experiment={preset}", f"{key}={name}"]))

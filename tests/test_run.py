@@ -29,6 +29,9 @@ PAIRS = [(a, e) for a in ALGORITHMS for e in ENVS]
 # small learner settings so that a smoke budget exercises learning, not only collection
 SMOKE_ALGO = {name: {"num_envs": 4, "batch_size": 8, "buffer_episodes": 16, "warmup_episodes": 2,
                      "updates_per_frame": 0.05} for name in ("dec_drqn", "dec_hdrqn")}
+SMOKE_LECTR = {"sessions": 4, "rounds": 1, "session_frames": 60, "test_sessions": 2, "test_frames": 60,
+               "eval_every": 20, "eval_episodes": 2}
+SMOKE_ALGO["lectr"] = SMOKE_LECTR
 
 
 def _compatible(algo: str, env: dict) -> bool:
@@ -42,7 +45,14 @@ def test_smoke_matrix(algo, env, tmp_path):
         with pytest.raises(ConfigError, match=f"algo={algo} .*needs discrete observations"):
             validate(cfg)
         return
-    summary = Trainer(validate(cfg), tmp_path).run()
+    exp = validate(cfg)
+    if exp.algorithm.runner is not None:  # LeCTR: meta-training, then meta-testing against no teaching
+        summary = exp.algorithm.runner(exp, tmp_path).run()
+        rows = read_metrics(tmp_path / "metrics.csv")
+        assert summary["status"] == "completed" and rows[-1]["frames"] == SMOKE_LECTR["test_frames"]
+        assert "no_teaching_eval_return" in rows[0] and (tmp_path / "advisers.pt").is_file()
+        return
+    summary = Trainer(exp, tmp_path).run()
     rows = read_metrics(tmp_path / "metrics.csv")
     assert [r["frames"] for r in rows][0] == 0 and rows[-1]["frames"] >= 400
     assert summary["status"] == "completed" and summary["frames"] == rows[-1]["frames"]
@@ -51,22 +61,27 @@ def test_smoke_matrix(algo, env, tmp_path):
     assert summary["versions"]["torch"] == torch.__version__
     assert (tmp_path / "curve.png").stat().st_size > 0
     assert checkpoint.load(tmp_path / "checkpoints" / "last.pt")["counters"]["frames"] == summary["frames"]
-    if algo in SMOKE_ALGO:
+    if algo in ("dec_drqn", "dec_hdrqn"):
         assert rows[-1]["updates"] > 0, "the smoke budget reached the learning phase"
 
 
 def test_main_job_defaults_run_from_the_cli(tmp_path):
-    proc = run_cli("run.py", "budget=smoke", cwd=tmp_path)
+    small = [f"algo.{k}={v}" for k, v in SMOKE_LECTR.items()]
+    proc = run_cli("run.py", "budget.progress=false", *small, cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
     (run_dir,) = tmp_path.glob("outputs/*/*")
     summary = json.loads((run_dir / "summary.json").read_text())
-    assert summary["algo"] == "iql" and summary["env"] == "hallway"
+    assert summary["algo"] == "lectr" and summary["env"] == "hallway"
     assert (run_dir / ".hydra" / "config.yaml").is_file()
+    table = proc.stdout
+    assert "| lectr |" in table and "| no_teaching |" in table and "Welch test" in table
+    for name in ("curve.png", "metrics.csv", "meta_train.csv", "advisers.pt"):
+        assert (run_dir / name).stat().st_size > 0
 
 
 @pytest.mark.parametrize("logger", ["tensorboard", "wandb", "rerun"])
 def test_loggers_write_their_files(logger, tmp_path):
-    proc = run_cli("run.py", "budget=smoke", "env=mast", f"logger={logger}", cwd=tmp_path)
+    proc = run_cli("run.py", "algo=iql", "budget=smoke", "env=mast", f"logger={logger}", cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
     (run_dir,) = tmp_path.glob("outputs/*/*")
     if logger == "tensorboard":
@@ -85,7 +100,7 @@ def test_loggers_write_their_files(logger, tmp_path):
 
 @pytest.mark.parametrize("launcher", ["basic", "joblib"])
 def test_sweep_keeps_results_when_one_job_fails(launcher, tmp_path):
-    proc = run_cli("run.py", "-m", "budget=smoke", "env=mast", "env.grid=1,3", f"hydra/launcher={launcher}",
+    proc = run_cli("run.py", "-m", "algo=iql", "budget=smoke", "env=mast", "env.grid=1,3", f"hydra/launcher={launcher}",
                    cwd=tmp_path)
     assert "env.grid must be ≥ 2 (got 1)" in proc.stderr
     sweep = next(tmp_path.glob("outputs/multirun/*/*"))
@@ -99,7 +114,7 @@ def _rows_without_time(path):
 
 
 def test_resume_after_sigkill_continues_without_duplicates_and_reproduces_the_run(tmp_path):
-    args = ["env.length=3", "budget.frames=16000", "budget.eval_every=500", "budget.checkpoint_every=2000",
+    args = ["algo=iql", "env.length=3", "budget.frames=16000", "budget.eval_every=500", "budget.checkpoint_every=2000",
             "budget.progress=false"]
     killed_dir, full_dir = tmp_path / "killed", tmp_path / "full"
     cmd = [sys.executable, str(ROOT / "experiments" / "run.py"), *args]
@@ -126,7 +141,7 @@ def test_resume_after_sigkill_continues_without_duplicates_and_reproduces_the_ru
 
 
 def test_resume_refuses_a_corrupt_or_foreign_checkpoint(tmp_path):
-    proc = run_cli("run.py", "budget=smoke", "hydra.run.dir=run", cwd=tmp_path)
+    proc = run_cli("run.py", "algo=iql", "budget=smoke", "hydra.run.dir=run", cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
     ckpt = tmp_path / "run" / "checkpoints" / "last.pt"
     ckpt.write_bytes(ckpt.read_bytes()[:100])

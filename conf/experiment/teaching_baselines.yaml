@@ -7,6 +7,10 @@ defaults:
   - override /algo: no_teaching
   - override /budget: teaching
 
+algo:
+  learner:
+    epsilon_frames: 8000   # exploration decays within the 10k-frame session
+
 hydra:
   sweeper:
     params:

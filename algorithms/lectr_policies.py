@@ -1,0 +1,150 @@
+"""LeCTR's advising level (SPEC.md §3.5): per-agent student and teacher actors and the centralized critic.
+
+Pairs p = (student i, teacher j), i ≠ j, in a fixed order. Meta-observations, for a batch B of sessions:
+
+* student i: õ_S = [o_i, Q_i(o_i)] (d + A; Q padded with zeros to the largest action count A);
+* pair p: õ_p = [o_i, Q_i(o_i), Q_j(o_i), onehot(i)] (teacher j evaluates its own values at the student's
+  observation; the student's index tells a teacher of several students which one it answers).
+
+Meta-actions: student i ∈ {no request, request}; teacher of pair p ∈ {advise action 0 … A−1, no advice (= A)},
+restricted to the actions both agents have. Actors see only their own meta-observation; the critic
+Q̃(õ_all, ã_all) sees every pair's meta-observation and every meta-action, and is trained by TD on the team's
+meta-reward with discount γ̃ and a Polyak-averaged target copy. Each actor follows the counterfactual advantage
+(COMA): A_k = Q̃(õ, ã) − Σ_a π_k(a|õ_k) Q̃(õ, (a, ã_−k)), with an entropy bonus so that advising does not collapse
+early.
+"""
+
+from __future__ import annotations
+
+import copy
+
+import torch
+from torch import nn
+from torch.nn import functional as F
+
+
+def mlp(inputs: int, hidden: int, outputs: int) -> nn.Sequential:
+    return nn.Sequential(nn.Linear(inputs, hidden), nn.ReLU(), nn.Linear(hidden, hidden), nn.ReLU(),
+                         nn.Linear(hidden, outputs))
+
+
+class AdvisingPolicies(nn.Module):
+    def __init__(self, n_agents: int, obs_dim: int, n_actions: tuple[int, ...], hidden: int = 64,
+                 actor_lr: float = 3e-4, critic_lr: float = 1e-3, meta_gamma: float = 0.9, entropy: float = 0.01,
+                 target_tau: float = 0.01):
+        super().__init__()
+        n, A = n_agents, max(n_actions)
+        self.n, self.A, self.obs_dim = n, A, obs_dim
+        self.pairs = [(i, j) for i in range(n) for j in range(n) if i != j]
+        P = len(self.pairs)
+        self.meta_gamma, self.entropy, self.target_tau = meta_gamma, entropy, target_tau
+        self.student_dim, self.pair_dim = obs_dim + A, obs_dim + 2 * A + n
+        self.students = nn.ModuleList(mlp(self.student_dim, hidden, 2) for _ in range(n))
+        self.teachers = nn.ModuleList(mlp(self.pair_dim, hidden, A + 1) for _ in range(n))  # one per teacher
+        critic_in = P * self.pair_dim + n * 2 + P * (A + 1)
+        self.critic = mlp(critic_in, 2 * hidden, 1)
+        self.target_critic = copy.deepcopy(self.critic).requires_grad_(False)
+        valid = torch.zeros(P, A + 1, dtype=torch.bool)
+        for p, (i, j) in enumerate(self.pairs):
+            valid[p, : min(n_actions[i], n_actions[j])] = True
+            valid[p, A] = True
+        self.register_buffer("advice_valid", valid)
+        actor_params = [*self.students.parameters(), *self.teachers.parameters()]
+        self.actor_opt = torch.optim.Adam(actor_params, lr=actor_lr, fused=True)
+        self.critic_opt = torch.optim.Adam(self.critic.parameters(), lr=critic_lr, fused=True)
+
+    # ---------------------------------------------------------------- meta-observations
+    def meta_obs(self, obs: torch.Tensor, q_own: torch.Tensor, q_teacher: torch.Tensor):
+        """obs [B, n, d], q_own [B, n, A], q_teacher [B, P, A] → student [B, n, d+A], pair [B, P, d+2A+n]."""
+        student = torch.cat([obs, q_own], -1)
+        i = torch.tensor([p[0] for p in self.pairs], device=obs.device)
+        ident = F.one_hot(i, self.n).float().expand(obs.shape[0], -1, -1)
+        pair = torch.cat([obs[:, i], q_own[:, i], q_teacher, ident], -1)
+        return student, pair
+
+    # ---------------------------------------------------------------- actors
+    def logits(self, student_obs: torch.Tensor, pair_obs: torch.Tensor):
+        """Student logits [B, n, 2] and teacher logits [B, P, A+1] (invalid advice masked)."""
+        s = torch.stack([net(student_obs[:, i]) for i, net in enumerate(self.students)], 1)
+        t = torch.stack([self.teachers[j](pair_obs[:, p]) for p, (_, j) in enumerate(self.pairs)], 1)
+        return s, t.masked_fill(~self.advice_valid, -1e9)
+
+    @torch.no_grad()
+    def sample(self, student_obs, pair_obs, generator: torch.Generator | None = None):
+        s, t = self.logits(student_obs, pair_obs)
+        request = torch.multinomial(torch.softmax(s, -1).flatten(0, 1), 1, generator=generator).view(s.shape[:2])
+        advice = torch.multinomial(torch.softmax(t, -1).flatten(0, 1), 1, generator=generator).view(t.shape[:2])
+        return request, advice
+
+    # ---------------------------------------------------------------- critic
+    def _critic_in(self, pair_obs, request, advice):
+        B = pair_obs.shape[0]
+        return torch.cat([pair_obs.reshape(B, -1), F.one_hot(request, 2).float().reshape(B, -1),
+                          F.one_hot(advice, self.A + 1).float().reshape(B, -1)], -1)
+
+    def q(self, pair_obs, request, advice, target: bool = False) -> torch.Tensor:
+        net = self.target_critic if target else self.critic
+        return net(self._critic_in(pair_obs, request, advice)).squeeze(-1)
+
+    def _counterfactual_q(self, pair_obs, request, advice):
+        """Q̃ with each actor's action replaced by each alternative: students [B, n, 2], teachers [B, P, A+1]."""
+        n, P, A1 = self.n, len(self.pairs), self.A + 1
+        B = pair_obs.shape[0]
+        variants_r, variants_a = [], []
+        for i in range(n):
+            for a in range(2):
+                r = request.clone()
+                r[:, i] = a
+                variants_r.append(r)
+                variants_a.append(advice)
+        for p in range(P):
+            for a in range(A1):
+                d = advice.clone()
+                d[:, p] = a
+                variants_r.append(request)
+                variants_a.append(d)
+        V = len(variants_r)
+        q = self.q(pair_obs.unsqueeze(0).expand(V, *pair_obs.shape).reshape(V * B, *pair_obs.shape[1:]),
+                   torch.cat(variants_r), torch.cat(variants_a)).view(V, B)
+        students = q[: 2 * n].view(n, 2, B).permute(2, 0, 1)
+        teachers = q[2 * n:].view(P, A1, B).permute(2, 0, 1)
+        return students, teachers
+
+    def update(self, student_obs, pair_obs, request, advice, reward, next_student_obs, next_pair_obs,
+               generator: torch.Generator | None = None) -> dict[str, float]:
+        """One actor-critic step on a batch of meta-transitions (one per session)."""
+        with torch.no_grad():
+            next_request, next_advice = self.sample(next_student_obs, next_pair_obs, generator)
+            target = reward + self.meta_gamma * self.q(next_pair_obs, next_request, next_advice, target=True)
+        critic_loss = F.mse_loss(self.q(pair_obs, request, advice), target)
+        self.critic_opt.zero_grad(set_to_none=True)
+        critic_loss.backward()
+        self.critic_opt.step()
+
+        with torch.no_grad():
+            q_students, q_teachers = self._counterfactual_q(pair_obs, request, advice)
+        s_logits, t_logits = self.logits(student_obs, pair_obs)
+        loss, entropy = 0.0, 0.0
+        for logits, q_alt, taken in ((s_logits, q_students, request), (t_logits, q_teachers, advice)):
+            logp = torch.log_softmax(logits, -1)
+            probs = logp.exp()
+            q_taken = q_alt.gather(-1, taken.unsqueeze(-1)).squeeze(-1)
+            advantage = q_taken - (probs * q_alt).sum(-1)
+            h = -(probs * logp).sum(-1)
+            loss = loss - (logp.gather(-1, taken.unsqueeze(-1)).squeeze(-1) * advantage).mean() \
+                - self.entropy * h.mean()
+            entropy = entropy + float(h.mean().detach())
+        self.actor_opt.zero_grad(set_to_none=True)
+        loss.backward()
+        self.actor_opt.step()
+        with torch.no_grad():
+            for p, tp in zip(self.critic.parameters(), self.target_critic.parameters(), strict=True):
+                tp.lerp_(p, self.target_tau)
+        return {"critic_loss": float(critic_loss.detach()), "actor_entropy": entropy / 2}
+
+    def optim_state(self) -> dict:
+        return {"actor_opt": self.actor_opt.state_dict(), "critic_opt": self.critic_opt.state_dict()}
+
+    def load_optim_state(self, state: dict) -> None:
+        self.actor_opt.load_state_dict(state["actor_opt"])
+        self.critic_opt.load_state_dict(state["critic_opt"])

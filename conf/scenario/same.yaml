@@ -1,0 +1,2 @@
+# @package _global_
+# Teaching between learners of the same kind (the default team).

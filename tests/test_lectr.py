@@ -1,0 +1,187 @@
+"""LeCTR (SPEC.md §3.5): meta-rewards, what actors and critic see, sessions, cost, saving and loading advisers."""
+
+from __future__ import annotations
+
+import csv
+import json
+
+import pytest
+import torch
+from conftest import smoke_config
+
+from algorithms.learners import LearnerConfig, TabularQLearner
+from algorithms.lectr import LectrRun, SessionBatch, qtr_reward, tdg_reward, veg_reward
+from algorithms.lectr_policies import AdvisingPolicies
+from dectl.config import validate
+from dectl.schema import ConfigError
+
+TINY = {"name": "lectr", "sessions": 8, "rounds": 1, "session_frames": 60, "test_sessions": 4, "test_frames": 60,
+        "eval_every": 20, "eval_episodes": 4}
+HALLWAY = {"name": "hallway", "length": 3}
+
+
+def experiment(**algo):
+    return validate(smoke_config(HALLWAY, {**TINY, **algo}))
+
+
+def learner():
+    return TabularQLearner(LearnerConfig(lr=0.5), 3, 2, 0.9, generator=torch.Generator().manual_seed(0))
+
+
+def test_veg_rewards_a_value_gain_above_the_threshold():
+    lrn = learner()
+    obs, nxt = torch.tensor([0]), torch.tensor([1])
+    before = lrn.q_values(obs).max(-1).values
+    lrn.update(obs, torch.tensor([1]), torch.tensor([1.0]), nxt, torch.tensor([True]))  # Q(0, 1): 0 -> 0.5
+    after = lrn.q_values(obs).max(-1).values
+    assert veg_reward(before, after, 0.0).item() == 1.0
+    assert veg_reward(before, after, 0.6).item() == 0.0  # the gain 0.5 is not above τ = 0.6
+    before = after
+    lrn.update(obs, torch.tensor([0]), torch.tensor([0.0]), nxt, torch.tensor([True]))  # no gain at state 0
+    assert veg_reward(before, lrn.q_values(obs).max(-1).values, 0.0).item() == 0.0
+
+
+def test_tdg_is_the_reduction_of_the_td_error_on_that_experience():
+    lrn = learner()
+    t = (torch.tensor([0]), torch.tensor([1]), torch.tensor([1.0]), torch.tensor([1]), torch.tensor([True]))
+    before = lrn.td_error(*t).abs()  # 1.0
+    lrn.update(*t)
+    after = lrn.td_error(*t).abs()  # (1 − α)·1 = 0.5
+    assert tdg_reward(before, after).item() == pytest.approx(0.5)
+
+
+def test_qtr_is_teacher_importance_of_the_intended_action_where_advised():
+    q_t = torch.tensor([[1.0, 0.2, 0.6], [1.0, 0.2, 0.6]])
+    r = qtr_reward(q_t, torch.tensor([1, 2]), torch.tensor([True, False]))
+    assert r.tolist() == pytest.approx([0.8, 0.0])
+    assert qtr_reward(q_t[:1, :2], torch.tensor([2]), torch.tensor([True])).item() == pytest.approx(0.8)
+
+
+def _grads(output, *inputs):
+    grads = torch.autograd.grad(output.sum(), inputs, retain_graph=True, allow_unused=True)
+    return [torch.zeros_like(x) if g is None else g for g, x in zip(grads, inputs, strict=True)]
+
+
+def test_actors_see_only_their_own_meta_observations_and_the_critic_sees_all():
+    pol = AdvisingPolicies(2, 3, (3, 3), hidden=8)
+    student = torch.randn(4, 2, pol.student_dim, requires_grad=True)
+    pair = torch.randn(4, 2, pol.pair_dim, requires_grad=True)
+    s_logits, t_logits = pol.logits(student, pair)
+    g_student, g_pair = _grads(s_logits[:, 0], student, pair)
+    assert g_student[:, 0].abs().sum() > 0  # student 0's actor reads õ_S⁽⁰⁾ ...
+    assert g_student[:, 1].abs().sum() == 0 and g_pair.abs().sum() == 0  # ... and nothing else
+    g_student, g_pair = _grads(t_logits[:, 1], student, pair)  # pair 1 = (student 1, teacher 0)
+    assert g_pair[:, 1].abs().sum() > 0 and g_pair[:, 0].abs().sum() == 0 and g_student.abs().sum() == 0
+    request, advice = torch.zeros(4, 2, dtype=torch.long), torch.zeros(4, 2, dtype=torch.long)
+    (g_pair,) = _grads(pol.q(pair, request, advice), pair)
+    assert (g_pair.abs().sum((0, 2)) > 0).all()  # the critic reads every pair's meta-observation
+    q0 = pol.q(pair, request, advice)
+    assert not torch.allclose(q0, pol.q(pair, request, advice.fill_(3)))  # and every meta-action
+
+
+def test_learners_reset_every_session_while_advisers_persist_and_learn(tmp_path, monkeypatch):
+    exp = experiment(rounds=3)
+    run = LectrRun(exp, tmp_path)
+    initial = {k: v.clone() for k, v in run.policies.state_dict().items()}
+    starts, policies_seen = [], []
+    original = SessionBatch.__init__
+
+    def spy(self, *args, **kwargs):
+        original(self, *args, **kwargs)
+        starts.append(sum(float(lrn.q.abs().sum() + lrn.visits.sum()) for lrn in self.learners))
+
+    monkeypatch.setattr(SessionBatch, "__init__", spy)
+    original_round = LectrRun._meta_train_round
+
+    def round_spy(self, r, bar):
+        out = original_round(self, r, bar)
+        policies_seen.append({k: v.clone() for k, v in self.policies.state_dict().items()})
+        return out
+
+    monkeypatch.setattr(LectrRun, "_meta_train_round", round_spy)
+    run.run()
+    assert len(starts) == 3 + 2 and all(s == 0 for s in starts)  # 3 rounds + 2 meta-test batches, all fresh
+    changed = [any(not torch.equal(a[k], b[k]) for k in a) for a, b in
+               zip([initial, *policies_seen[:-1]], policies_seen, strict=True)]
+    assert all(changed), "the advising policies keep learning across rounds"
+    rows = list(csv.DictReader(open(tmp_path / "meta_train.csv")))
+    assert [int(r["round"]) for r in rows] == [0, 1, 2]
+
+
+def test_advisers_save_and_load_round_trip(tmp_path):
+    LectrRun(experiment(), tmp_path / "a").run()
+    loaded = LectrRun(experiment(rounds=0, advisors=str(tmp_path / "a")), tmp_path / "b")
+    saved = torch.load(tmp_path / "a" / "advisers.pt", weights_only=True)["policies"]
+    for k, v in loaded.policies.state_dict().items():
+        assert torch.equal(v, saved[k])
+    loaded.run()
+    # the same frozen advisers on the same held-out seeds give the same meta-test
+    assert (tmp_path / "a" / "metrics.csv").read_text() == (tmp_path / "b" / "metrics.csv").read_text()
+    with pytest.raises(ConfigError, match="holds no advisers.pt"):
+        LectrRun(experiment(advisors=str(tmp_path)), tmp_path / "c")
+
+
+def test_a_large_communication_cost_lowers_the_learned_advising_rate(tmp_path):
+    def advice_rate(cost):
+        exp = experiment(rounds=4, session_frames=150, cost=cost, actor_lr=0.003, sessions=16)
+        run = LectrRun(exp, tmp_path / str(cost))
+        run.run()
+        rows = list(csv.DictReader(open(tmp_path / str(cost) / "meta_train.csv")))
+        return float(rows[-1]["advice_given"]) / 150
+
+    free, costly = advice_rate(0.0), advice_rate(2.0)
+    assert costly < 0.5 * free
+
+
+def test_every_meta_reward_runs_and_the_run_writes_its_outputs(tmp_path):
+    for kind in ("veg", "jvg", "qtr", "tdg"):
+        summary = LectrRun(experiment(meta_reward=kind), tmp_path / kind).run()
+        assert summary["status"] == "completed" and summary["meta_reward"] == kind
+        for name in ("metrics.csv", "meta_train.csv", "advisers.pt", "curve.png", "report.md", "summary.json"):
+            assert (tmp_path / kind / name).stat().st_size > 0
+    summary = json.loads((tmp_path / "veg" / "summary.json").read_text())
+    assert len(summary["per_session"]["lectr"]["auc_return"]) == TINY["test_sessions"]
+
+
+def test_resume_continues_meta_training_at_the_next_round(tmp_path):
+    LectrRun(experiment(rounds=1), tmp_path).run()
+    summary = LectrRun(experiment(rounds=2), tmp_path).run(resume=True)
+    rows = list(csv.DictReader(open(tmp_path / "meta_train.csv")))
+    assert [int(r["round"]) for r in rows] == [0, 1] and summary["status"] == "completed"
+
+
+def test_bad_lectr_configs_are_refused(tmp_path):
+    with pytest.raises(ConfigError, match="algo.meta_reward must be one of veg, jvg, qtr, tdg"):
+        experiment(meta_reward="joy")
+    with pytest.raises(ConfigError, match="algo.cost must be ≥ 0"):
+        experiment(cost=-1.0)
+    with pytest.raises(ConfigError, match="shorter than one episode"):
+        experiment(session_frames=3)
+    with pytest.raises(ConfigError, match="algo.team lists 3 learners"):
+        experiment(team=["q", "q", "q"])
+    with pytest.raises(ConfigError, match="at least two agents"):
+        validate(smoke_config({"name": "hallway", "n_agents": 1}, TINY))
+
+
+def test_transfer_starts_every_session_from_the_pretrained_learner(tmp_path):
+    exp = experiment(pretrain_agent=1, pretrain_env={"length": 5}, pretrain_frames=400)
+    run = LectrRun(exp, tmp_path)
+    source, visits = run.pretrained["q"][0], run.pretrained["visits"][0]  # the longer hallway: 5 cells
+    assert source.shape == (5, 3) and visits.sum() == 400
+    batch = run._batch(4, seed=1)
+    assert torch.equal(batch.learners[1].q, source[:3].expand(4, 3, 3))  # rows of cells 0..2 reused
+    assert torch.equal(batch.learners[1].visits, visits[:3].expand(4, 3))
+    assert batch.learners[0].visits.sum() == 0  # the teammate starts new
+    assert batch.learners[1].epsilon < 1.0  # and the pre-trained learner keeps its exploration schedule
+
+
+@pytest.mark.parametrize("env, algo", [
+    ({"name": "hallway", "length": 3, "n_agents": 3}, {}),  # n > 2 agents: every ordered pair advises
+    ({"name": "hallway", "length": 3, "jumpers": [1]}, {"team": ["q", "actor_critic"]}),  # heterogeneous team
+])
+def test_lectr_runs_with_more_agents_and_heterogeneous_teams(env, algo, tmp_path):
+    exp = validate(smoke_config(env, {**TINY, **algo, "compare": ["no_teaching", "early_advising"]}))
+    run = LectrRun(exp, tmp_path)
+    assert len(run.policies.pairs) == exp.info.n_agents * (exp.info.n_agents - 1)
+    summary = run.run()
+    assert set(summary["per_session"]) == {"lectr", "no_teaching", "early_advising"}
