@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -254,6 +255,15 @@ class SessionBatch:
         return reward
 
 
+def resident_mb() -> float:
+    """Resident memory of this process (MB; NaN where /proc is absent): meta_train.csv shows it stays flat."""
+    try:
+        with open("/proc/self/statm") as f:
+            return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 2**20
+    except (OSError, ValueError):
+        return math.nan
+
+
 def veg_reward(value_before: torch.Tensor, value_after: torch.Tensor, threshold: float) -> torch.Tensor:
     """VEG: 1[V̂_S after − V̂_S before > τ]."""
     return (value_after - value_before > threshold).float()
@@ -413,7 +423,7 @@ class LectrRun:
             bar.update(1)
         end = batch.evaluate()
         metrics = batch.protocol.metrics()
-        return {"round": r, "frames": (r + 1) * cfg.session_frames,
+        return {"round": r, "frames": (r + 1) * cfg.session_frames, "rss_mb": resident_mb(),
                 **{k: v / counts[k] for k, v in sums.items()},
                 "end_success": float(end["eval_success"].mean()), "end_return": float(end["eval_return"].mean()),
                 **metrics}

@@ -88,3 +88,21 @@ def test_welch_test_separates_different_means_and_not_equal_ones():
     _, p_same = welch_test(rng.normal(0, 1, 20), rng.normal(0, 3, 20))
     assert p_diff < 0.05 and p_same > 0.05
     assert np.isnan(welch_test([1.0], [2.0, 3.0])[1])
+
+
+def test_lectr_runs_count_every_meta_test_session_as_a_sample(tmp_path):
+    for job, (cost, advice) in enumerate(((0.0, [90.0, 100.0, 110.0]), (1.0, [5.0, 10.0, 15.0]))):
+        write_run(tmp_path / str(job), ["algo=lectr", f"algo.cost={cost}"], 0, [0.1, 0.5, 0.9])
+        summary = {"status": "completed", "seed": 0, "final_success": 0.9, "per_session": {"lectr": {
+            "auc_return": [0.4, 0.5, 0.6], "final_return": [0.8, 0.9, 1.0], "advice_given": advice}}}
+        (tmp_path / str(job) / "summary.json").write_text(json.dumps(summary))
+    proc = run_cli("report.py", str(tmp_path), cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    table = proc.stdout.split("## Pairwise")[0].splitlines()
+    rows = {r.split("|")[1].strip(): [c.strip() for c in r.split("|")] for r in table if r.startswith("| algo.cost")}
+    header = [c.strip() for c in next(r for r in table if r.startswith("| group")).split("|")]
+    free, costly = rows["algo.cost=0.0"], rows["algo.cost=1.0"]
+    assert free[header.index("sessions")] == "3"
+    assert free[header.index("advice exchanged")].startswith("100.000")
+    assert costly[header.index("advice exchanged")].startswith("10.000")
+    assert free[header.index("auc")].startswith("0.500")  # the per-session AUCs, not the one seed's curve
