@@ -22,7 +22,7 @@ import torch
 
 class CERTBuffer:
     def __init__(self, capacity: int, horizon: int, n_agents: int, obs_dim: int, streams: int, seed: int,
-                 concurrent: bool = True, device="cpu"):
+                 concurrent: bool = True, device="cpu", state_size: int = 0):
         if capacity < streams + 1:
             raise ValueError(f"a CERT buffer of {capacity} episodes cannot hold {streams} episode streams "
                              "plus one finished episode")
@@ -35,6 +35,8 @@ class CERTBuffer:
         self.terminated = torch.zeros(E, H, n, dtype=torch.bool, device=device)
         self.length = torch.zeros(E, dtype=torch.long, device=device)
         self.complete = torch.zeros(E, dtype=torch.bool, device=device)
+        # stored recurrent state entering each step (burn-in option): [E, H+1, n, 2·state_size]
+        self.state = torch.zeros(E, H + 1, n, 2 * state_size, device=device) if state_size else None
         self.slot = torch.arange(streams, device=device)  # episode slot of each stream
         self.step = torch.zeros(streams, dtype=torch.long, device=device)
         self.next_slot = streams  # FIFO pointer
@@ -47,14 +49,18 @@ class CERTBuffer:
     @property
     def nbytes(self) -> int:
         tensors = (self.obs, self.action, self.reward, self.terminated, self.length, self.complete)
+        tensors += (self.state,) if self.state is not None else ()
         return sum(t.numel() * t.element_size() for t in tensors)
 
     def __len__(self) -> int:
         return int(self.complete.sum())
 
-    def add(self, obs, action, reward, next_obs, terminated, done) -> None:
-        """One step of every stream: obs/next_obs [S, n, d], action [S, n], reward/terminated [S, n], done [S]."""
+    def add(self, obs, action, reward, next_obs, terminated, done, next_state=None) -> None:
+        """One step of every stream: obs/next_obs [S, n, d], action [S, n], reward/terminated [S, n], done [S];
+        with stored states, ``next_state`` [S, n, 2·hidden] is the recurrent state after this step's observation."""
         e, t = self.slot, self.step.clamp(max=self.horizon - 1)
+        if self.state is not None:
+            self.state[e, t + 1] = next_state
         self.obs[e, t] = obs
         self.action[e, t] = action
         self.reward[e, t] = reward
@@ -74,12 +80,17 @@ class CERTBuffer:
                 self.next_slot = (self.next_slot + 1) % self.capacity
             self.complete[new] = False
             self.length[new] = 0
+            if self.state is not None:
+                self.state[new, 0] = 0.0  # episodes start from the zero state
             self.slot[s] = new
             self.step[s] = 0
 
-    def sample(self, batch: int, trace: int) -> dict[str, torch.Tensor]:
+    def sample(self, batch: int, trace: int, burn_in: int = 0) -> dict[str, torch.Tensor]:
         """Traces of length τ: obs [batch, τ+1, n, d], action/reward/terminated/mask [batch, τ, n], plus the
-        sampled ``episode`` and ``start`` indices [batch, n]."""
+        sampled ``episode`` and ``start`` indices [batch, n]. With ``burn_in`` b > 0 (stored states only), also the
+        b observations before the start, ``burn_obs`` [batch, b, n, d], the stored state entering the first of them,
+        ``burn_state`` [batch, n, 2·hidden], and ``burn_reset`` [batch, b, n] (True at an episode's first step; the
+        prefix of a trace starting before step b is left-padded, the padding's output discarded by that reset)."""
         episodes = self.complete.nonzero().squeeze(-1)
         if episodes.numel() == 0:
             raise RuntimeError("the CERT buffer holds no finished episode yet")
@@ -101,7 +112,18 @@ class CERTBuffer:
         t_step = t[:, :trace].clamp(max=self.horizon - 1)
         agent = torch.arange(self.n, device=self.device).view(1, 1, -1)
         e_obs, e_step = ep.unsqueeze(1).expand_as(t_obs), ep.unsqueeze(1).expand_as(t_step)
+        out = {}
+        if burn_in:
+            if self.state is None:
+                raise RuntimeError("burn-in needs a CERT buffer that stores recurrent states (state_size > 0)")
+            first = start - burn_in  # [batch, n], may be negative
+            tb = first.unsqueeze(1) + torch.arange(burn_in, device=self.device).view(1, -1, 1)  # [batch, b, n]
+            e_b = ep.unsqueeze(1).expand_as(tb)
+            out["burn_obs"] = self.obs[e_b, tb.clamp(min=0), agent] * (tb >= 0).unsqueeze(-1)
+            out["burn_reset"] = tb == 0
+            out["burn_state"] = self.state[ep, first.clamp(min=0), agent[0, 0]] * (first >= 0).unsqueeze(-1)
         return {
+            **out,
             "obs": self.obs[e_obs, t_obs, agent] * obs_valid.unsqueeze(-1),
             "action": self.action[e_step, t_step, agent] * valid,
             "reward": self.reward[e_step, t_step, agent] * valid,
@@ -113,6 +135,7 @@ class CERTBuffer:
 
     def state_dict(self) -> dict:
         return {
+            **({"state": self.state} if self.state is not None else {}),
             "obs": self.obs, "action": self.action, "reward": self.reward, "terminated": self.terminated,
             "length": self.length, "complete": self.complete, "slot": self.slot, "step": self.step,
             "next_slot": self.next_slot, "episodes_added": self.episodes_added,
@@ -122,6 +145,8 @@ class CERTBuffer:
     def load_state_dict(self, state: dict) -> None:
         for key in ("obs", "action", "reward", "terminated", "length", "complete", "slot", "step"):
             getattr(self, key).copy_(state[key])
+        if self.state is not None:
+            self.state.copy_(state["state"])
         self.next_slot, self.episodes_added = int(state["next_slot"]), int(state["episodes_added"])
         for g, s in zip(self.samplers, state["samplers"], strict=True):
             g.set_state(s)

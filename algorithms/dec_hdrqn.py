@@ -42,6 +42,7 @@ class DecHDRQNConfig:
     epsilon_end: float = prob(0.1, "final exploration rate")
     epsilon_frames: int = param(50_000, "frames over which ε decays linearly", ge=0)
     trace_length: int = param(4, "τ: steps per sampled trace", ge=1)
+    burn_in: int = param(0, "steps of stored-state burn-in before each trace (0: zero start, as the thesis)", ge=0)
     batch_size: int = param(32, "traces per minibatch", ge=1)
     buffer_episodes: int = param(2_000, "CERT capacity in episodes (FIFO)", ge=1)
     warmup_episodes: int = param(32, "finished episodes before learning starts", ge=1)
@@ -80,7 +81,7 @@ class DecHDRQN(Algorithm):
         self.optimizer = torch.optim.Adam(self.loss.parameters(), lr=config.lr, fused=True)
         self.buffer = CERTBuffer(config.buffer_episodes, info.horizon, info.n_agents, info.obs_dim,
                                  streams=config.num_envs, seed=seed, concurrent=config.concurrent,
-                                 device=self.device)
+                                 device=self.device, state_size=self.net.hidden if config.burn_in else 0)
         self.updates = 0
         self._credit = 0.0
 
@@ -119,6 +120,7 @@ class DecHDRQN(Algorithm):
         self.buffer.add(
             td.get((GROUP, "observation")), td.get((GROUP, "action")), nxt.get((GROUP, "reward")).squeeze(-1),
             nxt.get((GROUP, "observation")), nxt.get((GROUP, "terminated")).squeeze(-1), nxt.get("done").view(-1),
+            torch.cat([td.get((GROUP, "rnn_h")), td.get((GROUP, "rnn_c"))], -1) if self.config.burn_in else None,
         )
         if len(self.buffer) < self.config.warmup_episodes:
             return {}
@@ -134,9 +136,10 @@ class DecHDRQN(Algorithm):
     def update(self) -> dict[str, float]:
         """One gradient step on a concurrent minibatch of traces."""
         c = self.config
-        sample = self.buffer.sample(c.batch_size, c.trace_length)
-        batch = TensorDict({k: sample[k] for k in ("obs", "action", "reward", "terminated", "mask")},
-                           batch_size=[c.batch_size])
+        sample = self.buffer.sample(c.batch_size, c.trace_length, c.burn_in)
+        keys = ("obs", "action", "reward", "terminated", "mask") + (
+            ("burn_obs", "burn_state", "burn_reset") if c.burn_in else ())
+        batch = TensorDict({k: sample[k] for k in keys}, batch_size=[c.batch_size])
         self.loss.beta = self.beta
         out = self.loss(batch)
         self.optimizer.zero_grad(set_to_none=True)

@@ -7,7 +7,8 @@ For each agent i and valid (unpadded) step t of a sampled trace:
 
 The returned ``loss`` is Σ_i L⁽ⁱ⁾: with parameters stacked per agent, agent i's gradient is exactly the gradient of
 its own L⁽ⁱ⁾. β = 1 is the plain double-DQN squared loss (Dec-DRQN). Both networks run on the trace's τ + 1
-observations from a zero recurrent state. The target network is TorchRL's target-parameter copy, updated with
+observations from a zero recurrent state — or, when the batch carries a burn-in prefix (``burn_obs``,
+``burn_state``, ``burn_reset``), from the stored state run through the prefix without gradient (as R2D2). The target network is TorchRL's target-parameter copy, updated with
 ``torchrl.objectives.HardUpdate``.
 """
 
@@ -34,20 +35,30 @@ class HystereticDQNLoss(LossModule):
         self.beta = beta
         self.register_buffer("valid_actions", valid_actions if valid_actions is not None else torch.ones(0))
 
-    def _online_and_target_q(self, obs):
+    def _online_and_target_q(self, obs, burn_in: tuple[torch.Tensor, ...] | None = None):
         """Both networks in one call: the target's weights join the online ones as n extra "agents"."""
         online = dict(self.value_network_params.flatten_keys(".").items())
         target = dict(self.target_value_network_params.flatten_keys(".").items())
         n = obs.shape[2]
         weights = {k: torch.cat([online[k].expand(n, *online[k].shape[1:]),
                                  target[k].detach().expand(n, *target[k].shape[1:])]) for k in online}
-        q, _ = self.value_network(torch.cat([obs, obs], 2), weights=weights)
+        state = None
+        if burn_in is not None:
+            prefix, stored, reset = burn_in
+            h, c = stored.chunk(2, -1)
+            with torch.no_grad():
+                _, state = self.value_network(torch.cat([prefix, prefix], 2),
+                                              (torch.cat([h, h], 1), torch.cat([c, c], 1)),
+                                              torch.cat([reset, reset], 2), weights=weights)
+        q, _ = self.value_network(torch.cat([obs, obs], 2), state, weights=weights)
         return q[:, :, :n], q[:, :, n:].detach()
 
     def forward(self, batch: TensorDictBase) -> TensorDictBase:
         obs, action = batch.get("obs"), batch.get("action")
         reward, terminated, mask = batch.get("reward"), batch.get("terminated"), batch.get("mask")
-        q, q_target = self._online_and_target_q(obs)  # [b, τ+1, n, A]
+        burn_in = (batch.get("burn_obs"), batch.get("burn_state"), batch.get("burn_reset")) \
+            if "burn_obs" in batch.keys() else None
+        q, q_target = self._online_and_target_q(obs, burn_in)  # [b, τ+1, n, A]
         with torch.no_grad():
             q_next = q[:, 1:].detach()
             if self.valid_actions.numel():

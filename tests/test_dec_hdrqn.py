@@ -252,3 +252,57 @@ def test_resume_mid_training_reproduces_the_uninterrupted_run(tmp_path):
     assert [r["frames"] for r in split] == [0, 200, 400, 600, 800, 1000, 1200]
     assert split[-1]["updates"] > 0
     assert split == whole
+
+
+def test_burn_in_samples_the_stored_state_and_the_prefix_before_each_trace():
+    streams = 2
+    buf = CERTBuffer(50, horizon=6, n_agents=2, obs_dim=1, streams=streams, seed=0, state_size=1)
+    lengths, step, episode_id = torch.tensor([3, 5]), torch.zeros(streams, dtype=torch.long), torch.arange(streams)
+    for _ in range(60):
+        done = step + 1 >= lengths
+        code = (episode_id * 100 + step).float()
+        obs = code.view(streams, 1, 1).expand(streams, 2, 1)
+        state = (code + 1).view(streams, 1, 1).expand(streams, 2, 2)  # the state after observing step t
+        buf.add(obs, torch.zeros(streams, 2, dtype=torch.long), torch.ones(streams, 2), obs + 1,
+                done.unsqueeze(-1).expand(streams, 2), done, state)
+        episode_id = torch.where(done, episode_id + streams, episode_id)
+        step = torch.where(done, 0, step + 1)
+    s = buf.sample(256, trace=2, burn_in=2)
+    start, ep_code = s["start"][:, 0], s["obs"][:, 0, 0, 0] - s["start"][:, 0]  # episode id · 100
+    first = start - 2
+    stored = torch.where(first >= 0, ep_code + first, torch.zeros_like(ep_code))  # state entering step `first`
+    assert torch.equal(s["burn_state"][:, 0, 0], torch.where(first > 0, stored, torch.zeros_like(stored)))
+    for k in range(2):
+        t = first + k
+        assert torch.equal(s["burn_obs"][:, k, 0, 0], torch.where(t >= 0, ep_code + t, torch.zeros_like(t).float()))
+        assert torch.equal(s["burn_reset"][:, k, 0], t == 0)
+    assert (first < 0).any() and (first > 0).any()
+
+
+def test_burn_in_loss_equals_running_the_network_through_prefix_and_trace():
+    net = RecurrentQNetwork(2, 3, 4)
+    loss = HystereticDQNLoss(net, 0.9, 0.5)
+    b, burn, tau = 5, 3, 2
+    prefix, obs = torch.randn(b, burn, 2, 3), torch.randn(b, tau + 1, 2, 3)
+    stored = torch.randn(b, 2, 2 * net.hidden)
+    reset = torch.zeros(b, burn, 2, dtype=torch.bool)
+    reset[0, 1] = True  # one trace whose episode starts inside the prefix
+    q, _ = loss._online_and_target_q(obs, (prefix, stored, reset))
+    h, c = stored.chunk(2, -1)
+    full, _ = net(torch.cat([prefix, obs], 1), (h, c), torch.cat([reset, torch.zeros(b, tau + 1, 2, dtype=torch.bool)],
+                                                                  1))
+    assert torch.allclose(q, full[:, burn:], atol=1e-6)
+    zero_start, _ = loss._online_and_target_q(obs)
+    assert not torch.allclose(q, zero_start)
+
+
+def test_dec_hdrqn_trains_with_burn_in(tmp_path):
+    from dectl.train import Trainer
+
+    algo = {"name": "dec_hdrqn", "num_envs": 4, "batch_size": 8, "buffer_episodes": 16, "warmup_episodes": 2,
+            "updates_per_frame": 0.1, "burn_in": 3}
+    summary = Trainer(validate(smoke_config({"name": "mast", "grid": 3}, algo, frames=600)), tmp_path).run()
+    assert summary["status"] == "completed"
+    from dectl.train import read_metrics
+
+    assert read_metrics(tmp_path / "metrics.csv")[-1]["updates"] > 0

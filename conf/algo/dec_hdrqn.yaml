@@ -9,6 +9,7 @@ epsilon_start: 1.0
 epsilon_end: 0.1
 epsilon_frames: 50000
 trace_length: 4
+burn_in: 0              # stored-state burn-in steps before each trace (0 = zero start, as the thesis)
 batch_size: 32
 buffer_episodes: 2000
 warmup_episodes: 32
