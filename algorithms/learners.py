@@ -26,7 +26,7 @@ from dataclasses import dataclass
 import torch
 
 from algorithms.base import greedy, linear_schedule
-from dectl.schema import param, prob
+from dectl.schema import ConfigError, param, prob
 
 LEARNER_KINDS = ("q", "hysteretic_q", "actor_critic")
 
@@ -235,6 +235,20 @@ class TabularActorCritic(TaskLearner):
 
     def _tables(self):
         return {**super()._tables(), "theta": self.theta, "v": self.v}
+
+
+def check_team(team: list[str], prefix: str) -> None:
+    """ConfigError for a learner kind that does not exist (``team`` lists one kind per agent)."""
+    bad = [k for k in team if k not in LEARNER_KINDS]
+    if bad:
+        raise ConfigError(f"{prefix}.team has unknown learner kinds {bad} (known: {', '.join(LEARNER_KINDS)}).")
+
+
+def team_kinds(team: list[str], default: str, n_agents: int, env_name: str) -> list[str]:
+    """Each agent's learner kind: ``team`` if given (one per agent), else ``default`` for everyone."""
+    if team and len(team) != n_agents:
+        raise ConfigError(f"algo.team lists {len(team)} learners for the {n_agents} agents of env={env_name}.")
+    return list(team) or [default] * n_agents
 
 
 def make_learner(kind: str, config: LearnerConfig, n_obs: int, n_actions: int, gamma: float, sessions: int,

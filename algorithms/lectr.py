@@ -39,7 +39,7 @@ from tqdm.auto import tqdm
 
 from algorithms.advising import Adviser, AdvisingProtocol, importance
 from algorithms.base import Algorithm
-from algorithms.learners import LEARNER_KINDS, LearnerConfig, make_learner
+from algorithms.learners import LearnerConfig, check_team, make_learner, team_kinds
 from algorithms.lectr_policies import AdvisingPolicies
 from dectl import checkpoint
 from dectl.evaluation import evaluate
@@ -90,9 +90,7 @@ class LectrConfig:
 
     def check(self, prefix: str) -> None:
         check_ranges(self.learner, f"{prefix}.learner")
-        bad = [k for k in self.team if k not in LEARNER_KINDS]
-        if bad:
-            raise ConfigError(f"{prefix}.team has unknown learner kinds {bad} (known: {', '.join(LEARNER_KINDS)}).")
+        check_team(self.team, prefix)
         from algorithms.teaching import HEURISTICS
 
         unknown = [k for k in self.compare if k not in HEURISTICS]
@@ -125,10 +123,7 @@ class SessionBatch:
         self.cfg, self.info, self.B, self.device = cfg, info, sessions, device
         self.rng = torch.Generator(device=device)
         self.rng.manual_seed(seed)
-        kinds = list(cfg.team) or [cfg.learner.kind] * info.n_agents
-        if len(kinds) != info.n_agents:
-            raise ConfigError(f"algo.team lists {len(kinds)} learners for the {info.n_agents} agents of "
-                              f"env={info.name}.")
+        kinds = team_kinds(cfg.team, cfg.learner.kind, info.n_agents, info.name)
         self.learners = [make_learner(k, cfg.learner, info.obs_cardinality, info.n_actions[i], info.gamma, sessions,
                                       device, self.rng) for i, k in enumerate(kinds)]
         if pretrained is not None:
@@ -301,9 +296,7 @@ class Lectr(Algorithm):
         if cfg.pretrain_agent is not None and cfg.pretrain_agent >= info.n_agents:
             raise ConfigError(f"algo.pretrain_agent ({cfg.pretrain_agent}) is not an agent of env={info.name} "
                               f"(0..{info.n_agents - 1}).")
-        if cfg.team and len(cfg.team) != info.n_agents:
-            raise ConfigError(f"algo.team lists {len(cfg.team)} learners for the {info.n_agents} agents of "
-                              f"env={info.name}.")
+        team_kinds(cfg.team, cfg.learner.kind, info.n_agents, info.name)
         for key in ("session_frames", "test_frames"):
             if getattr(cfg, key) < info.horizon:
                 raise ConfigError(f"algo.{key} ({getattr(cfg, key)}) is shorter than one episode of "

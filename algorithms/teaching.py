@@ -29,7 +29,7 @@ from algorithms.heuristics import (
     NoTeaching,
     QTeaching,
 )
-from algorithms.learners import LEARNER_KINDS, LearnerConfig, TabularQLearner, make_learner
+from algorithms.learners import LearnerConfig, TabularQLearner, check_team, make_learner, team_kinds
 from dectl.schema import ConfigError, check_ranges, param, prob
 from envs.base import GROUP, EnvInfo
 
@@ -51,9 +51,7 @@ class TeachingConfig:
 
     def check(self, prefix: str) -> None:
         check_ranges(self.learner, f"{prefix}.learner")
-        bad = [k for k in self.team if k not in LEARNER_KINDS]
-        if bad:
-            raise ConfigError(f"{prefix}.team has unknown learner kinds {bad} (known: {', '.join(LEARNER_KINDS)}).")
+        check_team(self.team, prefix)
 
 
 @dataclass
@@ -99,9 +97,7 @@ class TeachingAlgorithm(Algorithm):
     def __init__(self, config: TeachingConfig, info: EnvInfo, device, seed: int):
         super().__init__(config, info, device, seed)
         n = info.n_agents
-        kinds = list(config.team) or [config.learner.kind] * n
-        if len(kinds) != n:
-            raise ConfigError(f"algo.team lists {len(kinds)} learners for the {n} agents of env={info.name}.")
+        kinds = team_kinds(config.team, config.learner.kind, n, info.name)
         self.learners = [
             make_learner(kind, config.learner, info.obs_cardinality, info.n_actions[i], info.gamma, config.sessions,
                          self.device, self.rng)
