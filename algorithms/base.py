@@ -90,6 +90,10 @@ class Algorithm:
         """Scalars of the current state (e.g. the exploration rate), logged with every evaluation."""
         return {}
 
+    def session_metrics(self) -> dict[str, list[float]]:
+        """Per-session totals (one value per independent session) for the run's summary, e.g. advice given."""
+        return {}
+
     def state_dict(self) -> dict[str, Any]:
         return {"rng": self.rng.get_state(), "frames": self.frames}
 

@@ -142,6 +142,9 @@ class TeachingAlgorithm(Algorithm):
         eps = [lrn.epsilon for lrn in self.learners if isinstance(lrn, TabularQLearner)]
         return {"epsilon": eps[0] if eps else float("nan"), **self.protocol.metrics()}
 
+    def session_metrics(self) -> dict[str, list[float]]:
+        return {"advice_given": self.protocol.counts["given"].sum(1).tolist()}
+
     def state_dict(self):
         return {**super().state_dict(), "learners": [lrn.state_dict() for lrn in self.learners],
                 "protocol": self.protocol.state_dict(), "adviser": self.adviser.state_dict()}

@@ -139,6 +139,8 @@ class Trainer:
                                    list(BASE_COLUMNS) + list(getattr(self.eval_env, "eval_metric_keys", ()))
                                    + list(self.algo.metric_keys))
         self.ckpt_path = self.run_dir / "checkpoints" / "last.pt"
+        self.sessions = int(getattr(exp.algo, "sessions", 1))
+        self.session_returns: list[list[float]] = []  # per evaluation, the greedy return of each session
         B = self.algo.num_envs
         self.c = {  # counters and running sums: everything here goes into the checkpoint
             "frames": 0, "episodes": 0, "rows": 0, "wall_time_s": 0.0,
@@ -164,7 +166,8 @@ class Trainer:
             "counters": dict(self.c),
             "running": {"ep_return": self.ep_return, "ep_success": self.ep_success, "win_return": self.win_return,
                         "win_success": self.win_success, "win_episodes": self.win_episodes,
-                        "learn_sums": dict(self.learn_sums), "learn_counts": dict(self.learn_counts)},
+                        "learn_sums": dict(self.learn_sums), "learn_counts": dict(self.learn_counts),
+                        "session_returns": self.session_returns},
             "torch_rng": torch.get_rng_state(),
         }
 
@@ -186,6 +189,7 @@ class Trainer:
             self.win_episodes = run["win_episodes"]
             self.learn_sums = defaultdict(float, run["learn_sums"])
             self.learn_counts = defaultdict(int, run["learn_counts"])
+            self.session_returns = [list(r) for r in run.get("session_returns", [])]
             torch.set_rng_state(state["torch_rng"])
         except (KeyError, RuntimeError, TypeError, ValueError) as err:
             raise checkpoint.CheckpointError(
@@ -199,6 +203,8 @@ class Trainer:
         logger.begin_eval(self.c["frames"])
         policy = lambda td: self.algo.act(td, explore=False)  # noqa: E731
         stats = evaluate(policy, self.eval_env, self.exp.info.gamma, self.eval_seed, on_step=logger.eval_step)
+        if self.sessions > 1:  # episode b of the evaluation is played by session b // (M / sessions)
+            self.session_returns.append(stats.ret.view(self.sessions, -1).mean(1).tolist())
         episodes = float(self.win_episodes)
         self.c["episodes"] += int(episodes)
         row = {
@@ -288,6 +294,11 @@ class Trainer:
             "device": str(self.device),
             "versions": versions(),
         }
+        if self.session_returns:  # independent sessions: report.py counts each one as a sample
+            curves = list(zip(*self.session_returns, strict=True))  # [sessions][evaluations]
+            summary["per_session"] = {"sessions": {
+                "auc_return": [curve_auc(c) for c in curves], "final_return": [curve_final(c) for c in curves],
+                **self.algo.session_metrics()}}
         (self.run_dir / "summary.json").write_text(json.dumps(summary, indent=2))
         plot_curve(rows, self.run_dir / "curve.png", f"{self.exp.algo.name} on {self.exp.info.name}")
         return summary

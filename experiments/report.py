@@ -3,9 +3,10 @@
     python experiments/report.py outputs/multirun/2026-12-12/10-00-00 [--metric eval_return] [--also COLUMN ...]
                                                                       [--out DIR]
 
-Runs are grouped by their Hydra overrides without ``seed``. A LeCTR run (``algo=lectr``) meta-tests several sessions
-on held-out seeds; its ``summary.json`` lists them, and the table's statistics then count every meta-test session as
-a sample (seeds × test sessions), with the advice each exchanged as an extra column. Only the run directories' own files are read
+Runs are grouped by their Hydra overrides without ``seed``. A run of several independent sessions (``algo.sessions``
+> 1, e.g. a teaching baseline; or a LeCTR run, which meta-tests sessions on held-out seeds) lists them in its
+``summary.json``, and the table's statistics then count every session as a sample (seeds × sessions), with the
+advice each exchanged as an extra column. Only the run directories' own files are read
 (``.hydra/overrides.yaml``, ``metrics.csv``, ``summary.json``), so partial sweeps work: a job that is missing or did
 not finish is counted under ``incomplete`` and left out of the statistics. Writes ``report.md``, ``report.csv``,
 ``tests.csv`` and ``curves.png`` into the sweep directory (or ``--out``) and prints the Markdown table.
@@ -83,10 +84,12 @@ def collect(sweep: Path, metric: str, also: tuple[str, ...] = ()) -> tuple[dict[
         group.curves.append(np.array([r[metric] for r in rows]))
         group.seeds.append(int(summary.get("seed", -1)))
         group.success.append(float(summary.get("final_success", math.nan)))
-        lectr = summary.get("per_session", {}).get("lectr")
-        if lectr and metric == "eval_return":  # the per-session lists are of the (undiscounted) return
+        per_session = summary.get("per_session", {})
+        own = per_session.get("lectr") or per_session.get("sessions")
+        if own and metric == "eval_return":  # the per-session lists are of the (undiscounted) return
             for key in ("auc_return", "final_return", "advice_given"):
-                group.sessions.setdefault(key, []).extend(lectr[key])
+                if key in own:
+                    group.sessions.setdefault(key, []).extend(own[key])
         for column in also:
             values = [r.get(column, math.nan) for r in rows]
             group.also.setdefault(column, []).append(curve_final(values))
@@ -105,8 +108,8 @@ def table_rows(groups: dict[str, Group]) -> list[dict[str, str]]:
             "group": g.label, "seeds": str(len(g.curves)), "incomplete": str(g.incomplete),
             "auc": fmt_ci(g.auc), "final": fmt_ci(g.final), "final_success": fmt_ci(g.success),
             **{f"final {column}": fmt_ci(values) for column, values in g.also.items()},
-            **({"sessions": str(len(g.sessions["auc_return"])), "advice exchanged": fmt_ci(g.sessions["advice_given"])}
-               if g.sessions else {}),
+            **({"sessions": str(len(g.sessions["auc_return"]))} if g.sessions else {}),
+            **({"advice exchanged": fmt_ci(g.sessions["advice_given"])} if "advice_given" in g.sessions else {}),
         })
     return rows
 

@@ -21,7 +21,7 @@ SWEEPS = {  # preset: (env, algo, budget, sweeper params)
     "teaching_baselines": ("hallway", "no_teaching", "teaching", {
         "algo": "no_teaching,ask_important,ask_uncertain,early_advising,importance_advising,early_correcting,"
                 "correct_important,q_teaching,adhoc_visit,adhoc_td",
-        "env": "hallway,room,repeated_game", "seed": "range(10)"}),
+        "env": "hallway,room,repeated_game"}),
     "c6_lectr_vs_baselines": ("hallway", "lectr", "default", {"env": "hallway,room,repeated_game"}),
     "c7_meta_rewards": ("hallway", "lectr", "default", {"algo.meta_reward": "veg,jvg,qtr,tdg"}),
     "c8_transfer_heterogeneous": ("hallway", "lectr", "default",

@@ -272,3 +272,14 @@ def test_resume_mid_session_reproduces_the_uninterrupted_run(name, tmp_path):
     split = rows("split")
     assert len(split) == 7 and split[-1]["advice_given"] > 0
     assert split == rows("whole")
+
+
+def test_a_run_of_several_sessions_reports_each_session(tmp_path):
+    from dectl.train import Trainer
+
+    cfg = smoke_config({"name": "hallway", "length": 3}, {"name": "early_advising", "sessions": 4, "budget": 5},
+                       frames=800, eval_every=200)
+    summary = Trainer(validate(cfg), tmp_path).run()
+    sessions = summary["per_session"]["sessions"]
+    assert len(sessions["auc_return"]) == len(sessions["final_return"]) == 4
+    assert sessions["advice_given"] == [10.0] * 4  # two teachers per session, each spending its budget of 5
