@@ -42,10 +42,16 @@ class EpisodeStats:
 def specialization_index(covered: torch.Tensor, n_targets: int) -> float:
     """How consistently each agent covers the same target, over successful episodes (SPEC.md claim C4).
 
-    ``covered`` [E, n]: the target index each agent stood on at the capture. For agent i with target frequencies
-    p_ij the index is (max_j p_ij − 1/k) / (1 − 1/k): 1 when agent i always takes the same target, 0 when it spreads
-    evenly over the k targets; averaged over agents. NaN without successful episodes. This project's definition.
+    ``covered`` [E, n]: the target index each agent stood on at the capture. Only captures where the agents split
+    the targets (each on a different one) count: where targets share a cell, which one an agent "took" is undefined.
+    For agent i with target frequencies p_ij over those captures the index is (max_j p_ij − 1/k) / (1 − 1/k): 1 when
+    agent i always takes the same target, 0 when it spreads evenly over the k targets; averaged over agents. NaN
+    without such captures. This project's definition.
     """
+    if covered.shape[0] and covered.shape[1] > 1:
+        ordered = covered.sort(-1).values
+        split = (ordered[:, 1:] != ordered[:, :-1]).all(-1) & (covered >= 0).all(-1)
+        covered = covered[split]
     if covered.shape[0] == 0 or n_targets < 2:
         return math.nan
     valid = covered >= 0

@@ -45,6 +45,14 @@ def test_specialized_policy_scores_high_and_random_assignment_low():
     assert mixed["eval_specialization"] < 0.2
 
 
+def test_random_policy_shows_no_specialization():
+    env = make_env({"name": "mamt"}, num_envs=2000, seed=0)
+    gen = torch.Generator().manual_seed(0)
+    stats = evaluate(lambda td: td.set((GROUP, "action"), torch.randint(5, (2000, 2), generator=gen)), env, 0.95,
+                     seed=3).means()
+    assert stats["eval_success"] > 0.3 and stats["eval_specialization"] < 0.1
+
+
 def test_single_target_domains_report_no_specialization():
     env = make_env({"name": "mast"}, num_envs=8, seed=0)
     assert env.eval_metric_keys == ()
