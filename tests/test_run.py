@@ -167,3 +167,13 @@ def test_max_seconds_stops_a_run_early_with_complete_outputs(tmp_path):
     summary = Trainer(validate(cfg), tmp_path).run()
     assert summary["status"] == "completed" and summary["frames"] < 10**9
     assert 1.0 <= summary["wall_time_s"] < 30
+
+
+def test_evaluate_replays_a_finished_run_on_more_episodes(tmp_path):
+    proc = run_cli("run.py", "algo=iql", "env=mamt", "budget=smoke", "hydra.run.dir=run", cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    proc = run_cli("evaluate.py", "run", "--episodes", "64", cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    result = json.loads((tmp_path / "run" / "final_eval.json").read_text())
+    assert result["episodes"] == 64 and 0.0 <= result["eval_success"] <= 1.0 and "eval_specialization" in result
+    assert "over 1 runs" in proc.stdout
