@@ -188,9 +188,9 @@ class SessionBatch:
         td.set((GROUP, "action"), step.action)
         out, self.td = self.env.step_and_maybe_reset(td)
         if not learn_advisers:
-            self._update_learners(out, step.action)
+            self._update_learners(self._transitions(out, step.action))
             return {}
-        reward = self._meta_reward(out, step, obs, intended, policies)
+        reward = self._meta_reward(out, step, obs, intended)
         n_advice = step.advised.float().sum(1)
         reward = reward - cfg.cost * n_advice
         nxt = out.get("next")
@@ -198,33 +198,29 @@ class SessionBatch:
         own2, teach2 = self.values(next_obs, policies.pairs)
         s_next, p_next = policies.meta_obs(nxt.get((GROUP, "observation")), own2, teach2)
         self.pending.append((s_obs, p_obs, request, advice, reward, s_next, p_next))
-        out = {"meta_reward": float(reward.mean())}
+        logs = {"meta_reward": float(reward.mean())}
         if len(self.pending) >= cfg.update_every:
             batch = [torch.cat(parts) for parts in zip(*self.pending, strict=True)]
             self.pending.clear()
-            out.update(policies.update(*batch, generator=self.rng))
-        return out
+            logs.update(policies.update(*batch, generator=self.rng))
+        return logs
 
-    def _update_learners(self, out, action) -> list[tuple[torch.Tensor, ...]]:
-        obs = out.get((GROUP, "observation_index"))
-        nxt = out.get("next")
+    def _transitions(self, out, action) -> list[tuple[torch.Tensor, ...]]:
+        """Each agent's (obs, action, reward, next_obs, terminated) of this step, [B] each."""
+        obs, nxt = out.get((GROUP, "observation_index")), out.get("next")
         next_obs = nxt.get((GROUP, "observation_index"))
-        reward = nxt.get((GROUP, "reward"))[..., 0]
-        terminated = nxt.get((GROUP, "terminated"))[..., 0]
-        transitions = []
-        for i, lrn in enumerate(self.learners):
-            t = (obs[:, i], action[:, i], reward[:, i], next_obs[:, i], terminated[:, i])
-            lrn.update(*t)
-            transitions.append(t)
-        return transitions
+        reward, terminated = nxt.get((GROUP, "reward"))[..., 0], nxt.get((GROUP, "terminated"))[..., 0]
+        return [(obs[:, i], action[:, i], reward[:, i], next_obs[:, i], terminated[:, i])
+                for i in range(self.info.n_agents)]
 
-    def _meta_reward(self, out, step, obs, intended, policies) -> torch.Tensor:
+    def _update_learners(self, transitions) -> None:
+        for lrn, t in zip(self.learners, transitions, strict=True):
+            lrn.update(*t)
+
+    def _meta_reward(self, out, step, obs, intended) -> torch.Tensor:
         """The team meta-reward [B] of this step (before the cost); updates the task-level learners."""
         kind, n, learners = self.cfg.meta_reward, self.info.n_agents, self.learners
-        nxt = out.get("next")
-        transitions = [(obs[:, i], step.action[:, i], nxt.get((GROUP, "reward"))[:, i, 0],
-                        nxt.get((GROUP, "observation_index"))[:, i], nxt.get((GROUP, "terminated"))[:, i, 0])
-                       for i in range(n)]
+        transitions = self._transitions(out, step.action)
         if kind == "qtr":  # with the teachers' values before the update
             reward = torch.zeros(self.B, device=self.device)
             for i in range(n):
@@ -233,10 +229,11 @@ class SessionBatch:
                         common = min(learners[i].n_actions, learners[j].n_actions)
                         q_t = learners[j].q_values(obs[:, i])[:, :common]
                         reward += qtr_reward(q_t, intended[:, i], step.teacher[:, i] == j)
-        before_v = [lrn.q_values(obs[:, i]).max(-1).values for i, lrn in enumerate(learners)]
-        before_td = [lrn.td_error(*t).abs() for lrn, t in zip(learners, transitions, strict=True)]
-        for lrn, t in zip(learners, transitions, strict=True):
-            lrn.update(*t)
+        if kind == "veg":
+            before_v = [lrn.q_values(obs[:, i]).max(-1).values for i, lrn in enumerate(learners)]
+        if kind == "tdg":
+            before_td = [lrn.td_error(*t).abs() for lrn, t in zip(learners, transitions, strict=True)]
+        self._update_learners(transitions)
         if kind == "veg":
             return sum(veg_reward(before_v[i], lrn.q_values(obs[:, i]).max(-1).values, self.cfg.veg_threshold)
                        for i, lrn in enumerate(learners))
