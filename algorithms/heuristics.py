@@ -25,6 +25,7 @@ from __future__ import annotations
 import torch
 
 from algorithms.advising import Adviser, PairView, StudentView, importance, teacher_action
+from algorithms.base import greedy
 from algorithms.learners import session_rows
 
 
@@ -94,7 +95,7 @@ class QTeaching(Adviser):
         B = view.obs.shape[0]
         session = session_rows(B, self.table.shape[0], view.obs.device)
         values = self.table[session, view.teacher, view.student.student, view.obs]  # [B, 2]
-        choice = greedy_with_ties(values, self.rng)
+        choice = greedy(values, torch.ones(2, dtype=torch.bool, device=values.device), self.rng)
         random = torch.randint(2, (B,), generator=self.rng, device=values.device)
         choice = torch.where(torch.rand(B, generator=self.rng, device=values.device) < self.epsilon, random, choice)
         give = choice == 1
@@ -111,11 +112,6 @@ class QTeaching(Adviser):
 
     def load_state_dict(self, state):
         self.table.copy_(state["table"])
-
-
-def greedy_with_ties(values: torch.Tensor, generator: torch.Generator) -> torch.Tensor:
-    best = values == values.max(-1, keepdim=True).values
-    return (torch.rand(values.shape, generator=generator, device=values.device) + best.float()).argmax(-1)
 
 
 class AdHoc(Adviser):

@@ -446,16 +446,18 @@ class LectrRun:
         keys = ("eval_return", "eval_discounted_return", "eval_success", "eval_length")
         advice_keys = ("advice_requested", "advice_given", "advice_used", "comm_cost")
         others = [m for m in curves if m != "lectr"]
-        with open(self.run_dir / "metrics.csv", "w") as f:
-            cols = ["frames", *keys, *advice_keys, *(f"{m}_{k}" for m in others for k in (*keys, "advice_given"))]
-            f.write(",".join(cols) + "\n")
-            for e, frames in enumerate(le["frames"]):
-                vals = [frames, *(float(le[k][e].mean()) for k in keys), *(le["advice"][e][k] for k in advice_keys),
-                        *(float(curves[m][k][e].mean()) if k != "advice_given" else curves[m]["advice"][e][k]
-                          for m in others for k in (*keys, "advice_given"))]
-                f.write(",".join(repr(round(float(v), 6)) for v in vals) + "\n")
-                self.logger.log({f"meta_test/{k}": float(v) for k, v in zip(cols[1:], vals[1:], strict=True)},
-                                int(frames))
+        from dectl.train import MetricsFile  # late: dectl.train imports the registry
+
+        cols = ["frames", *keys, *advice_keys, *(f"{m}_{k}" for m in others for k in (*keys, "advice_given"))]
+        metrics = MetricsFile(self.run_dir / "metrics.csv", cols)
+        metrics.create()
+        for e, frames in enumerate(le["frames"]):
+            vals = [float(le[k][e].mean()) for k in keys] + [le["advice"][e][k] for k in advice_keys] + [
+                float(curves[m][k][e].mean()) if k != "advice_given" else curves[m]["advice"][e][k]
+                for m in others for k in (*keys, "advice_given")]
+            row = dict(zip(cols[1:], vals, strict=True))
+            metrics.append({"frames": frames, **row})
+            self.logger.log({f"meta_test/{k}": v for k, v in row.items()}, frames)
         per_session = {}
         for method, c in curves.items():
             ret = c["eval_return"].T.tolist()  # [sessions][evaluations]
@@ -486,12 +488,13 @@ class LectrRun:
 
     @staticmethod
     def _append_csv(path: Path, row: dict) -> None:
-        new = path.stat().st_size == 0 if path.exists() else True
-        with open(path, "a") as f:
-            if new:
-                f.write(",".join(row) + "\n")
-            f.write(",".join(repr(round(float(v), 6)) if isinstance(v, float) else str(v)
-                             for v in row.values()) + "\n")
+        """One row of ``meta_train.csv``; its header is the first row's keys."""
+        from dectl.train import MetricsFile
+
+        file = MetricsFile(path, list(row))
+        if not path.exists() or path.stat().st_size == 0:
+            file.create()
+        file.append(row)
 
 
 Lectr.runner = LectrRun
