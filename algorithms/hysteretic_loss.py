@@ -8,8 +8,9 @@ For each agent i and valid (unpadded) step t of a sampled trace:
 The returned ``loss`` is Σ_i L⁽ⁱ⁾: with parameters stacked per agent, agent i's gradient is exactly the gradient of
 its own L⁽ⁱ⁾. β = 1 is the plain double-DQN squared loss (Dec-DRQN). Both networks run on the trace's τ + 1
 observations from a zero recurrent state — or, when the batch carries a burn-in prefix (``burn_obs``,
-``burn_state``, ``burn_reset``), from the stored state run through the prefix without gradient (as R2D2). The target network is TorchRL's target-parameter copy, updated with
-``torchrl.objectives.HardUpdate``.
+``burn_state``, ``burn_reset``), from the stored state run through the prefix without gradient (as R2D2). The
+target network is TorchRL's target-parameter copy, updated with ``torchrl.objectives.HardUpdate``; it runs in the
+same call as the online network, as extra rows that receive no gradient.
 """
 
 from __future__ import annotations
@@ -31,14 +32,20 @@ class HystereticDQNLoss(LossModule):
                  valid_actions: torch.Tensor | None = None):
         super().__init__()
         self.convert_to_functional(value_network, "value_network", create_target_params=True)
+        self._param_names = [".".join(k) if isinstance(k, tuple) else k
+                             for k in self.value_network_params.keys(include_nested=True, leaves_only=True)]
         self.gamma = gamma
         self.beta = beta
         self.register_buffer("valid_actions", valid_actions if valid_actions is not None else torch.ones(0))
+        self._all_valid = valid_actions is None or bool(valid_actions.all())
+
+    def _weights(self, params: TensorDictBase) -> dict[str, torch.Tensor]:
+        return {k: params.get(tuple(k.split("."))) for k in self._param_names}
 
     def _online_and_target_q(self, obs, burn_in: tuple[torch.Tensor, ...] | None = None):
-        """Both networks in one call: the target's weights join the online ones as n extra "agents"."""
-        online = dict(self.value_network_params.flatten_keys(".").items())
-        target = dict(self.target_value_network_params.flatten_keys(".").items())
+        """Both networks in one call: the target's weights join the online ones as n extra "agents" that need no
+        gradient (``grad_rows``)."""
+        online, target = self._weights(self.value_network_params), self._weights(self.target_value_network_params)
         n = obs.shape[2]
         weights = {k: torch.cat([online[k].expand(n, *online[k].shape[1:]),
                                  target[k].detach().expand(n, *target[k].shape[1:])]) for k in online}
@@ -50,7 +57,7 @@ class HystereticDQNLoss(LossModule):
                 _, state = self.value_network(torch.cat([prefix, prefix], 2),
                                               (torch.cat([h, h], 1), torch.cat([c, c], 1)),
                                               torch.cat([reset, reset], 2), weights=weights)
-        q, _ = self.value_network(torch.cat([obs, obs], 2), state, weights=weights)
+        q, _ = self.value_network(torch.cat([obs, obs], 2), state, weights=weights, grad_rows=n)
         return q[:, :, :n], q[:, :, n:].detach()
 
     def forward(self, batch: TensorDictBase) -> TensorDictBase:
@@ -61,7 +68,7 @@ class HystereticDQNLoss(LossModule):
         q, q_target = self._online_and_target_q(obs, burn_in)  # [b, τ+1, n, A]
         with torch.no_grad():
             q_next = q[:, 1:].detach()
-            if self.valid_actions.numel():
+            if not self._all_valid:
                 q_next = q_next.masked_fill(~self.valid_actions, -torch.inf)
             best = q_next.argmax(-1, keepdim=True)
             target = reward + self.gamma * (~terminated).float() * q_target[:, 1:].gather(-1, best).squeeze(-1)

@@ -2,15 +2,17 @@
 
     obs → Linear(32) → Linear(64) → LSTM(64) → Linear(32) → |A|, leaky-ReLU between layers
 
-Every weight has a leading agent dimension [n, ...] and agents are the batch dimension of every matrix product
-(``[n, rows, in] @ [n, in, out]``), so all agents run in one call while agent i's outputs depend only on agent i's
-parameters and inputs. TorchRL's ``LSTMModule`` and ``torch.nn.LSTM`` hold one parameter set per module and cannot
-carry a different one per agent in a single call, hence the small LSTM written here; its input projection is
-computed for all steps at once, so a step costs one matrix product and a few element-wise ops. With
-``share_params=True`` the agent dimension of every weight is 1 and broadcasts.
+All parameters live in one tensor ``flat`` [n, P] (agent i's row is agent i's network; ``share_params=True`` makes
+it [1, P], and the agents then become extra rows of one shared network). Every layer is a batched matrix product
+with the agents as the batch dimension (``[n, rows, in] @ [n, in, out]``), so all agents run in one call while agent
+i's outputs depend only on row i. TorchRL's ``LSTMModule`` and ``torch.nn.LSTM`` hold one parameter set per module
+and cannot carry a different one per agent in a single call, hence the small LSTM written here (PyTorch's equations,
+gates ordered i, f, o, g so that one sigmoid covers three of them; input and recurrent biases as ``torch.nn.LSTM``).
 
-``forward(..., weights=...)`` takes the parameters as a name → tensor mapping (e.g. a target-network copy), which
-is how the loss evaluates online and target networks without swapping modules' parameters.
+Training speed on CPU is bound by per-operation overhead, not arithmetic, so the differentiable path is one
+``autograd.Function`` with the backward pass written out (≈ 3× fewer operations than autograd's graph, tested
+against autograd in float64), and one flat parameter makes the optimizer step and gradient clipping single-tensor
+operations. ``forward(..., weights={"flat": ...})`` evaluates another parameter set (e.g. the target network).
 """
 
 from __future__ import annotations
@@ -21,6 +23,9 @@ import torch
 from torch import nn
 
 LAYERS = ("enc1", "enc2", "lstm_in", "lstm_rec", "head1", "head2")
+_leaky_backward = torch.ops.aten.leaky_relu_backward
+_sigmoid_backward = torch.ops.aten.sigmoid_backward
+_tanh_backward = torch.ops.aten.tanh_backward
 
 
 class RecurrentQNetwork(nn.Module):
@@ -28,53 +33,187 @@ class RecurrentQNetwork(nn.Module):
 
     ``forward(obs [B, T, n, obs_dim], state=(h, c) [B, n, H] or None, reset [B, T, n] bool or None)`` returns
     ``(q [B, T, n, |A|], (h, c))``; ``reset[:, t]`` zeroes the state before step t (episode starts).
+    ``grad_rows=k`` promises that only the first k rows of the parameters need gradients (the others are constants,
+    e.g. a target network's copy evaluated in the same call), so the backward pass skips the rest.
     """
 
     def __init__(self, n_agents: int, obs_dim: int, n_actions: int, share_params: bool = False,
                  hidden: tuple[int, int, int, int] = (32, 64, 64, 32), negative_slope: float = 0.01):
         super().__init__()
-        g = 1 if share_params else n_agents
+        groups = 1 if share_params else n_agents
         h1, h2, h_lstm, h3 = hidden
         self.n_agents, self.hidden, self.slope = n_agents, h_lstm, negative_slope
         shapes = {"enc1": (obs_dim, h1), "enc2": (h1, h2), "lstm_in": (h2, 4 * h_lstm),
                   "lstm_rec": (h_lstm, 4 * h_lstm), "head1": (h_lstm, h3), "head2": (h3, n_actions)}
+        self.layout: list[tuple[str, tuple[int, int]]] = []  # (name, (rows, cols)) in the order of ``flat``
+        chunks = []
         for name, (n_in, n_out) in shapes.items():
             bound = 1.0 / math.sqrt(n_in if name != "lstm_rec" else h_lstm)
-            self.register_parameter(f"{name}_w", nn.Parameter(torch.empty(g, n_in, n_out).uniform_(-bound, bound)))
-            self.register_parameter(f"{name}_b", nn.Parameter(torch.empty(g, 1, n_out).uniform_(-bound, bound)))
+            for suffix, shape in (("w", (n_in, n_out)), ("b", (1, n_out))):
+                self.layout.append((f"{name}_{suffix}", shape))
+                chunks.append(torch.empty(groups, shape[0] * shape[1]).uniform_(-bound, bound))
+        self.flat = nn.Parameter(torch.cat(chunks, 1))
+        self._views: dict[tuple, dict[str, torch.Tensor]] = {}
 
     def initial_state(self, batch: int, device=None) -> tuple[torch.Tensor, torch.Tensor]:
         z = torch.zeros(batch, self.n_agents, self.hidden, device=device)
         return z, z.clone()
 
-    def forward(self, obs, state=None, reset=None, weights=None):
-        w = weights if weights is not None else dict(self.named_parameters())
-        B, T, n, _ = obs.shape
-        H = self.hidden
+    def unflatten(self, flat: torch.Tensor) -> dict[str, torch.Tensor]:
+        """name → view [groups, rows, cols] into a flat parameter tensor (cached per tensor: views are free to keep
+        and cost a few microseconds each to make)."""
+        key = (flat.data_ptr(), flat.shape, flat.dtype, flat.device)
+        if key not in self._views:
+            out, offset = {}, 0
+            for name, (rows, cols) in self.layout:
+                out[name] = flat.detach()[:, offset : offset + rows * cols].view(-1, rows, cols)
+                offset += rows * cols
+            if len(self._views) >= 8:
+                self._views.clear()
+            self._views[key] = out
+        return self._views[key]
 
-        def linear(x, name):
-            return torch.baddbmm(w[f"{name}_b"], x, w[f"{name}_w"]) if w[f"{name}_w"].shape[0] == n else \
-                torch.matmul(x, w[f"{name}_w"]) + w[f"{name}_b"]
+    def forward(self, obs, state=None, reset=None, weights=None, grad_rows=None):
+        flat = self.flat if weights is None else weights["flat"]
+        B, T, n, d = obs.shape
+        groups = flat.shape[0]
+        fold = groups == 1 and n > 1  # shared parameters: agents become rows of one network
 
-        act = nn.functional.leaky_relu
-        x = obs.permute(2, 0, 1, 3).reshape(n, B * T, -1)  # agents first: [n, B·T, d]
-        x = act(linear(x, "enc1"), self.slope)
-        x = act(linear(x, "enc2"), self.slope)
-        gates_in = linear(x, "lstm_in").view(n, B, T, 4 * H)
-        if state is None:
-            h = c = torch.zeros(n, B, H, device=obs.device)
+        def to_rows(x):  # [B, n, ...] → [groups, rows, ...]
+            x = x.transpose(0, 1)
+            return x.reshape(1, n * B, *x.shape[2:]) if fold else x
+
+        x = obs.permute(2, 1, 0, 3)  # [n, T, B, d]
+        if fold:
+            x = x.transpose(0, 1).reshape(1, T, n * B, d)
+        h = c = keep = None
+        if state is not None:
+            h, c = to_rows(state[0]), to_rows(state[1])
+        if reset is not None:
+            keep = (~reset).permute(2, 1, 0).unsqueeze(-1).to(obs.dtype)  # [n, T, B, 1]
+            if fold:
+                keep = keep.transpose(0, 1).reshape(1, T, n * B, 1)
+        if torch.is_grad_enabled() and (flat.requires_grad or (h is not None and h.requires_grad)):
+            rows = groups if grad_rows is None or fold else grad_rows
+            q, h, c = _RecurrentQ.apply(flat, x.contiguous(), h, c, keep, self, rows)
         else:
-            h, c = state[0].transpose(0, 1), state[1].transpose(0, 1)
-        keep = None if reset is None else (~reset).permute(2, 0, 1).unsqueeze(-1).to(obs.dtype)  # [n, B, T, 1]
-        outs = []
-        for t in range(T):
-            if keep is not None:
-                h, c = h * keep[:, :, t], c * keep[:, :, t]
-            gates = gates_in[:, :, t] + linear(h, "lstm_rec")
-            i, f, g, o = gates.chunk(4, -1)  # PyTorch's gate order
-            c = torch.sigmoid(f) * c + torch.sigmoid(i) * torch.tanh(g)
-            h = torch.sigmoid(o) * torch.tanh(c)
-            outs.append(h)
-        y = act(torch.stack(outs, 2).view(n, B * T, H), self.slope)
-        q = linear(act(linear(y, "head1"), self.slope), "head2")
-        return q.view(n, B, T, -1).permute(1, 2, 0, 3), (h.transpose(0, 1), c.transpose(0, 1))
+            q, h, c, _ = _run(self, flat, x.contiguous(), h, c, keep, save=False)
+
+        def from_rows(y):  # [groups, rows, ...] → [B, n, ...]
+            return (y.view(n, B, *y.shape[2:]) if fold else y).transpose(0, 1)
+
+        q = q.view(T, n, B, -1).transpose(0, 1) if fold else q  # [n, T, B, A]
+        return q.permute(2, 1, 0, 3), (from_rows(h), from_rows(c))
+
+
+def _run(net: RecurrentQNetwork, flat, x, h, c, keep, save: bool):
+    """The forward pass on rows: x [G, T, R, d], state [G, R, H] or None, keep [G, T, R, 1] or None.
+    Returns q [G, T, R, A], the final state and (if ``save``) what the backward pass needs."""
+    w = net.unflatten(flat)
+    G, T, R, d = x.shape
+    H, slope = net.hidden, net.slope
+    leaky = nn.functional.leaky_relu
+    a1 = leaky(torch.baddbmm(w["enc1_b"], x.view(G, T * R, d), w["enc1_w"]), slope)
+    a2 = leaky(torch.baddbmm(w["enc2_b"], a1, w["enc2_w"]), slope)
+    gates_in = torch.baddbmm(w["lstm_in_b"] + w["lstm_rec_b"], a2, w["lstm_in_w"]).view(G, T, R, 4 * H)
+    new = lambda width: torch.empty(G, T, R, width, dtype=x.dtype, device=x.device)  # noqa: E731
+    act, cell, tanh_cell, y = new(4 * H), new(H), new(H), new(H)  # per step: σ(i, f, o) | tanh(g), c, tanh c, h
+    h0, c0 = h, c
+    for t in range(T):
+        if keep is not None and h is not None:
+            h, c = h * keep[:, t], c * keep[:, t]
+        gates = gates_in[:, t] if h is None else torch.baddbmm(gates_in[:, t], h, w["lstm_rec_w"])
+        a = act[:, t]
+        torch.sigmoid(gates[..., : 3 * H], out=a[..., : 3 * H])
+        torch.tanh(gates[..., 3 * H :], out=a[..., 3 * H :])
+        i, f, o, g = a.chunk(4, -1)
+        if c is None:
+            torch.mul(i, g, out=cell[:, t])
+        else:
+            torch.addcmul(i * g, f, c, out=cell[:, t])
+        torch.tanh(cell[:, t], out=tanh_cell[:, t])
+        torch.mul(o, tanh_cell[:, t], out=y[:, t])
+        h, c = y[:, t], cell[:, t]
+    a3 = leaky(y.view(G, T * R, H), slope)
+    a4 = leaky(torch.baddbmm(w["head1_b"], a3, w["head1_w"]), slope)
+    q = torch.baddbmm(w["head2_b"], a4, w["head2_w"]).view(G, T, R, -1)
+    saved = (x, a1, a2, a3, a4, act, cell, tanh_cell, y, h0, c0) if save else None
+    return q, h, c, saved
+
+
+class _RecurrentQ(torch.autograd.Function):
+    """``_run`` with its backward pass written out: gradients w.r.t. the flat parameters and the initial state.
+    Everything that does not depend on the backward recursion is computed for all steps at once."""
+
+    @staticmethod
+    def forward(ctx, flat, x, h0, c0, keep, net, rows):
+        q, h, c, saved = _run(net, flat, x, h0, c0, keep, save=True)
+        ctx.set_materialize_grads(False)
+        ctx.net, ctx.optional, ctx.rows = net, (keep is not None, h0 is not None), rows
+        none = torch.empty(0)
+        ctx.save_for_backward(flat, keep if keep is not None else none, *saved[:-2],
+                              *(saved[-2:] if h0 is not None else (none, none)))
+        return q, h, c
+
+    @staticmethod
+    def backward(ctx, gq, gh_out, gc_out):
+        net, slope, H = ctx.net, ctx.net.slope, ctx.net.hidden
+        saved = ctx.saved_tensors
+        has_keep, has_state = ctx.optional
+        all_rows, k = saved[0].shape[0], ctx.rows  # gradients for the first k parameter rows only
+        flat, keep, x, a1, a2, a3, a4, act, cell, tanh_cell, y, h0, c0 = (
+            t[:k] if t.numel() else t for t in saved)
+        gq = gq if gq is None else gq[:k]
+        gh_out = gh_out if gh_out is None else gh_out[:k]
+        gc_out = gc_out if gc_out is None else gc_out[:k]
+        w = net.unflatten(flat)
+        G, T, R, d = x.shape
+        grads = {}
+
+        def linear_backward(name, inp, g_out, need_input=True):
+            grads[f"{name}_w"] = torch.bmm(inp.transpose(1, 2), g_out)
+            grads[f"{name}_b"] = g_out.sum(1, keepdim=True)
+            return torch.bmm(g_out, w[f"{name}_w"].transpose(1, 2)) if need_input else None
+
+        if gq is None:
+            gq = torch.zeros(G, T * R, w["head2_w"].shape[-1], dtype=x.dtype, device=x.device)
+        gq = gq.reshape(G, T * R, -1)
+        g = _leaky_backward(linear_backward("head2", a4, gq), a4, slope, True)
+        gy = _leaky_backward(linear_backward("head1", a3, g), a3, slope, True).view(G, T, R, H)
+        # the state entering each step (after resets) and the step-wise factors of the gate gradients
+        first = (h0, c0) if has_state else (torch.zeros_like(y[:, 0]),) * 2
+        h_in = torch.cat([first[0].unsqueeze(1), y[:, :-1]], 1)
+        c_in = torch.cat([first[1].unsqueeze(1), cell[:, :-1]], 1)
+        if has_keep:
+            h_in, c_in = h_in * keep, c_in * keep
+        i, f, o, g = act.chunk(4, -1)
+        factor = torch.cat([g, c_in, tanh_cell, i], -1) * _sigmoid_backward(torch.ones_like(act), act)
+        factor[..., 3 * H :] = _tanh_backward(i, g)  # ∂c/∂g · tanh'
+        d_cell_dh = _tanh_backward(o, tanh_cell)  # ∂c-gradient per unit h-gradient: o · (1 − tanh² c)
+        f_keep = f * keep if has_keep else f
+        d_gates = torch.empty_like(act)
+        gh, gc = gh_out, gc_out
+        rec_wt = w["lstm_rec_w"].transpose(1, 2)
+        for t in reversed(range(T)):
+            dh = gy[:, t] if gh is None else gy[:, t] + gh
+            dc = dh * d_cell_dh[:, t] if gc is None else torch.addcmul(gc, dh, d_cell_dh[:, t])
+            dg = d_gates[:, t]
+            torch.mul(dc.repeat(1, 1, 4), factor[:, t], out=dg)
+            torch.mul(dh, factor[:, t, :, 2 * H : 3 * H], out=dg[..., 2 * H : 3 * H])
+            if t > 0 or has_state:
+                gh = torch.bmm(dg, rec_wt)
+                gh = gh * keep[:, t] if has_keep else gh
+                gc = dc * f_keep[:, t]
+        d_flat = d_gates.view(G, T * R, 4 * H)
+        grads["lstm_rec_w"] = torch.bmm(h_in.view(G, T * R, H).transpose(1, 2), d_flat)
+        g = linear_backward("lstm_in", a2, d_flat)
+        grads["lstm_rec_b"] = grads["lstm_in_b"]
+        g = _leaky_backward(linear_backward("enc2", a1, _leaky_backward(g, a2, slope, True)), a1, slope, True)
+        linear_backward("enc1", x.view(G, T * R, d), g, need_input=False)
+        g_flat = torch.cat([grads[name].reshape(G, -1) for name, _ in net.layout], 1)
+        need_state = has_state and (ctx.needs_input_grad[2] or ctx.needs_input_grad[3])
+        if k < all_rows:  # constant rows: zero gradients
+            pad = lambda t: torch.cat([t, t.new_zeros(all_rows - k, *t.shape[1:])])  # noqa: E731
+            g_flat = pad(g_flat)
+            gh, gc = (pad(gh), pad(gc)) if need_state else (gh, gc)
+        return g_flat, None, gh if need_state else None, gc if need_state else None, None, None, None

@@ -22,7 +22,7 @@ class LinearQ(nn.Module):
         super().__init__()
         self.weight = nn.Parameter(weight.clone())  # [n, d, A]
 
-    def forward(self, obs, state=None, reset=None, weights=None):
+    def forward(self, obs, state=None, reset=None, weights=None, grad_rows=None):
         weight = self.weight if weights is None else weights["weight"]
         return torch.einsum("btnd,nda->btna", obs, weight), state
 
@@ -306,3 +306,39 @@ def test_dec_hdrqn_trains_with_burn_in(tmp_path):
     from dectl.train import read_metrics
 
     assert read_metrics(tmp_path / "metrics.csv")[-1]["updates"] > 0
+
+
+@pytest.mark.parametrize("share_params", [False, True])
+def test_written_out_backward_matches_finite_differences(share_params):
+    """The network's hand-written backward pass (parameters and initial state, with resets) against gradcheck."""
+    torch.manual_seed(0)
+    net = RecurrentQNetwork(2, 3, 4, share_params=share_params, hidden=(4, 5, 3, 4)).double()
+    obs = torch.randn(3, 4, 2, 3, dtype=torch.double)
+    reset = torch.zeros(3, 4, 2, dtype=torch.bool)
+    reset[0, 2, 1] = reset[2, 1, 0] = reset[1, 0, 0] = True
+    flat = net.flat.detach().clone().requires_grad_()
+    h, c = (torch.randn(3, 2, 3, dtype=torch.double, requires_grad=True) for _ in range(2))
+
+    def run(flat, h, c):
+        q, (h_out, c_out) = net(obs, (h, c), reset, weights={"flat": flat})
+        return q, h_out, c_out
+
+    assert torch.autograd.gradcheck(run, (flat, h, c))
+    assert torch.autograd.gradcheck(lambda f: net(obs, weights={"flat": f})[0], (flat,))
+    with torch.no_grad():
+        assert torch.allclose(run(flat, h, c)[0], net(obs, (h, c), reset)[0])  # the no-gradient path agrees
+
+
+def test_constant_parameter_rows_get_no_gradient_and_leave_the_rest_unchanged():
+    torch.manual_seed(0)
+    net = RecurrentQNetwork(2, 3, 4).double()
+    obs = torch.randn(5, 4, 2, 3, dtype=torch.double)
+    constant = torch.randn_like(net.flat) * 0.1
+
+    def grad(grad_rows):
+        flat = net.flat.detach().clone().requires_grad_()
+        q, _ = net(torch.cat([obs, obs], 2), weights={"flat": torch.cat([flat, constant])}, grad_rows=grad_rows)
+        (q[:, :, :2] ** 2).sum().backward()
+        return flat.grad
+
+    assert torch.allclose(grad(None), grad(2))
