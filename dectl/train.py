@@ -1,14 +1,13 @@
 """The training loop: collect, learn, evaluate, log, checkpoint (ARCHITECTURE.md "One run's outputs").
 
-One iteration steps all B training episodes once through ``step_and_maybe_reset`` (the collectors' path) with the
-algorithm's exploring policy and hands the [B] transitions to ``algo.learn``. Every ``budget.eval_every`` frames the
-greedy policy is evaluated on M batched episodes and a row is appended to ``metrics.csv``; every
-``budget.checkpoint_every`` frames an atomic checkpoint holds the algorithm, the environments' episode state and RNG,
-the current observation, the counters and the metrics row count, so ``resume`` continues exactly where the checkpoint
-was taken and drops any ``metrics.csv`` rows written after it.
-
-The loop is written out here rather than through TorchRL's ``Collector`` because an exact resume needs the
-environment's in-flight episode state, which a collector does not checkpoint.
+Transitions come from a TorchRL ``Collector`` over the batched training environment with the algorithm's exploring
+policy: one batch is one joint step of all B episodes, handed to ``algo.learn`` as [B] transitions. Every
+``budget.eval_every`` frames the greedy policy is evaluated on M batched episodes and a row is appended to
+``metrics.csv``; every ``budget.checkpoint_every`` frames an atomic checkpoint holds the algorithm, the environments'
+episode state and RNG, the collector's carried step (current observation and recurrent state), the counters and the
+metrics row count, so ``resume`` continues exactly where the checkpoint was taken and drops any ``metrics.csv`` rows
+written after it. (A collector's own ``state_dict`` does not hold in-flight episodes, hence the carried step is
+saved and restored here.)
 """
 
 from __future__ import annotations
@@ -23,7 +22,8 @@ from importlib import metadata
 from pathlib import Path
 
 import torch
-from tensordict import TensorDict
+from tensordict import TensorDictBase
+from torchrl.collectors import Collector
 from tqdm.auto import tqdm
 
 from dectl import checkpoint
@@ -124,6 +124,22 @@ def plot_curve(rows: list[dict[str, float]], path: Path, title: str) -> None:
     plt.close(fig)
 
 
+def make_collector(env, policy) -> Collector:
+    """A collector that yields one joint step of all of ``env``'s batched episodes per batch ([B, 1])."""
+    return Collector(env, policy, frames_per_batch=env.batch_size.numel(), total_frames=-1, track_traj_ids=False,
+                     return_same_td=True, trust_policy=True)
+
+
+def carried_step(collector: Collector) -> TensorDictBase:
+    """The step the collector hands its policy next (TorchRL keeps it as the collector's carrier)."""
+    return collector._carrier
+
+
+def restore_carried_step(collector: Collector, saved: dict) -> None:
+    """Put a checkpoint's carried step (``TensorDict.to_dict()``) back into a freshly built collector."""
+    collector._carrier.update(saved)
+
+
 class Trainer:
     def __init__(self, exp: Experiment, run_dir: Path, run_name: str = "run"):
         self.exp, self.run_dir, self.run_name = exp, Path(run_dir), run_name
@@ -171,16 +187,14 @@ class Trainer:
             "torch_rng": torch.get_rng_state(),
         }
 
-    def _restore(self):
+    def _restore(self, collector: Collector) -> None:
         state = checkpoint.load(self.ckpt_path)
         try:
             self.algo.load_state_dict(state["algo"])
             restored_env = bool(state["env"]) and getattr(self.env, "restorable", False)
-            if restored_env:
+            if restored_env:  # external environments cannot restore in-flight episodes: they start new ones
                 self.env.load_episode_state(state["env"])
-                td = TensorDict(state["td"], batch_size=self.env.batch_size, device=self.device)
-            else:  # external environments cannot restore in-flight episodes: start new ones
-                td = self.env.reset()
+                restore_carried_step(collector, state["td"])
             self.c.update(state["counters"])
             run = state["running"]
             self.ep_return.copy_(run["ep_return"])
@@ -196,7 +210,6 @@ class Trainer:
                 f"{self.ckpt_path} does not match this run's algorithm and environment ({type(err).__name__}: {err})."
             ) from None
         self.metrics.truncate(self.c["rows"])
-        return td
 
     # ------------------------------------------------------------ evaluation
     def _evaluate(self, logger, wall_time: float) -> dict:
@@ -223,11 +236,11 @@ class Trainer:
     def run(self, resume: bool = False) -> dict:
         self.run_dir.mkdir(parents=True, exist_ok=True)
         budget = self.exp.budget
+        collector = make_collector(self.env, lambda td: self.algo.act(td, explore=True))
         if resume:
-            td = self._restore()
+            self._restore(collector)
         else:
             self.metrics.create()
-            td = self.env.reset()
         logger = make_logger(self.exp.logger, self.run_dir, self.run_name)
         start, offset = time.perf_counter(), self.c["wall_time_s"]
         wall = lambda: offset + time.perf_counter() - start  # noqa: E731
@@ -239,9 +252,10 @@ class Trainer:
             if self.c["rows"] == 0:
                 self._evaluate(logger, wall())
                 self.c["next_eval"] = budget.eval_every
-            while self.c["frames"] < budget.frames:
-                self.algo.act(td, explore=True)
-                out, td = self.env.step_and_maybe_reset(td)
+            for batch in collector:
+                if self.c["frames"] >= budget.frames:
+                    break
+                out = batch[:, 0]
                 for key, value in self.algo.learn(out).items():
                     self.learn_sums[key] += value
                     self.learn_counts[key] += 1
@@ -255,13 +269,14 @@ class Trainer:
                     bar.set_postfix(ret=f"{row['eval_return']:.3f}", success=f"{row['eval_success']:.2f}")
                 if self.c["frames"] >= self.c["next_checkpoint"] or last:
                     self.c["wall_time_s"] = wall()
-                    checkpoint.save(self.ckpt_path, self._state(td))
+                    checkpoint.save(self.ckpt_path, self._state(carried_step(collector)))
                     self.c["next_checkpoint"] = (
                         self.c["frames"] // budget.checkpoint_every + 1
                     ) * budget.checkpoint_every
                 if last:
                     break
         finally:
+            collector.shutdown(close_env=False)
             bar.close()
             logger.close()
         return self._finish(wall())

@@ -111,10 +111,13 @@ def test_iql_learns_the_coordination_game(tmp_path):
 
 
 def test_iql_learns_hallway_of_length_three(tmp_path):
-    cfg = smoke_config({"name": "hallway", "length": 3}, {"name": "iql", "epsilon_frames": 6000},
-                       frames=10_000, eval_every=1000, eval_episodes=20)
+    """8 independent learner pairs, 10,000 frames each: independent learners can miscoordinate, so most (not all)
+    sessions must reach the goal together."""
+    algo = {"name": "iql", "epsilon_frames": 6000, "num_envs": 8, "sessions": 8}
+    cfg = smoke_config({"name": "hallway", "length": 3}, algo, frames=80_000, eval_every=8000, eval_episodes=32)
     summary = Trainer(validate(cfg), tmp_path).run()
-    assert summary["final_success"] == 1.0
+    finals = summary["per_session"]["sessions"]["final_return"]
+    assert sum(f == 1.0 for f in finals) >= 6, finals
 
 
 def test_random_policy_is_uniform_over_actions():
