@@ -40,7 +40,7 @@ class DecHDRQNConfig:
     beta_frames: int = param(100_000, "frames of the β schedule", ge=0)
     epsilon_start: float = prob(1.0, "initial exploration rate")
     epsilon_end: float = prob(0.1, "final exploration rate")
-    epsilon_frames: int = param(50_000, "frames over which ε decays linearly", ge=0)
+    epsilon_frames: int = param(20_000, "frames over which ε decays linearly", ge=0)
     trace_length: int = param(4, "τ: steps per sampled trace", ge=1)
     burn_in: int = param(0, "steps of stored-state burn-in before each trace (0: zero start, as the thesis)", ge=0)
     batch_size: int = param(32, "traces per minibatch", ge=1)

@@ -7,7 +7,7 @@ beta_end: null
 beta_frames: 100000
 epsilon_start: 1.0
 epsilon_end: 0.1
-epsilon_frames: 50000
+epsilon_frames: 20000
 trace_length: 4
 burn_in: 0              # stored-state burn-in steps before each trace (0 = zero start, as the thesis)
 batch_size: 32
