@@ -114,8 +114,8 @@ def _rows_without_time(path):
 
 
 def test_resume_after_sigkill_continues_without_duplicates_and_reproduces_the_run(tmp_path):
-    args = ["algo=iql", "env.length=3", "budget.frames=16000", "budget.eval_every=500", "budget.checkpoint_every=2000",
-            "budget.progress=false"]
+    args = ["algo=iql", "algo.num_envs=4", "env.length=3", "budget.frames=16000", "budget.eval_every=500",
+            "budget.checkpoint_every=2000", "budget.progress=false"]
     killed_dir, full_dir = tmp_path / "killed", tmp_path / "full"
     cmd = [sys.executable, str(ROOT / "experiments" / "run.py"), *args]
     proc = subprocess.Popen(cmd + [f"hydra.run.dir={killed_dir}"], cwd=tmp_path, stdout=subprocess.DEVNULL,
