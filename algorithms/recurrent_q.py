@@ -9,10 +9,9 @@ i's outputs depend only on row i. TorchRL's ``LSTMModule`` and ``torch.nn.LSTM``
 and cannot carry a different one per agent in a single call, hence the small LSTM written here (PyTorch's equations,
 gates ordered i, f, o, g so that one sigmoid covers three of them; input and recurrent biases as ``torch.nn.LSTM``).
 
-Training speed on CPU is bound by per-operation overhead, not arithmetic, so the differentiable path is one
-``autograd.Function`` with the backward pass written out (≈ 3× fewer operations than autograd's graph, tested
-against autograd in float64), and one flat parameter makes the optimizer step and gradient clipping single-tensor
-operations. ``forward(..., weights={"flat": ...})`` evaluates another parameter set (e.g. the target network).
+On CPU an update is many small operations, so the differentiable path is one ``autograd.Function`` with the backward
+pass written out (fewer, larger operations than autograd's graph of the unrolled LSTM; checked against finite
+differences), and one flat parameter makes the optimizer step and gradient clipping single-tensor operations. ``forward(..., weights={"flat": ...})`` evaluates another parameter set (e.g. the target network).
 """
 
 from __future__ import annotations
@@ -53,25 +52,27 @@ class RecurrentQNetwork(nn.Module):
                 self.layout.append((f"{name}_{suffix}", shape))
                 chunks.append(torch.empty(groups, shape[0] * shape[1]).uniform_(-bound, bound))
         self.flat = nn.Parameter(torch.cat(chunks, 1))
-        self._views: dict[tuple, dict[str, torch.Tensor]] = {}
+        self._views: tuple[int, dict[str, torch.Tensor]] | None = None
 
     def initial_state(self, batch: int, device=None) -> tuple[torch.Tensor, torch.Tensor]:
         z = torch.zeros(batch, self.n_agents, self.hidden, device=device)
         return z, z.clone()
 
     def unflatten(self, flat: torch.Tensor) -> dict[str, torch.Tensor]:
-        """name → view [groups, rows, cols] into a flat parameter tensor (cached per tensor: views are free to keep
-        and cost a few microseconds each to make)."""
-        key = (flat.data_ptr(), flat.shape, flat.dtype, flat.device)
-        if key not in self._views:
-            out, offset = {}, 0
-            for name, (rows, cols) in self.layout:
-                out[name] = flat.detach()[:, offset : offset + rows * cols].view(-1, rows, cols)
-                offset += rows * cols
-            if len(self._views) >= 8:
-                self._views.clear()
-            self._views[key] = out
-        return self._views[key]
+        """name → view [groups, rows, cols] into a flat parameter tensor. The views of the module's own ``flat``
+        are kept (they follow in-place optimizer updates and are rebuilt if the storage moves)."""
+        if flat is not self.flat:
+            return self._slice(flat)
+        if self._views is None or self._views[0] != flat.data_ptr():
+            self._views = (flat.data_ptr(), self._slice(flat))
+        return self._views[1]
+
+    def _slice(self, flat: torch.Tensor) -> dict[str, torch.Tensor]:
+        out, offset = {}, 0
+        for name, (rows, cols) in self.layout:
+            out[name] = flat.detach()[:, offset : offset + rows * cols].view(-1, rows, cols)
+            offset += rows * cols
+        return out
 
     def forward(self, obs, state=None, reset=None, weights=None, grad_rows=None):
         flat = self.flat if weights is None else weights["flat"]
