@@ -32,15 +32,15 @@ class HystereticDQNLoss(LossModule):
                  valid_actions: torch.Tensor | None = None):
         super().__init__()
         self.convert_to_functional(value_network, "value_network", create_target_params=True)
-        self._param_names = [".".join(k) if isinstance(k, tuple) else k
-                             for k in self.value_network_params.keys(include_nested=True, leaves_only=True)]
+        self._param_keys = {".".join(k) if isinstance(k, tuple) else k: k  # name the network takes → TensorDict key
+                            for k in self.value_network_params.keys(include_nested=True, leaves_only=True)}
         self.gamma = gamma
         self.beta = beta
         self.register_buffer("valid_actions", valid_actions if valid_actions is not None else torch.ones(0))
         self._all_valid = valid_actions is None or bool(valid_actions.all())
 
     def _weights(self, params: TensorDictBase) -> dict[str, torch.Tensor]:
-        return {k: params.get(tuple(k.split("."))) for k in self._param_names}
+        return {name: params.get(key) for name, key in self._param_keys.items()}
 
     def _online_and_target_q(self, obs, burn_in: tuple[torch.Tensor, ...] | None = None):
         """Both networks in one call: the target's weights join the online ones as n extra "agents" that need no
