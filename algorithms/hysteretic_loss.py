@@ -10,7 +10,7 @@ its own L⁽ⁱ⁾. β = 1 is the plain double-DQN squared loss (Dec-DRQN). Both
 observations from a zero recurrent state — or, when the batch carries a burn-in prefix (``burn_obs``,
 ``burn_state``, ``burn_reset``), from the stored state run through the prefix without gradient (as R2D2). The
 target network is TorchRL's target-parameter copy, updated with ``torchrl.objectives.HardUpdate``; it runs in the
-same call as the online network, as extra rows that receive no gradient.
+same call as the online network, as constant parameter rows that receive no gradient.
 """
 
 from __future__ import annotations
@@ -43,21 +43,15 @@ class HystereticDQNLoss(LossModule):
         return {name: params.get(key) for name, key in self._param_keys.items()}
 
     def _online_and_target_q(self, obs, burn_in: tuple[torch.Tensor, ...] | None = None):
-        """Both networks in one call: the target's weights join the online ones as n extra "agents" that need no
-        gradient (``grad_rows``)."""
+        """Both networks in one call: the target's weights are the network's ``constant`` rows (no gradient)."""
         online, target = self._weights(self.value_network_params), self._weights(self.target_value_network_params)
-        n = obs.shape[2]
-        weights = {k: torch.cat([online[k].expand(n, *online[k].shape[1:]),
-                                 target[k].detach().expand(n, *target[k].shape[1:])]) for k in online}
         state = None
         if burn_in is not None:
             prefix, stored, reset = burn_in
-            h, c = stored.chunk(2, -1)
             with torch.no_grad():
-                _, state = self.value_network(torch.cat([prefix, prefix], 2),
-                                              (torch.cat([h, h], 1), torch.cat([c, c], 1)),
-                                              torch.cat([reset, reset], 2), weights=weights)
-        q, _ = self.value_network(torch.cat([obs, obs], 2), state, weights=weights, grad_rows=n)
+                _, state = self.value_network(prefix, stored.chunk(2, -1), reset, weights=online, constant=target)
+        q, _ = self.value_network(obs, state, weights=online, constant=target)
+        n = obs.shape[2]
         return q[:, :, :n], q[:, :, n:].detach()
 
     def forward(self, batch: TensorDictBase) -> TensorDictBase:

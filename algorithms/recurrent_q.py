@@ -11,7 +11,7 @@ gates ordered i, f, o, g so that one sigmoid covers three of them; input and rec
 
 On CPU an update is many small operations, so the differentiable path is one ``autograd.Function`` with the backward
 pass written out (fewer, larger operations than autograd's graph of the unrolled LSTM; checked against finite
-differences), and one flat parameter makes the optimizer step and gradient clipping single-tensor operations. ``forward(..., weights={"flat": ...})`` evaluates another parameter set (e.g. the target network).
+differences), and one flat parameter makes the optimizer step and gradient clipping single-tensor operations.
 """
 
 from __future__ import annotations
@@ -23,8 +23,9 @@ from torch import nn
 
 LAYERS = ("enc1", "enc2", "lstm_in", "lstm_rec", "head1", "head2")
 _leaky_backward = torch.ops.aten.leaky_relu_backward
-_sigmoid_backward = torch.ops.aten.sigmoid_backward
 _tanh_backward = torch.ops.aten.tanh_backward
+_sigmoid_backward_into = torch.ops.aten.sigmoid_backward.grad_input  # (grad, σ, grad_input=out): grad · σ · (1 − σ)
+_tanh_backward_into = torch.ops.aten.tanh_backward.grad_input  # (grad, tanh, grad_input=out): grad · (1 − tanh²)
 
 
 class RecurrentQNetwork(nn.Module):
@@ -32,8 +33,10 @@ class RecurrentQNetwork(nn.Module):
 
     ``forward(obs [B, T, n, obs_dim], state=(h, c) [B, n, H] or None, reset [B, T, n] bool or None)`` returns
     ``(q [B, T, n, |A|], (h, c))``; ``reset[:, t]`` zeroes the state before step t (episode starts).
-    ``grad_rows=k`` promises that only the first k rows of the parameters need gradients (the others are constants,
-    e.g. a target network's copy evaluated in the same call), so the backward pass skips the rest.
+    ``weights={"flat": t}`` evaluates another parameter set; ``constant={"flat": t}`` evaluates a second one in the
+    same call without gradient (e.g. the target network): the agent dimension of the outputs then holds the n agents
+    under ``weights`` followed by the n agents under ``constant`` (whose outputs carry no gradient, not even to their
+    initial state), and ``state`` may be [B, n, H] (used for both) or [B, 2n, H].
     """
 
     def __init__(self, n_agents: int, obs_dim: int, n_actions: int, share_params: bool = False,
@@ -53,6 +56,7 @@ class RecurrentQNetwork(nn.Module):
                 chunks.append(torch.empty(groups, shape[0] * shape[1]).uniform_(-bound, bound))
         self.flat = nn.Parameter(torch.cat(chunks, 1))
         self._views: tuple[int, dict[str, torch.Tensor]] | None = None
+        self._scratch: tuple[torch.Tensor, dict[str, torch.Tensor]] | None = None
 
     def initial_state(self, batch: int, device=None) -> tuple[torch.Tensor, torch.Tensor]:
         z = torch.zeros(batch, self.n_agents, self.hidden, device=device)
@@ -74,43 +78,59 @@ class RecurrentQNetwork(nn.Module):
             offset += rows * cols
         return out
 
-    def forward(self, obs, state=None, reset=None, weights=None, grad_rows=None):
+    def _stacked(self, flat: torch.Tensor, constant: torch.Tensor) -> dict[str, torch.Tensor]:
+        """Views of [flat; constant] in a scratch tensor the module keeps (one copy per call, no new slicing)."""
+        shape = (flat.shape[0] + constant.shape[0], flat.shape[1])
+        if self._scratch is None or self._scratch[0].shape != shape or self._scratch[0].dtype != flat.dtype \
+                or self._scratch[0].device != flat.device:
+            both = flat.new_empty(shape)
+            self._scratch = (both, self._slice(both))
+        torch.cat([flat.detach(), constant.detach()], out=self._scratch[0])
+        return self._scratch[1]
+
+    def forward(self, obs, state=None, reset=None, weights=None, constant=None):
         flat = self.flat if weights is None else weights["flat"]
+        extra = None if constant is None else constant["flat"]
         B, T, n, d = obs.shape
-        groups = flat.shape[0]
-        fold = groups == 1 and n > 1  # shared parameters: agents become rows of one network
+        g = flat.shape[0]
+        fold = g == 1 and n > 1  # shared parameters: agents become rows of one network
+        copies = 1 if extra is None else 2  # with constant rows, every agent is evaluated twice
 
-        def to_rows(x):  # [B, n, ...] → [groups, rows, ...]
+        def to_rows(x):  # [B, copies·n, ...] → [G, rows, ...]
             x = x.transpose(0, 1)
-            return x.reshape(1, n * B, *x.shape[2:]) if fold else x
+            return x.reshape(copies, n * B, *x.shape[2:]) if fold else x
 
-        x = obs.permute(2, 1, 0, 3)  # [n, T, B, d]
+        def twice(x, dim):
+            return x if copies == 1 else torch.cat([x, x], dim)
+
+        x = twice(obs, 2).permute(2, 1, 0, 3)  # [copies·n, T, B, d]
         if fold:
-            x = x.transpose(0, 1).reshape(1, T, n * B, d)
+            x = x.view(copies, n, T, B, d).transpose(1, 2).reshape(copies, T, n * B, d)
         h = c = keep = None
         if state is not None:
-            h, c = to_rows(state[0]), to_rows(state[1])
+            h, c = (to_rows(s if s.shape[1] == copies * n else twice(s, 1)) for s in state)
         if reset is not None:
-            keep = (~reset).permute(2, 1, 0).unsqueeze(-1).to(obs.dtype)  # [n, T, B, 1]
+            keep = (~twice(reset, 2)).permute(2, 1, 0).unsqueeze(-1).to(obs.dtype)  # [copies·n, T, B, 1]
             if fold:
-                keep = keep.transpose(0, 1).reshape(1, T, n * B, 1)
+                keep = keep.view(copies, n, T, B, 1).transpose(1, 2).reshape(copies, T, n * B, 1)
+        w = self.unflatten(flat) if extra is None else self._stacked(flat, extra)
+        x = x.contiguous()
         if torch.is_grad_enabled() and (flat.requires_grad or (h is not None and h.requires_grad)):
-            rows = groups if grad_rows is None or fold else grad_rows
-            q, h, c = _RecurrentQ.apply(flat, x.contiguous(), h, c, keep, self, rows)
+            q, h, c = _RecurrentQ.apply(flat, x, h, c, keep, self, w)
         else:
-            q, h, c, _ = _run(self, flat, x.contiguous(), h, c, keep, save=False)
+            q, h, c, _ = _run(self, w, x, h, c, keep, save=False)
 
-        def from_rows(y):  # [groups, rows, ...] → [B, n, ...]
-            return (y.view(n, B, *y.shape[2:]) if fold else y).transpose(0, 1)
+        def from_rows(y):  # [G, rows, ...] → [B, copies·n, ...]
+            return (y.reshape(copies * n, B, *y.shape[2:]) if fold else y).transpose(0, 1)
 
-        q = q.view(T, n, B, -1).transpose(0, 1) if fold else q  # [n, T, B, A]
+        if fold:  # [copies, T, n·B, A] → [copies·n, T, B, A]
+            q = q.view(copies, T, n, B, -1).transpose(1, 2).reshape(copies * n, T, B, -1)
         return q.permute(2, 1, 0, 3), (from_rows(h), from_rows(c))
 
 
-def _run(net: RecurrentQNetwork, flat, x, h, c, keep, save: bool):
-    """The forward pass on rows: x [G, T, R, d], state [G, R, H] or None, keep [G, T, R, 1] or None.
-    Returns q [G, T, R, A], the final state and (if ``save``) what the backward pass needs."""
-    w = net.unflatten(flat)
+def _run(net: RecurrentQNetwork, w: dict[str, torch.Tensor], x, h, c, keep, save: bool):
+    """The forward pass on rows, with the parameter views ``w`` [G, ...]: x [G, T, R, d], state [G, R, H] or None,
+    keep [G, T, R, 1] or None. Returns q [G, T, R, A], the final state and (if ``save``) what the backward needs."""
     G, T, R, d = x.shape
     H, slope = net.hidden, net.slope
     leaky = nn.functional.leaky_relu
@@ -143,14 +163,15 @@ def _run(net: RecurrentQNetwork, flat, x, h, c, keep, save: bool):
 
 
 class _RecurrentQ(torch.autograd.Function):
-    """``_run`` with its backward pass written out: gradients w.r.t. the flat parameters and the initial state.
-    Everything that does not depend on the backward recursion is computed for all steps at once."""
+    """``_run`` with its backward pass written out: gradients w.r.t. the flat parameters (the first k = len(flat)
+    parameter rows; further rows in ``w`` are constants) and the initial state. Everything that does not depend on
+    the backward recursion is computed for all steps at once."""
 
     @staticmethod
-    def forward(ctx, flat, x, h0, c0, keep, net, rows):
-        q, h, c, saved = _run(net, flat, x, h0, c0, keep, save=True)
+    def forward(ctx, flat, x, h0, c0, keep, net, w):
+        q, h, c, saved = _run(net, w, x, h0, c0, keep, save=True)
         ctx.set_materialize_grads(False)
-        ctx.net, ctx.optional, ctx.rows = net, (keep is not None, h0 is not None), rows
+        ctx.net, ctx.optional, ctx.rows = net, (keep is not None, h0 is not None), x.shape[0]
         none = torch.empty(0)
         ctx.save_for_backward(flat, keep if keep is not None else none, *saved[:-2],
                               *(saved[-2:] if h0 is not None else (none, none)))
@@ -161,9 +182,9 @@ class _RecurrentQ(torch.autograd.Function):
         net, slope, H = ctx.net, ctx.net.slope, ctx.net.hidden
         saved = ctx.saved_tensors
         has_keep, has_state = ctx.optional
-        all_rows, k = saved[0].shape[0], ctx.rows  # gradients for the first k parameter rows only
-        flat, keep, x, a1, a2, a3, a4, act, cell, tanh_cell, y, h0, c0 = (
-            t[:k] if t.numel() else t for t in saved)
+        flat, all_rows = saved[0], ctx.rows
+        k = flat.shape[0]  # gradients for the first k rows only
+        keep, x, a1, a2, a3, a4, act, cell, tanh_cell, y, h0, c0 = (t[:k] if t.numel() else t for t in saved[1:])
         gq = gq if gq is None else gq[:k]
         gh_out = gh_out if gh_out is None else gh_out[:k]
         gc_out = gc_out if gc_out is None else gc_out[:k]
@@ -188,8 +209,12 @@ class _RecurrentQ(torch.autograd.Function):
         if has_keep:
             h_in, c_in = h_in * keep, c_in * keep
         i, f, o, g = act.chunk(4, -1)
-        factor = torch.cat([g, c_in, tanh_cell, i], -1) * _sigmoid_backward(torch.ones_like(act), act)
-        factor[..., 3 * H :] = _tanh_backward(i, g)  # ∂c/∂g · tanh'
+        factor = torch.empty_like(act)  # ∂(cell or h)/∂(pre-activation gate), per gate: [i, f, o, g]
+        fi, ff, fo, fg = factor.chunk(4, -1)
+        _sigmoid_backward_into(g, i, grad_input=fi)
+        _sigmoid_backward_into(c_in, f, grad_input=ff)
+        _sigmoid_backward_into(tanh_cell, o, grad_input=fo)
+        _tanh_backward_into(i, g, grad_input=fg)
         d_cell_dh = _tanh_backward(o, tanh_cell)  # ∂c-gradient per unit h-gradient: o · (1 − tanh² c)
         f_keep = f * keep if has_keep else f
         d_gates = torch.empty_like(act)
@@ -199,7 +224,7 @@ class _RecurrentQ(torch.autograd.Function):
             dh = gy[:, t] if gh is None else gy[:, t] + gh
             dc = dh * d_cell_dh[:, t] if gc is None else torch.addcmul(gc, dh, d_cell_dh[:, t])
             dg = d_gates[:, t]
-            torch.mul(dc.repeat(1, 1, 4), factor[:, t], out=dg)
+            torch.mul(dc.unsqueeze(2), factor[:, t].view(G, R, 4, H), out=dg.view(G, R, 4, H))
             torch.mul(dh, factor[:, t, :, 2 * H : 3 * H], out=dg[..., 2 * H : 3 * H])
             if t > 0 or has_state:
                 gh = torch.bmm(dg, rec_wt)
@@ -213,8 +238,7 @@ class _RecurrentQ(torch.autograd.Function):
         linear_backward("enc1", x.view(G, T * R, d), g, need_input=False)
         g_flat = torch.cat([grads[name].reshape(G, -1) for name, _ in net.layout], 1)
         need_state = has_state and (ctx.needs_input_grad[2] or ctx.needs_input_grad[3])
-        if k < all_rows:  # constant rows: zero gradients
+        if need_state and k < all_rows:  # constant rows: zero gradients
             pad = lambda t: torch.cat([t, t.new_zeros(all_rows - k, *t.shape[1:])])  # noqa: E731
-            g_flat = pad(g_flat)
-            gh, gc = (pad(gh), pad(gc)) if need_state else (gh, gc)
+            gh, gc = pad(gh), pad(gc)
         return g_flat, None, gh if need_state else None, gc if need_state else None, None, None, None

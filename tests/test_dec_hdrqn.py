@@ -22,8 +22,10 @@ class LinearQ(nn.Module):
         super().__init__()
         self.weight = nn.Parameter(weight.clone())  # [n, d, A]
 
-    def forward(self, obs, state=None, reset=None, weights=None, grad_rows=None):
+    def forward(self, obs, state=None, reset=None, weights=None, constant=None):
         weight = self.weight if weights is None else weights["weight"]
+        if constant is not None:  # the constant weights' agents follow the others along the agent dimension
+            obs, weight = torch.cat([obs, obs], 2), torch.cat([weight, constant["weight"].detach()])
         return torch.einsum("btnd,nda->btna", obs, weight), state
 
 
@@ -329,16 +331,35 @@ def test_written_out_backward_matches_finite_differences(share_params):
         assert torch.allclose(run(flat, h, c)[0], net(obs, (h, c), reset)[0])  # the no-gradient path agrees
 
 
-def test_constant_parameter_rows_get_no_gradient_and_leave_the_rest_unchanged():
+@pytest.mark.parametrize("share_params", [False, True])
+def test_constant_rows_match_separate_calls_and_get_no_gradient(share_params):
+    """The target network evaluated as ``constant`` rows of the same call: its Q-values equal a call of its own, the
+    online outputs and gradients equal a call without it, and the hand-written backward still matches gradcheck."""
     torch.manual_seed(0)
-    net = RecurrentQNetwork(2, 3, 4).double()
+    net = RecurrentQNetwork(2, 3, 4, share_params=share_params, hidden=(4, 5, 3, 4)).double()
     obs = torch.randn(5, 4, 2, 3, dtype=torch.double)
-    constant = torch.randn_like(net.flat) * 0.1
+    reset = torch.zeros(5, 4, 2, dtype=torch.bool)
+    reset[1, 2, 0] = reset[3, 1, 1] = True
+    state = tuple(torch.randn(5, 4, 3, dtype=torch.double) for _ in range(2))  # online and constant agents
+    constant = {"flat": (torch.randn_like(net.flat) * 0.3).requires_grad_()}
 
-    def grad(grad_rows):
+    def online_grad(with_constant):
         flat = net.flat.detach().clone().requires_grad_()
-        q, _ = net(torch.cat([obs, obs], 2), weights={"flat": torch.cat([flat, constant])}, grad_rows=grad_rows)
-        (q[:, :, :2] ** 2).sum().backward()
-        return flat.grad
+        if with_constant:
+            q, _ = net(obs, state, reset, weights={"flat": flat}, constant=constant)
+            q = q[:, :, :2]
+        else:
+            q, _ = net(obs, tuple(s[:, :2] for s in state), reset, weights={"flat": flat})
+        (q**2).sum().backward()
+        return q.detach(), flat.grad
 
-    assert torch.allclose(grad(None), grad(2))
+    q_both, (h_both, _) = net(obs, state, reset, constant=constant)
+    q_const, (h_const, _) = net(obs, tuple(s[:, 2:] for s in state), reset, weights=constant)
+    assert torch.allclose(q_both[:, :, 2:], q_const) and torch.allclose(h_both[:, 2:], h_const)
+    (q_alone, g_alone), (q_with, g_with) = online_grad(False), online_grad(True)
+    assert torch.allclose(q_alone, q_with) and torch.allclose(g_alone, g_with)
+    assert constant["flat"].grad is None
+    flat = net.flat.detach().clone().requires_grad_()
+    h, c = (s.clone().requires_grad_() for s in state)
+    assert torch.autograd.gradcheck(
+        lambda f, h, c: net(obs, (h, c), reset, weights={"flat": f}, constant=constant)[0][:, :, :2], (flat, h, c))
