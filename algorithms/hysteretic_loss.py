@@ -66,17 +66,38 @@ class HystereticDQNLoss(LossModule):
                 q_next = q_next.masked_fill(~self.valid_actions, -torch.inf)
             best = q_next.argmax(-1, keepdim=True)
             target = reward + self.gamma * (~terminated).float() * q_target[:, 1:].gather(-1, best).squeeze(-1)
-        taken = q[:, :-1].gather(-1, action.unsqueeze(-1)).squeeze(-1)  # [b, τ, n]
-        delta = target - taken
-        weight = torch.where(delta < 0, self.beta, 1.0) * mask
-        valid = mask.sum((0, 1)).clamp(min=1.0)  # per agent
-        per_agent = (weight * delta.pow(2)).sum((0, 1)) / valid
+        loss, taken, delta = _HystereticTD.apply(q, target, action, mask, self.beta)  # taken, δ: [b, τ, n]
+        valid = mask.sum().clamp(min=1.0)
         return TensorDict(
             {
-                "loss": per_agent.sum(),
-                "loss_value": per_agent.sum().detach(),
-                "td_error": ((delta.abs() * mask).sum() / mask.sum().clamp(min=1.0)).detach(),
-                "q": ((taken * mask).sum() / mask.sum().clamp(min=1.0)).detach(),
+                "loss": loss,
+                "loss_value": loss.detach(),
+                "td_error": (delta.abs() * mask).sum() / valid,
+                "q": (taken * mask).sum() / valid,
             },
             batch_size=[],
         )
+
+
+class _HystereticTD(torch.autograd.Function):
+    """Σ_i Σ_t mask · w(δ) · δ² / Σ_t mask, δ = target − Q(h_t, a_t), from the Q-values of all actions
+    [b, τ+1, n, A]; its gradient −2 · w(δ) · δ / Σ_t mask lands on the taken actions (one node instead of autograd's
+    chain of gather, weighting and reductions). Also returns the taken Q-values and δ (no gradient)."""
+
+    @staticmethod
+    def forward(ctx, q, target, action, mask, beta):
+        index = action.unsqueeze(-1)
+        taken = q[:, :-1].gather(-1, index).squeeze(-1)
+        delta = target - taken
+        scaled = torch.where(delta < 0, beta * delta, delta).mul_(mask).div_(mask.sum((0, 1)).clamp(min=1.0))
+        ctx.save_for_backward(scaled, index)
+        ctx.q_shape = q.shape
+        ctx.mark_non_differentiable(taken, delta)
+        return (scaled * delta).sum(), taken, delta
+
+    @staticmethod
+    def backward(ctx, g_loss, _g_taken, _g_delta):
+        scaled, index = ctx.saved_tensors
+        gq = scaled.new_zeros(ctx.q_shape)
+        gq[:, :-1].scatter_(-1, index, scaled.unsqueeze(-1).mul(-2.0 * g_loss))
+        return gq, None, None, None, None
