@@ -166,11 +166,18 @@ def bench_train(args) -> list[dict]:
     from dectl.train import Trainer, read_metrics
 
     env_cfg = yaml.safe_load((Path(__file__).resolve().parents[1] / "conf/env/mast_reference.yaml").read_text())
+    overrides = {}
+    for item in args.algo:
+        key, sep, value = item.partition("=")
+        if not sep:
+            raise SystemExit(f"--algo takes KEY=VALUE pairs of dec_hdrqn's config, got {item!r}")
+        overrides[key] = yaml.safe_load(value)
+    label = " ".join(args.algo) or "defaults"
     rows = []
     for grid in args.grids:
         runs = []
         for seed in range(args.seeds):
-            cfg = {"seed": seed, "env": {**env_cfg, "grid": grid}, "algo": {"name": "dec_hdrqn"},
+            cfg = {"seed": seed, "env": {**env_cfg, "grid": grid}, "algo": {"name": "dec_hdrqn", **overrides},
                    "logger": {"name": "csv"},
                    "budget": {"frames": 10**9, "eval_every": 2000, "eval_episodes": 200, "checkpoint_every": 10**9,
                               "max_seconds": args.train_seconds, "progress": False}}
@@ -178,19 +185,21 @@ def bench_train(args) -> list[dict]:
                 trainer = Trainer(validate(cfg), run_dir)
                 summary = trainer.run()
                 metrics = read_metrics(Path(run_dir) / "metrics.csv")
-            hit = next((r["wall_time_s"] for r in metrics if r["eval_discounted_return"] >= TARGETS[grid]), None)
+            hit = next((r for r in metrics if r["eval_discounted_return"] >= TARGETS[grid]), None)
             runs.append({"frames_per_s": summary["frames_per_s"],
                          "updates_per_s": trainer.algo.updates / summary["wall_time_s"],
-                         "seconds_to_target": hit, "plateau_return": summary["final_discounted_return"]})
-        reached = [r["seconds_to_target"] for r in runs if r["seconds_to_target"] is not None]
-        row = {"env": "mast_reference", "grid": grid, "target_return": TARGETS[grid], "seeds": args.seeds}
+                         "seconds_to_target": hit and hit["wall_time_s"], "frames_to_target": hit and hit["frames"],
+                         "plateau_return": summary["final_discounted_return"]})
+        row = {"env": "mast_reference", "grid": grid, "config": label, "target_return": TARGETS[grid],
+               "seeds": args.seeds}
         for key in ("frames_per_s", "updates_per_s", "plateau_return"):
             row[key] = statistics.median(r[key] for r in runs)
-        # median over seeds, a seed that never reached the target counting as infinitely slow
-        row["seconds_to_target"] = (statistics.median(reached + [math.inf] * (len(runs) - len(reached)))
-                                    if reached else None)
-        if row["seconds_to_target"] == math.inf:
-            row["seconds_to_target"] = None
+        for key in ("seconds_to_target", "frames_to_target"):
+            # median over seeds, a seed that never reached the target counting as infinitely slow
+            reached = [r[key] for r in runs if r[key] is not None]
+            median = statistics.median(reached + [math.inf] * (len(runs) - len(reached))) if reached else None
+            row[key] = None if median == math.inf else median
+        row["reached"] = f"{len(reached)}/{len(runs)}"
         anchor = ANCHOR[grid]
         row.update({f"anchor_{k}": v for k, v in anchor.items()})
         rows.append(row)
@@ -253,6 +262,8 @@ def main(argv=None) -> None:
     parser.add_argument("--grids", type=int, nargs="+", default=[4, 6], help="train: grid sizes")
     parser.add_argument("--seeds", type=int, default=3, help="train: seeds per grid (median reported)")
     parser.add_argument("--train-seconds", type=float, default=120.0, help="train: wall-clock per run")
+    parser.add_argument("--algo", nargs="+", default=[], metavar="KEY=VALUE",
+                        help="train: dec_hdrqn settings other than the defaults, e.g. batch_size=128 lr=0.002")
     args = parser.parse_args(argv)
     args.batches = args.batches or ([1024] if args.what == "advising" else list(BATCHES))
     if args.threads:
