@@ -21,7 +21,6 @@ import math
 import torch
 from torch import nn
 
-LAYERS = ("enc1", "enc2", "lstm_in", "lstm_rec", "head1", "head2")
 _leaky_backward = torch.ops.aten.leaky_relu_backward
 _tanh_backward = torch.ops.aten.tanh_backward
 _sigmoid_backward_into = torch.ops.aten.sigmoid_backward.grad_input  # (grad, σ, grad_input=out): grad · σ · (1 − σ)
