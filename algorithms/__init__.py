@@ -5,11 +5,11 @@ from __future__ import annotations
 from collections.abc import Mapping
 
 from algorithms.base import Algorithm
-from algorithms.dec_hdrqn import DecDRQN, DecHDRQN
-from algorithms.lectr import Lectr
 from algorithms.random_policy import RandomPolicy
-from algorithms.tabular_q import TabularQ
-from algorithms.teaching import TEACHING_ALGORITHMS
+from algorithms.recurrent.dec_hdrqn import DecDRQN, DecHDRQN
+from algorithms.tabular.iql import TabularQ
+from algorithms.teaching.baselines import TEACHING_ALGORITHMS
+from algorithms.teaching.lectr.procedure import Lectr
 from dectl.schema import ConfigError, build
 
 ALGORITHMS: dict[str, type[Algorithm]] = {

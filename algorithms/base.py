@@ -1,16 +1,23 @@
-"""The algorithm interface every DecTL learner implements (ARCHITECTURE.md, STYLE.md "capability flags").
+"""The algorithm interface (docs/ARCHITECTURE.md "Growing it": a new algorithm; capability flags).
 
-An algorithm is a class with a config schema and capability flags. The training loop (``dectl.train``) talks to it
-only through TensorDicts in the canonical layout:
+An algorithm is a class with a config schema (``Config``) and capability flags; an algorithm × environment pair it
+cannot handle is refused at start-up by :meth:`Algorithm.check_env`, in one sentence. It runs in one of two ways:
 
-* ``act(td, explore)`` reads ``("agents", "observation")`` / ``("agents", "observation_index")`` [B, n, ...] and
-  writes ``("agents", "action")`` [B, n] (int64);
-* ``learn(td)`` receives the transitions of one environment step, shape [B], with ``"next"`` filled as
-  ``step_and_maybe_reset`` returns it, and returns a dict of scalar diagnostics;
-* ``state_dict()`` / ``load_state_dict()`` hold everything resuming needs (tensors and plain Python values only, so
-  checkpoints load with ``torch.load(weights_only=True)``).
+* **inside the standard training loop** (``runtime/training.py``; ``procedure`` is None), which talks to it only
+  through TensorDicts in the canonical layout:
 
-Incompatible algorithm × environment pairs are refused by :meth:`Algorithm.check_env` before any work.
+  - ``act(td, explore)`` reads ``("agents", "observation")`` / ``("agents", "observation_index")`` [B, n, ...] and
+    writes ``("agents", "action")`` [B, n] (int64);
+  - ``learn(td)`` receives the transitions of one environment step, shape [B], with ``"next"`` filled as
+    ``step_and_maybe_reset`` returns it, and returns a dict of scalar diagnostics;
+  - ``state_dict()`` / ``load_state_dict()`` hold everything resuming needs (tensors and plain Python values only,
+    so checkpoints load with ``torch.load(weights_only=True)``);
+
+* **with an outer loop of its own** (``procedure`` set, e.g. LeCTR's meta-training then meta-testing): the runtime
+  builds ``procedure(exp, ctx)`` with the validated experiment and a :class:`dectl.context.RunContext` — the run
+  directory's tables, logger, progress bar, checkpoints and summary — and calls its ``run()``, which returns the
+  context's :class:`~dectl.context.Outcome`. Such an algorithm class carries only the schema, the flags and the
+  checks; it is never instantiated.
 """
 
 from __future__ import annotations
@@ -20,8 +27,29 @@ from typing import Any, ClassVar
 import torch
 from tensordict import TensorDictBase
 
+from algorithms.exploration import random_valid
+from dectl.context import Outcome, RunContext
 from dectl.schema import ConfigError
 from envs.base import EnvInfo
+
+
+class Procedure:
+    """What a run executes, on the runtime's services (the seam for an outer loop; see the module docstring).
+
+    Built as ``procedure(exp, ctx)`` with the validated experiment (typed ``env``, ``algo``, ``budget``, ``top``
+    groups, ``info`` and ``device()``) and the run's :class:`~dectl.context.RunContext`; ``run()`` does the work —
+    resuming from ``ctx.restore`` when the run is resumed — and returns ``ctx.finish(...)``'s outcome.
+    """
+
+    def __init__(self, exp, ctx: RunContext):
+        self.exp, self.ctx = exp, ctx
+
+    @classmethod
+    def check(cls, exp) -> None:
+        """Raise ConfigError where the experiment cannot run under this procedure (called by validation)."""
+
+    def run(self) -> Outcome:
+        raise NotImplementedError
 
 
 class Algorithm:
@@ -32,10 +60,12 @@ class Algorithm:
     supports_discrete_actions: ClassVar[bool] = True
     supports_continuous_actions: ClassVar[bool] = False
     needs_discrete_observations: ClassVar[bool] = False
+    min_agents: ClassVar[int] = 1
+    """Smallest team the algorithm works with (2 for the teaching algorithms: a student needs a teacher)."""
     metric_keys: ClassVar[tuple[str, ...]] = ()
     """Columns this algorithm adds to metrics.csv (means of ``learn`` outputs and ``diagnostics``)."""
-    runner: ClassVar[type | None] = None
-    """A run loop of its own, ``runner(exp, run_dir, name).run(resume)``, instead of ``dectl.train.Trainer``."""
+    procedure: ClassVar[type[Procedure] | None] = None
+    """An outer loop of its own (see the module docstring); None: the runtime's standard training loop."""
 
     def __init__(self, config: Any, info: EnvInfo, device: torch.device, seed: int):
         self.config = config
@@ -59,6 +89,9 @@ class Algorithm:
                 f"algo={cls.name} is tabular and needs discrete observations, but env={info.name} has "
                 f"continuous {info.obs_dim}-dimensional observations."
             )
+        if info.n_agents < cls.min_agents:
+            raise ConfigError(f"algo={cls.name} needs a team of at least {cls.min_agents} agents (env={info.name} has "
+                              f"{info.n_agents}).")
 
     @classmethod
     def check_config(cls, config: Any, info: EnvInfo) -> None:
@@ -76,8 +109,7 @@ class Algorithm:
 
     def random_actions(self, batch: int) -> torch.Tensor:
         """[batch, n] uniformly random valid actions."""
-        scores = torch.rand(batch, self.info.n_agents, self.info.max_actions, generator=self.rng, device=self.device)
-        return scores.masked_fill(~self.valid_actions(), -1.0).argmax(-1)
+        return random_valid(self.valid_actions(), (batch, self.info.n_agents), self.rng)
 
     def act(self, td: TensorDictBase, explore: bool) -> TensorDictBase:
         raise NotImplementedError
@@ -101,17 +133,3 @@ class Algorithm:
         self.rng.set_state(state["rng"])
         self.frames = int(state["frames"])
 
-
-def linear_schedule(start: float, end: float, duration: int, step: int) -> float:
-    """Linear interpolation from ``start`` to ``end`` over ``duration`` steps, then constant."""
-    if duration <= 0:
-        return end
-    return start + (end - start) * min(1.0, step / duration)
-
-
-def greedy(q: torch.Tensor, valid: torch.Tensor, generator: torch.Generator) -> torch.Tensor:
-    """Argmax over the last dim of ``q`` among ``valid`` actions, ties broken uniformly at random."""
-    q = q.masked_fill(~valid, -torch.inf)
-    best = q == q.max(-1, keepdim=True).values
-    scores = torch.rand(q.shape, generator=generator, device=q.device) + best.float()
-    return scores.argmax(-1)

@@ -1,20 +1,22 @@
-"""Atomic, self-describing checkpoints (ARCHITECTURE.md "One run's outputs"; nothing lost on a crash).
+"""Atomic, self-describing checkpoints (docs/ARCHITECTURE.md "One run's outputs"; nothing lost on a crash).
 
-A checkpoint is a plain nested dict of tensors and Python scalars saved with ``torch.save`` to a temporary file and
-renamed over ``checkpoints/last.pt``, so a kill at any moment leaves either the previous or the new checkpoint. It
+A checkpoint is a plain nested dict of tensors and Python scalars saved with ``torch.save`` through
+:func:`dectl.outputs.atomic_write` (temporary file, fsync, rename over ``checkpoints/last.pt``), so a kill at any
+moment leaves either the previous or the new checkpoint. It
 loads with ``torch.load(weights_only=True)``; anything else (a truncated file, another program's pickle, a checkpoint
 of a different format) is refused with a :class:`CheckpointError`.
 """
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 from typing import Any
 
 import torch
 
-FORMAT = "dectl-checkpoint-v1"
+from dectl.outputs import atomic_write
+
+FORMAT = "dectl-checkpoint-v2"
 
 
 class CheckpointError(RuntimeError):
@@ -22,12 +24,7 @@ class CheckpointError(RuntimeError):
 
 
 def save(path: Path, state: dict[str, Any]) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + f".tmp{os.getpid()}")
-    torch.save({"format": FORMAT, **state}, tmp)
-    with open(tmp, "rb") as f:
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
+    atomic_write(path, lambda f: torch.save({"format": FORMAT, **state}, f))
 
 
 def load(path: Path) -> dict[str, Any]:

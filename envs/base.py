@@ -1,4 +1,4 @@
-"""Batched Dec-POMDP base class (SPEC.md §2, ARCHITECTURE.md "One canonical data format").
+"""Batched Dec-POMDP base class (docs/SPEC.md §2, docs/ARCHITECTURE.md "One canonical data format").
 
 One object steps B independent episodes as tensors on one device. Subclasses hold their state as tensors of
 leading size B and implement three hooks:
@@ -13,8 +13,10 @@ The base class turns these into TorchRL's multi-agent layout (group ``"agents"``
 horizon, and implements TorchRL's partial reset (``"_reset"`` mask) so that ``step_and_maybe_reset`` — the path the
 collectors use — auto-resets finished episodes. ``step_and_maybe_reset`` itself is fused: it re-initialises and
 re-observes only the finished episodes instead of TorchRL's generic full-batch reset and per-key merge, which at
-large B costs more than the step (same contract and outputs as ``EnvBase.step_and_maybe_reset``). All randomness comes from one ``torch.Generator`` per object, so a
-seed fixes every episode and episodes of a batch are independent draws of one stream.
+large B costs more than the step (same contract and outputs as ``EnvBase.step_and_maybe_reset``). All randomness
+comes from one ``torch.Generator`` per object, so a seed fixes every episode and episodes of a batch are independent
+draws of one stream. In-flight episodes can be checkpointed and continued exactly: ``episode_state`` with
+``carried_step`` (the step handed to the policy next), and ``resume_episodes`` to restore both.
 """
 
 from __future__ import annotations
@@ -77,6 +79,8 @@ class BatchedDecPOMDP(EnvBase):
         self.rng = torch.Generator(device=self.device)
         self.rng.manual_seed(0 if seed is None else int(seed))
         self.t = torch.zeros(num_envs, dtype=torch.long, device=self.device)
+        self._carried: TensorDictBase | None = None
+        self._resume: TensorDictBase | None = None
         self._make_specs()
         self._init_state(None)
 
@@ -150,6 +154,24 @@ class BatchedDecPOMDP(EnvBase):
         for key, value in self.state_tensors().items():
             value.copy_(state[key])
 
+    def carried_step(self) -> TensorDictBase:
+        """The step ``step_and_maybe_reset`` last handed on — what a collector feeds its policy next (observations,
+        flags, and whatever the policy carries along, such as its recurrent state)."""
+        if self._carried is None:
+            raise RuntimeError("the environment has not been stepped yet: no step is carried")
+        return self._carried
+
+    def resume_episodes(self, state: dict, carried: dict) -> None:
+        """Continue checkpointed episodes: restore ``episode_state()`` and make the next ``reset()`` return the
+        carried step (a ``TensorDict.to_dict()`` of :meth:`carried_step`) instead of starting new episodes, so that
+        a collector's ``reset()`` carries it into its next batch."""
+        self.load_episode_state(state)
+        resumed = TensorDict(carried, batch_size=self.batch_size, device=self.device)
+        agents = carried.get(GROUP)
+        if agents is not None:  # the group keeps its [B, n] batch (to_dict() drops nested batch sizes)
+            resumed.set(GROUP, TensorDict(agents, batch_size=(*self.batch_size, self.n_agents), device=self.device))
+        self._resume = resumed
+
     # -------------------------------------------------------------- EnvBase
     def _output(self, reward, terminated, truncated, success) -> TensorDictBase:
         """The step's TensorDict; ``reward=None`` marks a reset (``is_init`` true)."""
@@ -180,6 +202,9 @@ class BatchedDecPOMDP(EnvBase):
         )
 
     def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
+        if self._resume is not None:
+            resumed, self._resume = self._resume, None
+            return resumed
         idx = None
         if tensordict is not None:
             mask = tensordict.get("_reset", None)
@@ -228,6 +253,7 @@ class BatchedDecPOMDP(EnvBase):
                 tensordict_.set(key, torch.zeros_like(tensordict_.get(key)))
             tensordict_.set("success", torch.zeros_like(tensordict_.get("success")))
             tensordict_.set("is_init", done.view(-1, 1).clone())
+        self._carried = tensordict_
         return tensordict, tensordict_
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:

@@ -14,7 +14,6 @@
 from __future__ import annotations
 
 import functools
-import importlib
 from dataclasses import dataclass
 from typing import Any
 
@@ -23,6 +22,7 @@ import torch
 from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
+from dectl.loading import load_object
 from dectl.schema import ConfigError, param
 from envs.base import GROUP, BatchedDecPOMDP, EnvInfo
 
@@ -101,17 +101,6 @@ class PettingZooConfig:
             raise ConfigError(f"{prefix}.factory must be an import path 'module:callable' (got {self.factory!r}).")
 
 
-def load_factory(path: str):
-    module_name, _, attr = path.partition(":")
-    try:
-        obj = importlib.import_module(module_name)
-        for part in attr.split("."):
-            obj = getattr(obj, part)
-    except (ImportError, AttributeError) as err:
-        raise ConfigError(f"env.factory {path!r} cannot be imported: {err}.") from None
-    return obj
-
-
 class _WrappedCopy:
     """Picklable constructor of one wrapped copy (SerialEnv/ParallelEnv need a callable)."""
 
@@ -132,7 +121,7 @@ class _WrappedCopy:
 
 
 def _build_raw(config: PettingZooConfig) -> ParallelEnv:
-    raw = load_factory(config.factory)(**config.kwargs)
+    raw = load_object(config.factory, "env.factory")(**config.kwargs)
     if not isinstance(raw, ParallelEnv):
         raise ConfigError(f"env.factory {config.factory!r} did not return a PettingZoo ParallelEnv.")
     return raw

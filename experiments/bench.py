@@ -17,15 +17,22 @@ import json
 import math
 import statistics
 import sys
+import tempfile
 import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import torch  # noqa: E402
+import yaml  # noqa: E402
 
+from algorithms.teaching.baselines import TEACHING_ALGORITHMS  # noqa: E402
+from dectl.loading import load_object  # noqa: E402
+from dectl.outputs import read_metrics, resident_mb  # noqa: E402
 from envs import BATCHED, make_env, pettingzoo_env  # noqa: E402
 from envs.base import GROUP  # noqa: E402
+from runtime.config import validate  # noqa: E402
+from runtime.run import run_experiment  # noqa: E402
 
 BATCHES = (1, 64, 1024, 16384)
 
@@ -88,7 +95,7 @@ def bench_envs(args) -> list[dict]:
 
 
 EXTERNAL = {  # label -> (factory, kwargs)
-    "mpe2 simple_spread": ("mpe2.simple_spread_v3:parallel_env", {"continuous_actions": False}),
+    "mpe2 simple_spread": ("mpe2.simple_spread_v4:parallel_env", {"continuous_actions": False}),
     "dectl hallway view": ("envs:pettingzoo_env", {"name": "hallway"}),
     "dectl mast view": ("envs:pettingzoo_env", {"name": "mast"}),
 }
@@ -96,12 +103,10 @@ EXTERNAL = {  # label -> (factory, kwargs)
 
 def bench_external(args) -> list[dict]:
     """Raw PettingZoo loop vs the same env through env=pettingzoo (TorchRL's PettingZooWrapper)."""
-    from envs.pettingzoo_view import load_factory
-
     rows = []
     for label, (factory, kwargs) in EXTERNAL.items():
         try:
-            raw_env = load_factory(factory)(**kwargs)
+            raw_env = load_object(factory, "factory")(**kwargs)
         except Exception as err:  # noqa: BLE001 - an optional package missing: skip its row
             print(f"skipping {label}: {err}")
             continue
@@ -125,11 +130,6 @@ def bench_external(args) -> list[dict]:
     return rows
 
 
-def _rss_mb() -> float:
-    with open("/proc/self/statm") as f:
-        return int(f.read().split()[1]) * 4096 / 2**20
-
-
 def bench_memory(args) -> list[dict]:
     B = 65536
     env = make_env({"name": "mast"}, num_envs=B, device=args.device, seed=0)
@@ -142,7 +142,7 @@ def bench_memory(args) -> list[dict]:
         td.set((GROUP, "action"), pool[i % 64])
         _, td = env.step_and_maybe_reset(td)
         if i in (100, args.memory_steps - 1):
-            rss.append(_rss_mb())
+            rss.append(resident_mb())
     rows = [{"env": "mast", "batch": B, "state_mb": state_mb, "step_tensordict_mb": step_mb,
              "rss_after_100_mb": rss[0], f"rss_after_{args.memory_steps}_mb": rss[1],
              "rss_growth_mb": rss[1] - rss[0]}]
@@ -158,13 +158,6 @@ TARGETS = {4: 0.63, 6: 0.25}
 
 def bench_train(args) -> list[dict]:
     """Greedy discounted return Σγᵗrₜ (200 episodes per evaluation) over wall-clock time, median over seeds."""
-    import tempfile
-
-    import yaml
-
-    from dectl.config import validate
-    from dectl.train import Trainer, read_metrics
-
     env_cfg = yaml.safe_load((Path(__file__).resolve().parents[1] / "conf/env/mast_reference.yaml").read_text())
     overrides = {}
     for item in args.algo:
@@ -182,12 +175,11 @@ def bench_train(args) -> list[dict]:
                    "budget": {"frames": 10**9, "eval_every": 2000, "eval_episodes": 200, "checkpoint_every": 10**9,
                               "max_seconds": args.train_seconds, "progress": False}}
             with tempfile.TemporaryDirectory() as run_dir:
-                trainer = Trainer(validate(cfg), run_dir)
-                summary = trainer.run()
+                summary = run_experiment(validate(cfg), run_dir).summary
                 metrics = read_metrics(Path(run_dir) / "metrics.csv")
             hit = next((r for r in metrics if r["eval_discounted_return"] >= TARGETS[grid]), None)
             runs.append({"frames_per_s": summary["frames_per_s"],
-                         "updates_per_s": trainer.algo.updates / summary["wall_time_s"],
+                         "updates_per_s": metrics[-1]["updates"] / summary["wall_time_s"],
                          "seconds_to_target": hit and hit["wall_time_s"], "frames_to_target": hit and hit["frames"],
                          "plateau_return": summary["final_discounted_return"]})
         row = {"env": "mast_reference", "grid": grid, "config": label, "target_return": TARGETS[grid],
@@ -209,9 +201,6 @@ def bench_train(args) -> list[dict]:
 
 def bench_advising(args) -> list[dict]:
     """Training steps/s of each teaching algorithm on Hallway with B sessions, and its cost over no_teaching."""
-    from algorithms.teaching import TEACHING_ALGORITHMS
-    from dectl.config import validate
-
     rows = []
     for batch in args.batches:
         base = None

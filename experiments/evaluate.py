@@ -5,7 +5,8 @@
 
 Loads each run's composed config and ``checkpoints/last.pt``, plays ``--episodes`` fresh greedy episodes (seeded by
 the run's seed, different from its training and evaluation episodes) and writes ``final_eval.json`` into the run
-directory; prints one row per run and the mean [95% bootstrap CI] over runs. For runs of the standard trainer.
+directory; prints one row per run and the mean [95% bootstrap CI] over runs. For runs of the standard training loop
+(an algorithm with a procedure of its own, such as LeCTR, evaluates itself in its run).
 """
 
 from __future__ import annotations
@@ -21,20 +22,21 @@ import torch  # noqa: E402
 from omegaconf import OmegaConf  # noqa: E402
 
 from dectl import checkpoint  # noqa: E402
-from dectl.config import validate  # noqa: E402
-from dectl.evaluation import evaluate  # noqa: E402
 from dectl.stats import bootstrap_ci  # noqa: E402
 from envs import make_env  # noqa: E402
+from envs.evaluation import evaluate  # noqa: E402
+from runtime.config import validate  # noqa: E402
 
 SEED_OFFSET = 2_000_003
 
 
 def evaluate_run(run: Path, episodes: int) -> dict[str, float]:
     exp = validate(OmegaConf.load(run / ".hydra" / "config.yaml"))
-    if exp.algorithm.runner is not None:
-        raise SystemExit(f"error: {run} is a {exp.algo.name} run, which evaluates itself (see its report.md).")
+    if exp.algorithm.procedure is not None:
+        raise SystemExit(f"error: {run} is a run of algo={exp.algo.name}, whose own procedure evaluates its "
+                         "policies (see its report.md); evaluate.py replays runs of the standard training loop.")
     algo = exp.algorithm(exp.algo, exp.info, torch.device("cpu"), exp.top.seed)
-    algo.load_state_dict(checkpoint.load(run / "checkpoints" / "last.pt")["algo"])
+    algo.load_state_dict(checkpoint.load(run / "checkpoints" / "last.pt")["procedure"]["algo"])
     seed = exp.top.seed + SEED_OFFSET
     env = make_env(exp.env, num_envs=episodes, seed=seed)
     metrics = evaluate(lambda td: algo.act(td, explore=False), env, exp.info.gamma, seed).means()

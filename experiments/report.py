@@ -28,8 +28,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 import numpy as np  # noqa: E402
 import yaml  # noqa: E402
 
-from dectl.stats import bootstrap_ci, bootstrap_curve, curve_auc, curve_final, welch_test  # noqa: E402
-from dectl.train import read_metrics  # noqa: E402
+from dectl.outputs import read_metrics  # noqa: E402
+from dectl.plots import Panel, plot_curves  # noqa: E402
+from dectl.stats import bootstrap_ci, curve_auc, curve_final, welch_test  # noqa: E402
 
 
 @dataclass
@@ -144,27 +145,12 @@ def write_csv(path: Path, rows: list[dict[str, str]]) -> None:
 
 
 def plot(groups: dict[str, Group], metric: str, path: Path) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(7, 4))
+    curves = {}
     for g in groups.values():
-        if not g.curves:
-            continue
-        n = min(len(c) for c in g.curves)
-        mean, lo, hi = bootstrap_curve(np.stack([c[:n] for c in g.curves]))
-        x = g.frames[0][:n]
-        ax.plot(x, mean, label=f"{g.label} (n={len(g.curves)})")
-        ax.fill_between(x, lo, hi, alpha=0.2)
-    ax.set_xlabel("frames")
-    ax.set_ylabel(metric.replace("_", " "))
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=7)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+        if g.curves:
+            n = min(len(c) for c in g.curves)
+            curves[f"{g.label} (n={len(g.curves)})"] = (g.frames[0][:n], np.stack([c[:n] for c in g.curves]))
+    plot_curves(path, [Panel(metric.replace("_", " "), curves)])
 
 
 def report(sweep: Path, metric: str = "eval_return", out: Path | None = None, also: tuple[str, ...] = ()) -> str:

@@ -20,9 +20,9 @@ from hydra.types import RunMode  # noqa: E402
 from omegaconf import DictConfig, OmegaConf  # noqa: E402
 
 from dectl.checkpoint import CheckpointError  # noqa: E402
-from dectl.config import validate  # noqa: E402
 from dectl.schema import ConfigError  # noqa: E402
-from dectl.train import Trainer  # noqa: E402
+from runtime.config import validate  # noqa: E402
+from runtime.run import run_experiment  # noqa: E402
 
 log = logging.getLogger("dectl")
 
@@ -49,23 +49,12 @@ def run(cfg: DictConfig) -> dict:
         torch.set_num_threads(exp.top.threads or 1)
     name = f"{exp.algo.name}-{exp.info.name}-seed{exp.top.seed}"
     log.info("%s %s in %s", "resuming" if resume else "running", name, run_dir)
-    runner = (exp.algorithm.runner or Trainer)(exp, run_dir, name)
-    summary = runner.run(resume=resume)
-    if hasattr(runner, "table"):
-        print(runner.table)
-        if "meta_training_steps_per_s" in summary:
-            log.info("meta-training: %.0f batched steps/s (%.0f session-steps/s) | run %.1f s",
-                     summary["meta_training_steps_per_s"], summary["meta_training_session_steps_per_s"],
-                     summary["wall_time_s"])
-        log.info("outputs: %s", run_dir)
-        return summary
-    log.info(
-        "final return %.3f (discounted %.3f), success %.2f, AUC return %.3f | %d frames in %.1f s (%.0f frames/s)",
-        summary["final_return"], summary["final_discounted_return"], summary["final_success"],
-        summary["auc_return"], summary["frames"], summary["wall_time_s"], summary["frames_per_s"],
-    )
+    outcome = run_experiment(exp, run_dir, name, resume=resume)
+    if outcome.report:
+        print(outcome.report)
+    log.info("%s", outcome.headline)
     log.info("outputs: %s", run_dir)
-    return summary
+    return outcome.summary
 
 
 @hydra.main(version_base="1.3", config_path="../conf", config_name="config")

@@ -5,8 +5,8 @@ from __future__ import annotations
 import pytest
 from conftest import run_cli, smoke_config
 
-from dectl.config import validate
 from dectl.schema import ConfigError
+from runtime.config import validate
 
 HALLWAY = {"name": "hallway"}
 IQL = {"name": "iql"}

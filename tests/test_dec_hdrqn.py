@@ -8,11 +8,13 @@ from conftest import smoke_config
 from tensordict import TensorDict
 from torch import nn
 
-from algorithms.cert import CERTBuffer
-from algorithms.hysteretic_loss import HystereticDQNLoss
-from algorithms.recurrent_q import RecurrentQNetwork
-from dectl.config import validate
+from algorithms.recurrent.cert import CERTBuffer
+from algorithms.recurrent.hysteretic_loss import HystereticDQNLoss
+from algorithms.recurrent.network import RecurrentQNetwork
+from dectl.outputs import read_metrics
 from dectl.schema import ConfigError
+from runtime.config import validate
+from runtime.run import run_experiment
 
 
 class LinearQ(nn.Module):
@@ -92,7 +94,7 @@ def test_padded_steps_add_no_loss_and_no_gradient():
 
 
 def test_written_out_loss_gradient_matches_finite_differences():
-    from algorithms.hysteretic_loss import _HystereticTD
+    from algorithms.recurrent.hysteretic_loss import _HystereticTD
 
     torch.manual_seed(0)
     b, tau, n, A = 6, 3, 2, 4
@@ -198,24 +200,22 @@ def test_bad_hyperparameters_are_refused():
 
 
 def test_dec_hdrqn_learns_the_coordination_game(tmp_path):
-    from dectl.train import Trainer
 
     algo = {"name": "dec_hdrqn", "num_envs": 16, "batch_size": 16, "buffer_episodes": 400, "warmup_episodes": 16,
             "epsilon_frames": 1500, "updates_per_frame": 0.1, "trace_length": 1, "target_update_every": 20}
     cfg = smoke_config({"name": "repeated_game", "preset": "coordination"}, algo, frames=3000, eval_every=500)
-    summary = Trainer(validate(cfg), tmp_path).run()
+    summary = run_experiment(validate(cfg), tmp_path).summary
     assert summary["final_success"] == 1.0
 
 
 def test_seeded_dec_hdrqn_solves_mast_3x3_with_a_small_budget(tmp_path):
-    from dectl.train import Trainer
 
     # 12k frames: seeds 0-5 all reach a success rate of 0.95-1.0 (at 8k frames, 0.84-1.0)
     budget = {"frames": 12000, "eval_every": 2000, "eval_episodes": 100, "checkpoint_every": 12000}
     env = {"name": "mast", "grid": 3}
     algo = {"name": "dec_hdrqn", "num_envs": 32, "epsilon_frames": 4000, "warmup_episodes": 32}
-    learned = Trainer(validate(smoke_config(env, algo, **budget)), tmp_path / "learned").run()
-    chance = Trainer(validate(smoke_config(env, {"name": "random"}, **budget)), tmp_path / "random").run()
+    learned = run_experiment(validate(smoke_config(env, algo, **budget)), tmp_path / "learned").summary
+    chance = run_experiment(validate(smoke_config(env, {"name": "random"}, **budget)), tmp_path / "random").summary
     assert learned["final_success"] >= 0.9
     assert learned["final_discounted_return"] > 2 * chance["final_discounted_return"]  # ≈ 0.7 vs ≈ 0.25
 
@@ -257,7 +257,6 @@ def test_beta_one_matches_torchrl_double_dqn_loss():
 def test_resume_mid_training_reproduces_the_uninterrupted_run(tmp_path):
     import math
 
-    from dectl.train import Trainer, read_metrics
 
     algo = {"name": "dec_hdrqn", "num_envs": 4, "batch_size": 8, "buffer_episodes": 16, "warmup_episodes": 2,
             "updates_per_frame": 0.1, "target_update_every": 5}
@@ -265,9 +264,9 @@ def test_resume_mid_training_reproduces_the_uninterrupted_run(tmp_path):
     def cfg(frames):
         return smoke_config({"name": "mast", "grid": 3}, algo, frames=frames, eval_every=200, checkpoint_every=200)
 
-    Trainer(validate(cfg(600)), tmp_path / "split").run()
-    Trainer(validate(cfg(1200)), tmp_path / "split").run(resume=True)
-    Trainer(validate(cfg(1200)), tmp_path / "whole").run()
+    run_experiment(validate(cfg(600)), tmp_path / "split")
+    run_experiment(validate(cfg(1200)), tmp_path / "split", resume=True)
+    run_experiment(validate(cfg(1200)), tmp_path / "whole")
 
     def rows(name):
         return [{k: None if math.isnan(v) else v for k, v in r.items() if k != "wall_time_s"}
@@ -322,13 +321,11 @@ def test_burn_in_loss_equals_running_the_network_through_prefix_and_trace():
 
 
 def test_dec_hdrqn_trains_with_burn_in(tmp_path):
-    from dectl.train import Trainer
 
     algo = {"name": "dec_hdrqn", "num_envs": 4, "batch_size": 8, "buffer_episodes": 16, "warmup_episodes": 2,
             "updates_per_frame": 0.1, "burn_in": 3}
-    summary = Trainer(validate(smoke_config({"name": "mast", "grid": 3}, algo, frames=600)), tmp_path).run()
+    summary = run_experiment(validate(smoke_config({"name": "mast", "grid": 3}, algo, frames=600)), tmp_path).summary
     assert summary["status"] == "completed"
-    from dectl.train import read_metrics
 
     assert read_metrics(tmp_path / "metrics.csv")[-1]["updates"] > 0
 

@@ -5,9 +5,9 @@ import math
 import pytest
 import torch
 
-from dectl.evaluation import evaluate, specialization_index
 from envs import make_env
 from envs.base import GROUP
+from envs.evaluation import evaluate, specialization_index
 
 
 def test_specialization_index_formula():

@@ -9,11 +9,15 @@ import pytest
 import torch
 from conftest import smoke_config
 
-from algorithms.learners import LearnerConfig, TabularQLearner
-from algorithms.lectr import LectrRun, SessionBatch, qtr_reward, tdg_reward, veg_reward
-from algorithms.lectr_policies import AdvisingPolicies
-from dectl.config import validate
+from algorithms.tabular.learners import LearnerConfig, TabularQLearner
+from algorithms.teaching.lectr.meta_rewards import qtr_reward, tdg_reward, veg_reward
+from algorithms.teaching.lectr.policies import AdvisingPolicies
+from algorithms.teaching.lectr.procedure import LectrProcedure
+from algorithms.teaching.lectr.sessions import SessionBatch
+from dectl.context import RunContext
 from dectl.schema import ConfigError
+from runtime.config import validate
+from runtime.run import run_experiment
 
 TINY = {"name": "lectr", "sessions": 8, "rounds": 1, "session_frames": 60, "test_sessions": 4, "test_frames": 60,
         "eval_every": 20, "eval_episodes": 4}
@@ -22,6 +26,11 @@ HALLWAY = {"name": "hallway", "length": 3}
 
 def experiment(**algo):
     return validate(smoke_config(HALLWAY, {**TINY, **algo}))
+
+
+def procedure(exp, run_dir, resume=False) -> LectrProcedure:
+    """LeCTR's procedure on a run directory of its own (what run_experiment builds)."""
+    return LectrProcedure(exp, RunContext(run_dir, progress=False, resume=resume))
 
 
 def learner():
@@ -81,7 +90,7 @@ def test_actors_see_only_their_own_meta_observations_and_the_critic_sees_all():
 
 def test_learners_reset_every_session_while_advisers_persist_and_learn(tmp_path, monkeypatch):
     exp = experiment(rounds=3)
-    run = LectrRun(exp, tmp_path)
+    run = procedure(exp, tmp_path)
     initial = {k: v.clone() for k, v in run.policies.state_dict().items()}
     starts, policies_seen = [], []
     original = SessionBatch.__init__
@@ -91,14 +100,14 @@ def test_learners_reset_every_session_while_advisers_persist_and_learn(tmp_path,
         starts.append(sum(float(lrn.q.abs().sum() + lrn.visits.sum()) for lrn in self.learners))
 
     monkeypatch.setattr(SessionBatch, "__init__", spy)
-    original_round = LectrRun._meta_train_round
+    original_round = LectrProcedure._meta_train_round
 
     def round_spy(self, r, bar):
         out = original_round(self, r, bar)
         policies_seen.append({k: v.clone() for k, v in self.policies.state_dict().items()})
         return out
 
-    monkeypatch.setattr(LectrRun, "_meta_train_round", round_spy)
+    monkeypatch.setattr(LectrProcedure, "_meta_train_round", round_spy)
     run.run()
     assert len(starts) == 3 + 2 and all(s == 0 for s in starts)  # 3 rounds + 2 meta-test batches, all fresh
     changed = [any(not torch.equal(a[k], b[k]) for k in a) for a, b in
@@ -109,8 +118,8 @@ def test_learners_reset_every_session_while_advisers_persist_and_learn(tmp_path,
 
 
 def test_advisers_save_and_load_round_trip(tmp_path):
-    LectrRun(experiment(), tmp_path / "a").run()
-    loaded = LectrRun(experiment(rounds=0, advisors=str(tmp_path / "a")), tmp_path / "b")
+    run_experiment(experiment(), tmp_path / "a")
+    loaded = procedure(experiment(rounds=0, advisors=str(tmp_path / "a")), tmp_path / "b")
     saved = torch.load(tmp_path / "a" / "advisers.pt", weights_only=True)["policies"]
     for k, v in loaded.policies.state_dict().items():
         assert torch.equal(v, saved[k])
@@ -118,14 +127,13 @@ def test_advisers_save_and_load_round_trip(tmp_path):
     # the same frozen advisers on the same held-out seeds give the same meta-test
     assert (tmp_path / "a" / "metrics.csv").read_text() == (tmp_path / "b" / "metrics.csv").read_text()
     with pytest.raises(ConfigError, match="holds no advisers.pt"):
-        LectrRun(experiment(advisors=str(tmp_path)), tmp_path / "c")
+        procedure(experiment(advisors=str(tmp_path)), tmp_path / "c")
 
 
 def test_a_large_communication_cost_lowers_the_learned_advising_rate(tmp_path):
     def advice_rate(cost):
         exp = experiment(rounds=4, session_frames=150, cost=cost, actor_lr=0.003, sessions=16)
-        run = LectrRun(exp, tmp_path / str(cost))
-        run.run()
+        run_experiment(exp, tmp_path / str(cost))
         rows = list(csv.DictReader(open(tmp_path / str(cost) / "meta_train.csv")))
         return float(rows[-1]["advice_given"]) / 150
 
@@ -135,7 +143,7 @@ def test_a_large_communication_cost_lowers_the_learned_advising_rate(tmp_path):
 
 def test_every_meta_reward_runs_and_the_run_writes_its_outputs(tmp_path):
     for kind in ("veg", "jvg", "qtr", "tdg"):
-        summary = LectrRun(experiment(meta_reward=kind), tmp_path / kind).run()
+        summary = run_experiment(experiment(meta_reward=kind), tmp_path / kind).summary
         assert summary["status"] == "completed" and summary["meta_reward"] == kind
         for name in ("metrics.csv", "meta_train.csv", "advisers.pt", "curve.png", "report.md", "summary.json"):
             assert (tmp_path / kind / name).stat().st_size > 0
@@ -144,8 +152,8 @@ def test_every_meta_reward_runs_and_the_run_writes_its_outputs(tmp_path):
 
 
 def test_resume_continues_meta_training_at_the_next_round(tmp_path):
-    LectrRun(experiment(rounds=1), tmp_path).run()
-    summary = LectrRun(experiment(rounds=2), tmp_path).run(resume=True)
+    run_experiment(experiment(rounds=1), tmp_path)
+    summary = run_experiment(experiment(rounds=2), tmp_path, resume=True).summary
     rows = list(csv.DictReader(open(tmp_path / "meta_train.csv")))
     assert [int(r["round"]) for r in rows] == [0, 1] and summary["status"] == "completed"
 
@@ -159,16 +167,16 @@ def test_bad_lectr_configs_are_refused(tmp_path):
         experiment(session_frames=3)
     with pytest.raises(ConfigError, match="algo.team lists 3 learners"):
         experiment(team=["q", "q", "q"])
-    with pytest.raises(ConfigError, match="at least two agents"):
+    with pytest.raises(ConfigError, match="at least 2 agents"):
         validate(smoke_config({"name": "hallway", "n_agents": 1}, TINY))
 
 
 def test_transfer_starts_every_session_from_the_pretrained_learner(tmp_path):
     exp = experiment(pretrain_agent=1, pretrain_env={"length": 5}, pretrain_frames=400)
-    run = LectrRun(exp, tmp_path)
+    run = procedure(exp, tmp_path)
     source, visits = run.pretrained["q"][0], run.pretrained["visits"][0]  # the longer hallway: 5 cells
     assert source.shape == (5, 3) and visits.sum() == 400
-    batch = run._batch(4, seed=1)
+    batch = run.batch(4, seed=1)
     assert torch.equal(batch.learners[1].q, source[:3].expand(4, 3, 3))  # rows of cells 0..2 reused
     assert torch.equal(batch.learners[1].visits, visits[:3].expand(4, 3))
     assert batch.learners[0].visits.sum() == 0  # the teammate starts new
@@ -181,7 +189,7 @@ def test_transfer_starts_every_session_from_the_pretrained_learner(tmp_path):
 ])
 def test_lectr_runs_with_more_agents_and_heterogeneous_teams(env, algo, tmp_path):
     exp = validate(smoke_config(env, {**TINY, **algo, "compare": ["no_teaching", "early_advising"]}))
-    run = LectrRun(exp, tmp_path)
+    run = procedure(exp, tmp_path)
     assert len(run.policies.pairs) == exp.info.n_agents * (exp.info.n_agents - 1)
-    summary = run.run()
+    summary = run.run().summary
     assert set(summary["per_session"]) == {"lectr", "no_teaching", "early_advising"}

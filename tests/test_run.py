@@ -17,10 +17,11 @@ from conftest import ROOT, run_cli, smoke_config
 
 from algorithms import ALGORITHMS
 from dectl import checkpoint
-from dectl.config import validate
+from dectl.outputs import read_metrics
 from dectl.schema import ConfigError
-from dectl.train import Trainer, read_metrics
 from envs import BATCHED
+from runtime.config import validate
+from runtime.run import run_experiment
 
 EXTERNAL = {"name": "pettingzoo", "factory": "envs:pettingzoo_env", "kwargs": {"name": "hallway", "length": 3},
             "horizon": 6}
@@ -46,13 +47,13 @@ def test_smoke_matrix(algo, env, tmp_path):
             validate(cfg)
         return
     exp = validate(cfg)
-    if exp.algorithm.runner is not None:  # LeCTR: meta-training, then meta-testing against no teaching
-        summary = exp.algorithm.runner(exp, tmp_path).run()
+    if exp.algorithm.procedure is not None:  # LeCTR: meta-training, then meta-testing against no teaching
+        summary = run_experiment(exp, tmp_path).summary
         rows = read_metrics(tmp_path / "metrics.csv")
         assert summary["status"] == "completed" and rows[-1]["frames"] == SMOKE_LECTR["test_frames"]
         assert "no_teaching_eval_return" in rows[0] and (tmp_path / "advisers.pt").is_file()
         return
-    summary = Trainer(exp, tmp_path).run()
+    summary = run_experiment(exp, tmp_path).summary
     rows = read_metrics(tmp_path / "metrics.csv")
     assert [r["frames"] for r in rows][0] == 0 and rows[-1]["frames"] >= 400
     assert summary["status"] == "completed" and summary["frames"] == rows[-1]["frames"]
@@ -60,7 +61,7 @@ def test_smoke_matrix(algo, env, tmp_path):
         assert key in summary
     assert summary["versions"]["torch"] == torch.__version__
     assert (tmp_path / "curve.png").stat().st_size > 0
-    assert checkpoint.load(tmp_path / "checkpoints" / "last.pt")["counters"]["frames"] == summary["frames"]
+    assert checkpoint.load(tmp_path / "checkpoints" / "last.pt")["procedure"]["counters"]["frames"] == summary["frames"]
     if algo in ("dec_drqn", "dec_hdrqn"):
         assert rows[-1]["updates"] > 0, "the smoke budget reached the learning phase"
 
@@ -156,15 +157,14 @@ def test_resume_refuses_a_corrupt_or_foreign_checkpoint(tmp_path):
 
 
 def test_checkpoint_of_another_environment_is_refused(tmp_path):
-    Trainer(validate(smoke_config({"name": "hallway"}, {"name": "iql"})), tmp_path).run()
-    other = Trainer(validate(smoke_config({"name": "mast"}, {"name": "iql"})), tmp_path)
+    run_experiment(validate(smoke_config({"name": "hallway"}, {"name": "iql"})), tmp_path)
     with pytest.raises(checkpoint.CheckpointError, match="does not match"):
-        other.run(resume=True)
+        run_experiment(validate(smoke_config({"name": "mast"}, {"name": "iql"})), tmp_path, resume=True)
 
 
 def test_max_seconds_stops_a_run_early_with_complete_outputs(tmp_path):
     cfg = smoke_config({"name": "mast"}, {"name": "iql"}, frames=10**9, eval_every=500, max_seconds=1.0)
-    summary = Trainer(validate(cfg), tmp_path).run()
+    summary = run_experiment(validate(cfg), tmp_path).summary
     assert summary["status"] == "completed" and summary["frames"] < 10**9
     assert 1.0 <= summary["wall_time_s"] < 30
 

@@ -8,10 +8,10 @@ from conftest import smoke_config
 from tensordict import TensorDict
 
 from algorithms import ALGORITHMS, algo_config
-from dectl.config import validate
-from dectl.train import Trainer
 from envs import make_env
 from envs.base import GROUP, EnvInfo
+from runtime.config import validate
+from runtime.run import run_experiment
 
 INFO = EnvInfo("toy", n_agents=2, n_actions=(2, 2), obs_dim=1, obs_cardinality=2, horizon=10, gamma=0.9)
 
@@ -106,7 +106,7 @@ def test_epsilon_decays_linearly_over_frames():
 def test_iql_learns_the_coordination_game(tmp_path):
     cfg = smoke_config({"name": "repeated_game", "preset": "coordination"}, {"name": "iql", "epsilon_frames": 500},
                        frames=1500, eval_every=500)
-    summary = Trainer(validate(cfg), tmp_path).run()
+    summary = run_experiment(validate(cfg), tmp_path).summary
     assert summary["final_success"] == 1.0 and summary["final_return"] == 1.0
 
 
@@ -115,7 +115,7 @@ def test_iql_learns_hallway_of_length_three(tmp_path):
     sessions must reach the goal together."""
     algo = {"name": "iql", "epsilon_frames": 6000, "num_envs": 8, "sessions": 8}
     cfg = smoke_config({"name": "hallway", "length": 3}, algo, frames=80_000, eval_every=8000, eval_episodes=32)
-    summary = Trainer(validate(cfg), tmp_path).run()
+    summary = run_experiment(validate(cfg), tmp_path).summary
     finals = summary["per_session"]["sessions"]["final_return"]
     assert sum(f == 1.0 for f in finals) >= 6, finals
 

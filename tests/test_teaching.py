@@ -7,8 +7,9 @@ import pytest
 import torch
 from conftest import smoke_config
 
-from algorithms.advising import AdvisingProtocol
-from algorithms.heuristics import (
+from algorithms.tabular.learners import LearnerConfig, TabularActorCritic, TabularQLearner
+from algorithms.teaching.advising import AdvisingProtocol
+from algorithms.teaching.heuristics import (
     AdHoc,
     AskImportant,
     AskUncertain,
@@ -19,11 +20,12 @@ from algorithms.heuristics import (
     NoTeaching,
     QTeaching,
 )
-from algorithms.learners import LearnerConfig, TabularActorCritic, TabularQLearner
-from dectl.config import validate
+from dectl.outputs import read_metrics
 from dectl.schema import ConfigError
 from envs import make_env
 from envs.base import GROUP
+from runtime.config import validate
+from runtime.run import run_experiment
 
 GEN = torch.Generator().manual_seed(0)
 
@@ -212,7 +214,7 @@ def test_bad_teaching_configs_are_refused():
         validate(smoke_config(env, {"name": "early_advising", "cost": -0.1}))
     with pytest.raises(ConfigError, match="algo.team has unknown learner kinds"):
         validate(smoke_config(env, {"name": "no_teaching", "team": ["q", "sarsa"]}))
-    with pytest.raises(ConfigError, match="at least two agents"):
+    with pytest.raises(ConfigError, match="at least 2 agents"):
         validate(smoke_config({"name": "hallway", "n_agents": 1}, {"name": "early_advising"}))
     with pytest.raises(ConfigError, match="multiple of algo.sessions"):
         validate(smoke_config(env, {"name": "no_teaching", "sessions": 3}))
@@ -238,11 +240,10 @@ def test_learners_reset_to_fresh_tables():
 
 
 def test_heterogeneous_team_trains_end_to_end(tmp_path):
-    from dectl.train import Trainer
 
     env = {"name": "hallway", "length": 3, "jumpers": [1]}
     algo = {"name": "early_advising", "team": ["q", "actor_critic"], "budget": 50}
-    summary = Trainer(validate(smoke_config(env, algo, frames=600)), tmp_path).run()
+    summary = run_experiment(validate(smoke_config(env, algo, frames=600)), tmp_path).summary
     assert summary["status"] == "completed"
     rows = (tmp_path / "metrics.csv").read_text().splitlines()
     header = rows[0].split(",")
@@ -255,15 +256,14 @@ def test_heterogeneous_team_trains_end_to_end(tmp_path):
 def test_resume_mid_session_reproduces_the_uninterrupted_run(name, tmp_path):
     import math
 
-    from dectl.train import Trainer, read_metrics
 
     def cfg(frames):
         return smoke_config({"name": "hallway", "length": 4}, {"name": name, "sessions": 4, "budget": 40},
                             frames=frames, eval_every=200, checkpoint_every=200)
 
-    Trainer(validate(cfg(600)), tmp_path / "split").run()
-    Trainer(validate(cfg(1200)), tmp_path / "split").run(resume=True)
-    Trainer(validate(cfg(1200)), tmp_path / "whole").run()
+    run_experiment(validate(cfg(600)), tmp_path / "split")
+    run_experiment(validate(cfg(1200)), tmp_path / "split", resume=True)
+    run_experiment(validate(cfg(1200)), tmp_path / "whole")
 
     def rows(run):
         return [{k: None if math.isnan(v) else v for k, v in r.items() if k != "wall_time_s"}
@@ -275,11 +275,10 @@ def test_resume_mid_session_reproduces_the_uninterrupted_run(name, tmp_path):
 
 
 def test_a_run_of_several_sessions_reports_each_session(tmp_path):
-    from dectl.train import Trainer
 
     cfg = smoke_config({"name": "hallway", "length": 3}, {"name": "early_advising", "sessions": 4, "budget": 5},
                        frames=800, eval_every=200)
-    summary = Trainer(validate(cfg), tmp_path).run()
+    summary = run_experiment(validate(cfg), tmp_path).summary
     sessions = summary["per_session"]["sessions"]
     assert len(sessions["auc_return"]) == len(sessions["final_return"]) == 4
     assert sessions["advice_given"] == [10.0] * 4  # two teachers per session, each spending its budget of 5

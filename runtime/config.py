@@ -1,4 +1,4 @@
-"""The composed experiment config, validated before any work (ARCHITECTURE.md "Config composes, code computes").
+"""The composed experiment config, validated before any work (docs/ARCHITECTURE.md "Config composes, code computes").
 
 ``validate(cfg)`` checks every group against its schema (unknown key, wrong type, out-of-range value) and the
 algorithm × environment pair against the algorithm's capability flags, and returns an :class:`Experiment` of typed
@@ -15,10 +15,11 @@ import torch
 from omegaconf import DictConfig, OmegaConf
 
 from algorithms import ALGORITHMS, algo_config
-from dectl.loggers import LoggerConfig
 from dectl.schema import ConfigError, build, param
 from envs import env_config, env_info
 from envs.base import EnvInfo
+from runtime.loggers import LoggerConfig
+from runtime.training import TrainingLoop
 
 
 @dataclass
@@ -60,6 +61,11 @@ class Experiment:
     def algorithm(self):
         return ALGORITHMS[self.algo.name]
 
+    @property
+    def procedure(self) -> type:
+        """What runs this experiment: the algorithm's own outer loop, or the standard training loop."""
+        return self.algorithm.procedure or TrainingLoop
+
     def device(self) -> torch.device:
         if self.top.device == "auto":
             return torch.device("cuda" if torch.cuda.is_available() else "cpu")
@@ -89,8 +95,6 @@ def validate(cfg: DictConfig | Mapping) -> Experiment:
     info = env_info(env)
     ALGORITHMS[algo.name].check_env(info)
     ALGORITHMS[algo.name].check_config(algo, info)
-    sessions = getattr(algo, "sessions", 1)
-    if ALGORITHMS[algo.name].runner is None and budget.eval_episodes % sessions:
-        raise ConfigError(f"budget.eval_episodes ({budget.eval_episodes}) must be a multiple of algo.sessions "
-                          f"({sessions}): each session plays an equal share of the evaluation episodes.")
-    return Experiment(top, env, algo, budget, logger, info)
+    exp = Experiment(top, env, algo, budget, logger, info)
+    exp.procedure.check(exp)
+    return exp

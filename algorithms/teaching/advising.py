@@ -1,4 +1,4 @@
-"""Action advising between learning agents (SPEC.md §3.4): the protocol and the heuristic advisers.
+"""Action advising between learning agents (docs/SPEC.md §3.4): the protocol and the heuristic advisers.
 
 Every agent can be a student and a teacher. At each step, for each student i:
 
@@ -29,8 +29,8 @@ from dataclasses import dataclass
 
 import torch
 
-from algorithms.base import greedy
-from algorithms.learners import TaskLearner
+from algorithms.exploration import greedy
+from algorithms.tabular.learners import TaskLearner
 from dectl.schema import ConfigError
 
 
@@ -124,8 +124,6 @@ class AdvisingProtocol:
                  priority: list[int] | None = None, share_intended: bool = True,
                  obs_map: Callable[[int, int, torch.Tensor], torch.Tensor] | None = None, device="cpu"):
         n = len(learners)
-        if n < 2:
-            raise ConfigError("advising needs a team of at least two agents.")
         if budget is not None and budget < 0:
             raise ConfigError(f"algo.budget must be ≥ 0 or null for unlimited (got {budget}).")
         if cost < 0:

@@ -25,7 +25,7 @@ from dataclasses import dataclass
 
 import torch
 
-from algorithms.base import greedy, linear_schedule
+from algorithms.exploration import greedy, linear_schedule
 from dectl.schema import ConfigError, param, prob
 
 LEARNER_KINDS = ("q", "hysteretic_q", "actor_critic")

@@ -1,6 +1,6 @@
-"""Teaching algorithms: task-level learners + the advising protocol + one adviser (SPEC.md §3.4).
+"""Teaching algorithms: task-level learners + the advising protocol + one adviser (docs/SPEC.md §3.4).
 
-``algo=<heuristic>`` for each baseline of ``algorithms/heuristics.py``. A run trains ``sessions`` independent teams
+``algo=<heuristic>`` for each baseline of ``algorithms/teaching/heuristics.py``. A run trains ``sessions`` independent teams
 at once (one episode stream per session; a batch slot per session), each team of task-level learners from scratch
 with advising on; evaluations are greedy task-level policies with advising off, episode b of the evaluation batch
 being played by session b // (M / sessions). Every evaluation row also carries the advising accounting (per session,
@@ -9,16 +9,16 @@ summed over agents, since the start): advice requested / given / used, budget le
 
 from __future__ import annotations
 
-import importlib
 from dataclasses import dataclass
 from typing import ClassVar
 
 import torch
 from tensordict import TensorDictBase
 
-from algorithms.advising import Adviser, AdvisingProtocol
 from algorithms.base import Algorithm
-from algorithms.heuristics import (
+from algorithms.tabular.learners import LearnerConfig, TabularQLearner, check_team, make_learner, team_kinds
+from algorithms.teaching.advising import Adviser, AdvisingProtocol
+from algorithms.teaching.heuristics import (
     AdHoc,
     AskImportant,
     AskUncertain,
@@ -29,8 +29,8 @@ from algorithms.heuristics import (
     NoTeaching,
     QTeaching,
 )
-from algorithms.learners import LearnerConfig, TabularQLearner, check_team, make_learner, team_kinds
-from dectl.schema import ConfigError, check_ranges, param, prob
+from dectl.loading import load_object
+from dectl.schema import check_ranges, param, prob
 from envs.base import GROUP, EnvInfo
 
 
@@ -72,27 +72,14 @@ class AdHocConfig(TeachingConfig):
     upsilon_give: float = param(1.5, "υ_b: the teacher gives with probability 1 − (1 + υ_b)^(−ψ(s))", gt=0.0)
 
 
-def load_callable(spec: str, key: str):
-    module, _, attr = spec.partition(":")
-    try:
-        return getattr(importlib.import_module(module), attr)
-    except (ImportError, AttributeError, ValueError) as err:
-        raise ConfigError(f"{key}={spec!r} is not an importable module:callable ({err}).") from None
-
-
 class TeachingAlgorithm(Algorithm):
     """Base of the ``algo=<heuristic>`` classes; subclasses set ``name``, ``Config`` and ``make_adviser``."""
 
     Config: ClassVar[type] = TeachingConfig
     needs_discrete_observations = True
+    min_agents = 2
     metric_keys = ("td_error", "epsilon", "advice_requested", "advice_given", "advice_used", "budget_left",
                    "comm_cost")
-
-    @classmethod
-    def check_env(cls, info: EnvInfo) -> None:
-        super().check_env(info)
-        if info.n_agents < 2:
-            raise ConfigError(f"algo={cls.name} needs a team of at least two agents (env={info.name} has one).")
 
     def __init__(self, config: TeachingConfig, info: EnvInfo, device, seed: int):
         super().__init__(config, info, device, seed)
@@ -103,7 +90,7 @@ class TeachingAlgorithm(Algorithm):
                          self.device, self.rng)
             for i, kind in enumerate(kinds)
         ]
-        obs_map = load_callable(config.obs_map, "algo.obs_map") if config.obs_map else None
+        obs_map = load_object(config.obs_map, "algo.obs_map") if config.obs_map else None
         self.protocol = AdvisingProtocol(self.learners, config.sessions, config.budget, config.cost,
                                          config.priority, config.share_intended, obs_map, self.device)
         self.adviser = self.make_adviser()

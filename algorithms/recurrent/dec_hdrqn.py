@@ -19,10 +19,11 @@ import torch
 from tensordict import TensorDict, TensorDictBase
 from torchrl.objectives import HardUpdate
 
-from algorithms.base import Algorithm, greedy, linear_schedule
-from algorithms.cert import CERTBuffer
-from algorithms.hysteretic_loss import HystereticDQNLoss
-from algorithms.recurrent_q import RecurrentQNetwork
+from algorithms.base import Algorithm
+from algorithms.exploration import epsilon_greedy, linear_schedule
+from algorithms.recurrent.cert import CERTBuffer
+from algorithms.recurrent.hysteretic_loss import HystereticDQNLoss
+from algorithms.recurrent.network import RecurrentQNetwork
 from dectl.schema import ConfigError, param, prob
 from envs.base import GROUP, EnvInfo
 
@@ -105,10 +106,7 @@ class DecHDRQN(Algorithm):
         is_init = td.get("is_init", None)
         reset = None if is_init is None else is_init.view(B, 1, 1).expand(B, 1, self.info.n_agents)
         q, (h, c) = self.net(obs.unsqueeze(1), (h, c), reset)
-        action = greedy(q[:, 0], self._valid, self.rng)
-        if explore:
-            explore_mask = torch.rand(action.shape, generator=self.rng, device=self.device) < self.epsilon
-            action = torch.where(explore_mask, self.random_actions(B), action)
+        action = epsilon_greedy(q[:, 0], self._valid, self.epsilon if explore else 0.0, self.rng)
         td.set((GROUP, "action"), action)
         td.set((GROUP, "rnn_h"), h)
         td.set((GROUP, "rnn_c"), c)

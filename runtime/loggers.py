@@ -1,7 +1,7 @@
 """Experiment loggers chosen by ``logger=`` (csv, tensorboard, wandb, rerun).
 
-``metrics.csv`` in the run directory is always written by the trainer (it is what ``report.py`` reads); a logger adds
-a second sink. TensorBoard and W&B go through TorchRL's loggers. The rerun logger writes ``<run dir>/run.rrd`` with
+``metrics.csv`` in the run directory is always written (it is what ``report.py`` reads); a logger adds a second sink
+(the :class:`~dectl.context.Logger` interface). TensorBoard and W&B go through TorchRL's loggers. The rerun logger writes ``<run dir>/run.rrd`` with
 the training scalars on the ``frames`` timeline and, for each evaluation, a replay of the first evaluation episodes
 (agents' and targets' grid cells per step on the ``eval_step`` timeline).
 """
@@ -13,6 +13,7 @@ import os
 from dataclasses import dataclass
 from pathlib import Path
 
+from dectl.context import Logger
 from dectl.schema import param
 
 
@@ -21,22 +22,6 @@ class LoggerConfig:
     name: str = param("csv", "second sink besides metrics.csv", choices=("csv", "tensorboard", "wandb", "rerun"))
     project: str = param("dectl", "W&B project name (offline mode: nothing leaves the machine)")
     replay_episodes: int = param(1, "rerun: evaluation episodes replayed per evaluation", ge=0)
-
-
-class Logger:
-    """No second sink (``logger=csv``)."""
-
-    def log(self, row: dict[str, float], frames: int) -> None:
-        pass
-
-    def begin_eval(self, frames: int) -> None:
-        pass
-
-    def eval_step(self, env, t: int) -> None:
-        pass
-
-    def close(self) -> None:
-        pass
 
 
 class TorchRLLogger(Logger):

@@ -20,8 +20,9 @@ from dataclasses import dataclass
 import torch
 from tensordict import TensorDictBase
 
-from algorithms.base import Algorithm, greedy, linear_schedule
-from algorithms.learners import apply_tabular_update
+from algorithms.base import Algorithm
+from algorithms.exploration import epsilon_greedy, linear_schedule
+from algorithms.tabular.learners import apply_tabular_update
 from dectl.schema import ConfigError, param, prob
 from envs.base import GROUP, EnvInfo
 
@@ -91,11 +92,7 @@ class TabularQ(Algorithm):
 
     def act(self, td: TensorDictBase, explore: bool) -> TensorDictBase:
         q = self.q_values(td.get((GROUP, "observation_index")))
-        action = greedy(q, self._valid, self.rng)
-        if explore:
-            B, n = action.shape
-            explore_mask = torch.rand(B, n, generator=self.rng, device=self.device) < self.epsilon
-            action = torch.where(explore_mask, self.random_actions(B), action)
+        action = epsilon_greedy(q, self._valid, self.epsilon if explore else 0.0, self.rng)
         td.set((GROUP, "action"), action)
         return td
 

@@ -1,4 +1,5 @@
-"""LeCTR's advising level (SPEC.md §3.5): per-agent student and teacher actors and the centralized critic.
+"""LeCTR's config and its advising level (docs/SPEC.md §3.5): per-agent student and teacher actors and the
+centralized critic.
 
 Pairs p = (student i, teacher j), i ≠ j, in a fixed order. Meta-observations, for a batch B of sessions:
 
@@ -17,10 +18,81 @@ early.
 from __future__ import annotations
 
 import copy
+from dataclasses import dataclass
 
 import torch
 from torch import nn
 from torch.nn import functional as F
+
+from algorithms.tabular.learners import LearnerConfig, check_team
+from algorithms.teaching.advising import Adviser
+from algorithms.teaching.baselines import HEURISTICS
+from dectl.schema import ConfigError, check_ranges, param
+from envs.base import EnvInfo
+
+META_REWARDS = ("veg", "jvg", "qtr", "tdg")
+
+
+@dataclass
+class LectrConfig:
+    """LeCTR: advising policies learned across sessions of task-level learning (docs/SPEC.md §3.5)."""
+
+    name: str = param("lectr", "algorithm name")
+    learner: LearnerConfig = param(help="the task-level learners' hyperparameters", factory=LearnerConfig)
+    team: list[str] = param(help="per-agent learner kinds; [] = learner.kind for every agent", factory=list)
+    meta_reward: str = param("veg", "meta-reward: veg, jvg, qtr or tdg", choices=META_REWARDS)
+    veg_threshold: float = param(0.0, "τ of VEG: a value gain above it counts", ge=0.0)
+    jvg_episodes: int = param(1, "greedy rollouts per session and step for JVG", ge=1)
+    cost: float = param(0.0, "communication cost c subtracted from the meta-reward per advice", ge=0.0)
+    budget: int | None = param(None, "advice each agent may give per session (null = unlimited)", ge=0)
+    priority: list[int] | None = param(None, "fixed order in which teammates answer a student (null: i+1, i+2, …)")
+    sessions: int = param(32, "meta-training sessions run at once (one batch slot each)", ge=1)
+    rounds: int = param(8, "meta-training rounds; each re-initialises every task-level learner", ge=0)
+    session_frames: int = param(3000, "steps of one meta-training session", ge=1)
+    update_every: int = param(4, "steps between advising-policy updates (each on the meta-transitions since)", ge=1)
+    test_sessions: int = param(10, "meta-test sessions (held-out seeds), for LeCTR and for no teaching", ge=2)
+    test_frames: int = param(3000, "steps of one meta-test session", ge=1)
+    eval_every: int = param(250, "meta-test frames between greedy evaluations", ge=1)
+    eval_episodes: int = param(10, "greedy evaluation episodes per test session", ge=1)
+    hidden: int = param(64, "hidden units of the advising networks", ge=1)
+    actor_lr: float = param(3e-4, "learning rate of the advising actors", gt=0.0)
+    critic_lr: float = param(1e-3, "learning rate of the centralized critic", gt=0.0)
+    meta_gamma: float = param(0.9, "discount γ̃ of the advising level", ge=0.0, lt=1.0)
+    entropy: float = param(0.01, "entropy bonus of the advising actors", ge=0.0)
+    target_tau: float = param(0.01, "Polyak rate of the critic's target copy", gt=0.0, le=1.0)
+    advisors: str | None = param(None, "a LeCTR run directory whose advisers.pt initialises the advising policies")
+    pretrain_agent: int | None = param(None, "transfer: this agent's learner starts every session pre-trained", ge=0)
+    pretrain_env: dict = param(help="transfer: env options of the related task it is pre-trained on (e.g. length)",
+                               factory=dict)
+    pretrain_frames: int = param(3000, "transfer: steps of pre-training (a team without teaching)", ge=1)
+    compare: list[str] = param(help="teaching baselines meta-tested on the same seeds, learners and budget",
+                               factory=lambda: ["no_teaching"])
+
+    def check(self, prefix: str) -> None:
+        check_ranges(self.learner, f"{prefix}.learner")
+        check_team(self.team, prefix)
+        unknown = [k for k in self.compare if k not in HEURISTICS]
+        if unknown:
+            raise ConfigError(f"{prefix}.compare has unknown baselines {unknown} (known: {', '.join(HEURISTICS)}).")
+        if "no_teaching" not in self.compare:
+            raise ConfigError(f"{prefix}.compare must include no_teaching (the reference of every comparison).")
+
+
+class MetaActions(Adviser):
+    """Carries out meta-actions sampled beforehand: request[B, n], advice[B, P] (A = no advice)."""
+
+    def __init__(self, request, advice, pairs, none: int):
+        self.request_, self.advice_, self.none = request, advice, none
+        self.pair_index = {pair: p for p, pair in enumerate(pairs)}
+
+    def request(self, view):
+        return self.request_[:, view.student] == 1
+
+    def advise(self, view):
+        a = self.advice_[:, self.pair_index[(view.student.student, view.teacher)]]
+        return a != self.none, a.clamp(max=self.none - 1)
+
+
 
 
 def mlp(inputs: int, hidden: int, outputs: int) -> nn.Sequential:
@@ -148,3 +220,8 @@ class AdvisingPolicies(nn.Module):
     def load_optim_state(self, state: dict) -> None:
         self.actor_opt.load_state_dict(state["actor_opt"])
         self.critic_opt.load_state_dict(state["critic_opt"])
+
+
+def make_policies(cfg: LectrConfig, info: EnvInfo, device) -> AdvisingPolicies:
+    return AdvisingPolicies(info.n_agents, info.obs_dim, info.n_actions, cfg.hidden, cfg.actor_lr, cfg.critic_lr,
+                            cfg.meta_gamma, cfg.entropy, cfg.target_tau).to(device)

@@ -24,9 +24,9 @@ from __future__ import annotations
 
 import torch
 
-from algorithms.advising import Adviser, PairView, StudentView, importance, teacher_action
-from algorithms.base import greedy
-from algorithms.learners import session_rows
+from algorithms.exploration import greedy
+from algorithms.tabular.learners import session_rows
+from algorithms.teaching.advising import Adviser, PairView, StudentView, importance, teacher_action
 
 
 class NoTeaching(Adviser):

@@ -1,0 +1,41 @@
+"""Action selection shared by every learner: greedy with random tie-breaking, ε-greedy, linear schedules.
+
+TorchRL's ``EGreedyModule`` draws from the global random generator with one ε per call; DecTL's learners draw from
+their own ``torch.Generator`` (one stream per learner, so that a seed fixes a learner's every decision whatever else
+runs in the process) and mask each agent's own action set, hence this one helper.
+"""
+
+from __future__ import annotations
+
+import torch
+
+
+def linear_schedule(start: float, end: float, duration: int, step: int) -> float:
+    """Linear interpolation from ``start`` to ``end`` over ``duration`` steps, then constant."""
+    if duration <= 0:
+        return end
+    return start + (end - start) * min(1.0, step / duration)
+
+
+def greedy(q: torch.Tensor, valid: torch.Tensor, generator: torch.Generator) -> torch.Tensor:
+    """Argmax over the last dim of ``q`` among ``valid`` actions, ties broken uniformly at random."""
+    q = q.masked_fill(~valid, -torch.inf)
+    best = q == q.max(-1, keepdim=True).values
+    scores = torch.rand(q.shape, generator=generator, device=q.device) + best.float()
+    return scores.argmax(-1)
+
+
+def random_valid(valid: torch.Tensor, shape: torch.Size | tuple[int, ...], generator: torch.Generator) -> torch.Tensor:
+    """Uniformly random actions of shape ``shape`` among ``valid`` [..., A] (broadcast against ``shape + (A,)``)."""
+    scores = torch.rand(*shape, valid.shape[-1], generator=generator, device=valid.device)
+    return scores.masked_fill(~valid, -1.0).argmax(-1)
+
+
+def epsilon_greedy(q: torch.Tensor, valid: torch.Tensor, epsilon: float, generator: torch.Generator) -> torch.Tensor:
+    """Greedy actions over ``q`` [..., A] among ``valid``, each replaced with probability ε by a uniformly random
+    valid action (ε = 0: greedy)."""
+    action = greedy(q, valid, generator)
+    if epsilon <= 0:
+        return action
+    explore = torch.rand(action.shape, generator=generator, device=action.device) < epsilon
+    return torch.where(explore, random_valid(valid, action.shape, generator), action)

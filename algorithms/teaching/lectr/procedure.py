@@ -1,0 +1,253 @@
+"""LeCTR — learning when and what to advise (docs/SPEC.md §3.5): ``algo=lectr``, a procedure of two phases.
+
+1. **Meta-training** (``rounds`` rounds): each round starts ``sessions`` independent sessions at once — every
+   task-level learner re-initialised, one batch slot per session (``sessions.py``) — and trains them for
+   ``session_frames`` steps with advising by the shared advising policies (``policies.py``), which persist and learn
+   across rounds from one meta-transition per step and session: õ_t, ã_t, the team meta-reward r̃_t
+   (``meta_rewards.py``; summed over students, minus c per advice exchanged) and õ_{t+1} computed after the
+   task-level updates. Per round a row of ``meta_train.csv``, then ``advisers.pt`` (the policies) and a checkpoint
+   (resume continues at the next round).
+2. **Meta-testing**: the advising policies frozen, ``test_sessions`` fresh teams on held-out seeds train for
+   ``test_frames`` steps with LeCTR advising, and the same number with each baseline of ``compare`` on the same
+   seeds; the greedy task-level team of every session is evaluated every ``eval_every`` frames on ``eval_episodes``
+   episodes. ``metrics.csv`` holds LeCTR's curve (means over test sessions) with the baselines' curves beside it;
+   the run ends with a table of LeCTR vs each baseline (AUC, final return, advice exchanged; 95% bootstrap CI over
+   test sessions, Welch tests) in ``report.md`` and ``curve.png``.
+
+``advisors=<run dir>`` loads a previous run's ``advisers.pt`` before meta-training (``rounds=0``: meta-test only).
+The budget group is not used except for its ``progress`` flag: LeCTR's lengths are its own options. Everything is
+written through the runtime's :class:`~dectl.context.RunContext`.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import asdict
+from pathlib import Path
+
+import torch
+
+from algorithms.base import Algorithm, Procedure
+from algorithms.tabular.learners import team_kinds
+from algorithms.teaching.baselines import make_heuristic
+from algorithms.teaching.heuristics import NoTeaching
+from algorithms.teaching.lectr.policies import AdvisingPolicies, LectrConfig, make_policies
+from algorithms.teaching.lectr.sessions import SessionBatch
+from dectl.context import Outcome
+from dectl.outputs import resident_mb
+from dectl.plots import Panel
+from dectl.schema import ConfigError
+from dectl.stats import bootstrap_ci, curve_auc, curve_final, welch_test
+from envs import env_config, env_info
+from envs.base import EnvInfo
+
+TEST_SEED_OFFSET = 500_000
+EVAL_KEYS = ("eval_return", "eval_discounted_return", "eval_success", "eval_length")
+ADVICE_KEYS = ("advice_requested", "advice_given", "advice_used", "comm_cost")
+
+
+def load_advisers(path: Path, policies: AdvisingPolicies) -> None:
+    file = path / "advisers.pt" if path.is_dir() else path
+    if not file.is_file():
+        raise ConfigError(f"algo.advisors={path} holds no advisers.pt (a LeCTR run directory is expected).")
+    state = torch.load(file, map_location="cpu", weights_only=True)
+    try:
+        policies.load_state_dict(state["policies"])
+    except (KeyError, RuntimeError) as err:
+        raise ConfigError(f"algo.advisors={path}: its advising policies do not fit this team and environment "
+                          f"({type(err).__name__}).") from None
+
+
+class LectrProcedure(Procedure):
+    """Meta-training rounds, then meta-testing against the baselines (see the module docstring)."""
+
+    def __init__(self, exp, ctx):
+        super().__init__(exp, ctx)
+        self.cfg, self.info = exp.algo, exp.info
+        self.device, self.seed = exp.device(), exp.top.seed
+        torch.manual_seed(self.seed)
+        self.policies = make_policies(self.cfg, self.info, self.device)
+        if self.cfg.advisors:
+            load_advisers(Path(self.cfg.advisors), self.policies)
+        self.pretrained = self._pretrain() if self.cfg.pretrain_agent is not None else None
+        self.meta_train = ctx.table("meta_train.csv")
+        self.metrics = ctx.table("metrics.csv", ["frames", *EVAL_KEYS, *ADVICE_KEYS, *(
+            f"{m}_{k}" for m in self.cfg.compare for k in (*EVAL_KEYS, "advice_given"))])
+        self.round = 0
+
+    def _pretrain(self) -> dict:
+        """Transfer: train a team without teaching on the related task; keep the chosen agent's learner."""
+        cfg = self.cfg
+        related = env_config({**asdict(self.exp.env), **cfg.pretrain_env})
+        info = env_info(related)
+        if (info.n_agents, info.n_actions) != (self.info.n_agents, self.info.n_actions):
+            raise ConfigError("algo.pretrain_env must keep the team and its action spaces (it changes "
+                              f"{(self.info.n_agents, self.info.n_actions)} to {(info.n_agents, info.n_actions)}).")
+        batch = SessionBatch(cfg, related, info, 1, TEST_SEED_OFFSET * 2 + self.seed, self.device)
+        for _ in range(cfg.pretrain_frames):
+            batch.step(NoTeaching(), learn_advisers=False)
+        return batch.learners[cfg.pretrain_agent].state_dict()
+
+    def batch(self, sessions: int, seed: int) -> SessionBatch:
+        return SessionBatch(self.cfg, self.exp.env, self.info, sessions, seed, self.device, self.pretrained)
+
+    # ------------------------------------------------------------------ checkpoints
+    def _advisers(self) -> dict:
+        return {"policies": self.policies.state_dict(),
+                "info": {"n_agents": self.info.n_agents, "obs_dim": self.info.obs_dim}}
+
+    def _state(self) -> dict:
+        return {"round": self.round, "policies": self.policies.state_dict(), "optim": self.policies.optim_state(),
+                "torch_rng": torch.get_rng_state()}
+
+    def _load(self, state: dict) -> None:
+        self.policies.load_state_dict(state["policies"])
+        self.policies.load_optim_state(state["optim"])
+        self.round = int(state["round"])
+        torch.set_rng_state(state["torch_rng"])
+
+    # ------------------------------------------------------------------ the two phases
+    def run(self) -> Outcome:
+        ctx, cfg = self.ctx, self.cfg
+        ctx.restore(self._load)
+        total = (cfg.rounds - self.round) * cfg.session_frames + (1 + len(cfg.compare)) * cfg.test_frames
+        bar = ctx.progress(total, f"lectr on {self.info.name}: meta-training", unit="step")
+        start = time.perf_counter()
+        try:
+            while self.round < cfg.rounds:
+                row = self._meta_train_round(self.round, bar)
+                ctx.write(self.meta_train, {**row, "wall_time_s": ctx.wall()}, row["frames"], prefix="meta_train/")
+                ctx.save("advisers.pt", self._advisers())
+                self.round += 1
+                ctx.save_checkpoint(self._state())
+                bar.set_postfix(round=self.round, success=f"{row['end_success']:.2f}",
+                                advice=f"{row['advice_given']:.0f}")
+            meta_train_seconds = time.perf_counter() - start
+            if cfg.rounds == 0:
+                ctx.save("advisers.pt", self._advisers())
+            bar.set_description(f"lectr on {self.info.name}: meta-testing")
+            curves = self._meta_test(bar)
+        finally:
+            bar.close()
+        return self._finish(curves, meta_train_seconds)
+
+    def _meta_train_round(self, r: int, bar) -> dict:
+        cfg = self.cfg
+        batch = self.batch(cfg.sessions, self.seed * 1000 + r)
+        sums: dict[str, float] = {}
+        counts: dict[str, int] = {}
+        for _ in range(cfg.session_frames):
+            for k, v in batch.step(self.policies, learn_advisers=True).items():
+                sums[k] = sums.get(k, 0.0) + v
+                counts[k] = counts.get(k, 0) + 1
+            bar.update(1)
+        end = batch.evaluate()
+        return {"round": r, "frames": (r + 1) * cfg.session_frames, "rss_mb": resident_mb(),
+                **{k: v / counts[k] for k, v in sums.items()},
+                "end_success": float(end["eval_success"].mean()), "end_return": float(end["eval_return"].mean()),
+                **batch.protocol.metrics()}
+
+    def _meta_test(self, bar) -> dict[str, dict]:
+        """Curves [evaluations, test sessions] per method and metric, and the advice accounting."""
+        cfg, out = self.cfg, {}
+        seed = TEST_SEED_OFFSET + self.seed * 1000
+        for method in ("lectr", *cfg.compare):
+            batch = self.batch(cfg.test_sessions, seed)
+            policies = self.policies if method == "lectr" else make_heuristic(
+                method, None, self.info, cfg.test_sessions, batch.rng, self.device)
+            frames, rows = [0], [batch.evaluate()]
+            advice = [batch.protocol.metrics()]
+            for t in range(1, cfg.test_frames + 1):
+                batch.step(policies, learn_advisers=False)
+                bar.update(1)
+                if t % cfg.eval_every == 0 or t == cfg.test_frames:
+                    frames.append(t)
+                    rows.append(batch.evaluate())
+                    advice.append(batch.protocol.metrics())
+            out[method] = {"frames": frames, **{k: torch.stack([r[k] for r in rows]) for k in rows[0]},
+                           "advice": advice, "given": batch.protocol.counts["given"].sum(1)}
+        return out
+
+    def _finish(self, curves: dict, meta_train_seconds: float) -> Outcome:
+        le, cfg = curves["lectr"], self.cfg
+        others = [m for m in curves if m != "lectr"]
+        for e, frames in enumerate(le["frames"]):
+            row = {"frames": frames, **{k: float(le[k][e].mean()) for k in EVAL_KEYS},
+                   **{k: le["advice"][e][k] for k in ADVICE_KEYS}}
+            for m in others:
+                row.update({f"{m}_{k}": float(curves[m][k][e].mean()) for k in EVAL_KEYS})
+                row[f"{m}_advice_given"] = curves[m]["advice"][e]["advice_given"]
+            self.ctx.write(self.metrics, row, frames, prefix="meta_test/")
+        per_session = {}
+        for method, c in curves.items():
+            ret = c["eval_return"].T.tolist()  # [sessions][evaluations]
+            per_session[method] = {"auc_return": [curve_auc(x) for x in ret],
+                                   "final_return": [curve_final(x) for x in ret],
+                                   "final_success": [curve_final(x) for x in c["eval_success"].T.tolist()],
+                                   "advice_given": c["given"].tolist()}
+        summary = {"meta_reward": cfg.meta_reward, "per_session": per_session,
+                   **{name: float(sum(v) / len(v)) for name, v in per_session["lectr"].items()}}
+        for key in ("discounted_return", "success"):
+            mean_curve = le[f"eval_{key}"].mean(1).tolist()
+            if key != "success":
+                summary[f"final_{key}"] = float(curve_final(mean_curve))
+            summary[f"auc_{key}"] = float(curve_auc(mean_curve))
+        summary["frames"] = le["frames"][-1]
+        steps = cfg.rounds * cfg.session_frames  # batched steps (each advances every session once)
+        summary["meta_training_steps"] = steps
+        summary["meta_training_seconds"] = meta_train_seconds
+        headline = "meta-test only (no meta-training rounds)"
+        if steps and meta_train_seconds > 0:
+            summary["meta_training_steps_per_s"] = steps / meta_train_seconds
+            summary["meta_training_session_steps_per_s"] = steps * cfg.sessions / meta_train_seconds
+            headline = (f"meta-training: {summary['meta_training_steps_per_s']:.0f} batched steps/s "
+                        f"({summary['meta_training_session_steps_per_s']:.0f} session-steps/s)")
+        summary["wall_time_s"] = self.ctx.wall()
+        panels = [Panel(label, {m: (c["frames"], c[key].T.numpy()) for m, c in curves.items()})
+                  for key, label in (("eval_return", "greedy return"), ("eval_success", "greedy success"))]
+        return self.ctx.finish(summary, report=comparison_table(per_session), panels=panels,
+                               title=f"LeCTR vs baselines on {self.info.name} (meta-test)",
+                               xlabel="frames per session", headline=f"{headline} | run {summary['wall_time_s']:.1f} s")
+
+
+def comparison_table(per_session: dict) -> str:
+    """Markdown: LeCTR vs each baseline, mean [95% bootstrap CI] over the meta-test sessions, and Welch tests."""
+    lines = ["| method | AUC return | final return | advice exchanged |", "|---|---|---|---|"]
+    for method, v in per_session.items():
+        cells = []
+        for key in ("auc_return", "final_return", "advice_given"):
+            m, lo, hi = bootstrap_ci(v[key])
+            cells.append(f"{m:.3f} [{lo:.3f}, {hi:.3f}]" if key != "advice_given" else f"{m:.0f} [{lo:.0f}, {hi:.0f}]")
+        lines.append(f"| {method} | " + " | ".join(cells) + " |")
+    lines += ["", "Welch tests, LeCTR vs each baseline (two-sided; over meta-test sessions):", "",
+              "| baseline | AUC diff | p (AUC) | final diff | p (final) |", "|---|---|---|---|---|"]
+    for method in (m for m in per_session if m != "lectr"):
+        cells = []
+        for key in ("auc_return", "final_return"):
+            a, b = per_session["lectr"][key], per_session[method][key]
+            t, p = welch_test(a, b)
+            cells += [f"{sum(a) / len(a) - sum(b) / len(b):+.3f}", f"{p:.3g}" if math.isfinite(p) else "—"]
+        lines.append(f"| {method} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+class Lectr(Algorithm):
+    """``algo=lectr``: the schema, capability flags and checks; :class:`LectrProcedure` runs it."""
+
+    name = "lectr"
+    Config = LectrConfig
+    needs_discrete_observations = True
+    min_agents = 2
+    procedure = LectrProcedure
+
+    @classmethod
+    def check_config(cls, cfg: LectrConfig, info: EnvInfo) -> None:
+        if cfg.pretrain_agent is not None and cfg.pretrain_agent >= info.n_agents:
+            raise ConfigError(f"algo.pretrain_agent ({cfg.pretrain_agent}) is not an agent of env={info.name} "
+                              f"(0..{info.n_agents - 1}).")
+        team_kinds(cfg.team, cfg.learner.kind, info.n_agents, info.name)
+        for key in ("session_frames", "test_frames"):
+            if getattr(cfg, key) < info.horizon:
+                raise ConfigError(f"algo.{key} ({getattr(cfg, key)}) is shorter than one episode of "
+                                  f"env={info.name} (horizon {info.horizon}).")

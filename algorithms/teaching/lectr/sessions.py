@@ -1,0 +1,140 @@
+"""A batch of B independent LeCTR sessions (docs/SPEC.md §3.5): each session one environment slot, a team of
+fresh task-level learners and its own advising accounting, all stepped as tensors in one call.
+
+``step(policies, learn_advisers)`` acts (each learner's intended action, then advising by LeCTR's policies or a
+heuristic adviser), steps the environment and updates the task-level learners; with ``learn_advisers`` it also
+measures the step's meta-reward around that update (``meta_rewards.py``), stores one meta-transition per session and
+trains the advising policies every ``update_every`` steps.
+"""
+
+from __future__ import annotations
+
+import torch
+
+from algorithms.tabular.learners import make_learner, team_kinds
+from algorithms.teaching.advising import Adviser, AdvisingProtocol
+from algorithms.teaching.lectr.meta_rewards import (
+    JointValueGain,
+    QTeachingReward,
+    StepExperience,
+    TDGain,
+    ValueEstimationGain,
+)
+from algorithms.teaching.lectr.policies import AdvisingPolicies, LectrConfig, MetaActions
+from envs import make_env
+from envs.base import GROUP, EnvInfo
+from envs.evaluation import evaluate
+
+
+class SessionBatch:
+    """B independent sessions: one environment slot, a team of fresh learners and advising accounting each."""
+
+    def __init__(self, cfg: LectrConfig, env_cfg, info: EnvInfo, sessions: int, seed: int, device,
+                 pretrained: dict | None = None):
+        self.cfg, self.info, self.B, self.device = cfg, info, sessions, device
+        self.rng = torch.Generator(device=device)
+        self.rng.manual_seed(seed)
+        kinds = team_kinds(cfg.team, cfg.learner.kind, info.n_agents, info.name)
+        self.learners = [make_learner(k, cfg.learner, info.obs_cardinality, info.n_actions[i], info.gamma, sessions,
+                                      device, self.rng) for i, k in enumerate(kinds)]
+        if pretrained is not None:
+            self.learners[cfg.pretrain_agent].transplant(pretrained)
+        self.protocol = AdvisingProtocol(self.learners, sessions, cfg.budget, cfg.cost, cfg.priority, True, None,
+                                         device)
+        self.env = make_env(env_cfg, num_envs=sessions, device=device, seed=seed)
+        self.eval_env = make_env(env_cfg, num_envs=sessions * cfg.eval_episodes, device=device, seed=seed + 1)
+        self.seed = seed
+        self.pending: list[tuple[torch.Tensor, ...]] = []  # meta-transitions since the last adviser update
+        self.td = self.env.reset()
+        self.meta_reward = self._make_meta_reward(env_cfg)
+
+    def _make_meta_reward(self, env_cfg):
+        cfg = self.cfg
+        if cfg.meta_reward == "veg":
+            return ValueEstimationGain(cfg.veg_threshold)
+        if cfg.meta_reward == "tdg":
+            return TDGain()
+        if cfg.meta_reward == "qtr":
+            return QTeachingReward()
+        rollouts = make_env(env_cfg, num_envs=self.B * cfg.jvg_episodes, device=self.device, seed=self.seed + 2)
+        return JointValueGain(lambda: self.greedy_return(rollouts, self.seed + 2))
+
+    # ------------------------------------------------------------------ values
+    def values(self, obs_index: torch.Tensor, pairs) -> tuple[torch.Tensor, torch.Tensor]:
+        """Own values [B, n, A] and each pair's teacher values at the student's observation [B, P, A] (zero-padded,
+        the teacher's restricted to the actions both have)."""
+        B, A = obs_index.shape[0], self.info.max_actions
+        own = torch.zeros(B, self.info.n_agents, A, device=self.device)
+        for i, lrn in enumerate(self.learners):
+            own[:, i, : lrn.n_actions] = lrn.q_values(obs_index[:, i])
+        teacher = torch.zeros(B, len(pairs), A, device=self.device)
+        for p, (i, j) in enumerate(pairs):
+            common = min(self.learners[i].n_actions, self.learners[j].n_actions)
+            teacher[:, p, :common] = self.learners[j].q_values(obs_index[:, i])[:, :common]
+        return own, teacher
+
+    def greedy_policy(self, td):
+        obs = td.get((GROUP, "observation_index"))
+        td.set((GROUP, "action"), torch.stack([lrn.act(obs[:, i], False) for i, lrn in enumerate(self.learners)], 1))
+        return td
+
+    def greedy_return(self, env, seed) -> torch.Tensor:
+        """Mean greedy discounted return of each session's team [B]."""
+        stats = evaluate(self.greedy_policy, env, self.info.gamma, seed)
+        return stats.discounted_return.view(self.B, -1).mean(1)
+
+    def evaluate(self) -> dict[str, torch.Tensor]:
+        """Greedy return, discounted return, success and length per session, [B] each."""
+        s = evaluate(self.greedy_policy, self.eval_env, self.info.gamma, self.seed + 1)
+        per = lambda x: x.float().view(self.B, -1).mean(1)  # noqa: E731
+        return {"eval_return": per(s.ret), "eval_discounted_return": per(s.discounted_return),
+                "eval_success": per(s.success), "eval_length": per(s.length)}
+
+    # ------------------------------------------------------------------ one step
+    def step(self, policies: AdvisingPolicies | Adviser, learn_advisers: bool) -> dict[str, float]:
+        """Act (advised by LeCTR's ``policies`` or a heuristic adviser), step, update the learners; with
+        ``learn_advisers``, also train the advising policies."""
+        td, cfg = self.td, self.cfg
+        obs = td.get((GROUP, "observation_index"))
+        intended = torch.stack([lrn.act(obs[:, i], True) for i, lrn in enumerate(self.learners)], 1)
+        if isinstance(policies, AdvisingPolicies):
+            own, teach = self.values(obs, policies.pairs)
+            s_obs, p_obs = policies.meta_obs(td.get((GROUP, "observation")), own, teach)
+            request, advice = policies.sample(s_obs, p_obs, self.rng)
+            adviser = MetaActions(request, advice, policies.pairs, policies.A)
+        else:
+            adviser = policies
+        step = self.protocol.step(adviser, obs, intended)
+        td.set((GROUP, "action"), step.action)
+        out, self.td = self.env.step_and_maybe_reset(td)
+        transitions = self._transitions(out, step.action)
+        if not learn_advisers:
+            self._update_learners(transitions)
+            return {}
+        experience = StepExperience(self.learners, obs, intended, step, transitions)
+        before = self.meta_reward.before(experience)
+        self._update_learners(transitions)
+        reward = self.meta_reward.after(experience, before) - cfg.cost * step.advised.float().sum(1)
+        nxt = out.get("next")
+        next_obs = nxt.get((GROUP, "observation_index"))
+        own2, teach2 = self.values(next_obs, policies.pairs)
+        s_next, p_next = policies.meta_obs(nxt.get((GROUP, "observation")), own2, teach2)
+        self.pending.append((s_obs, p_obs, request, advice, reward, s_next, p_next))
+        logs = {"meta_reward": float(reward.mean())}
+        if len(self.pending) >= cfg.update_every:
+            batch = [torch.cat(parts) for parts in zip(*self.pending, strict=True)]
+            self.pending.clear()
+            logs.update(policies.update(*batch, generator=self.rng))
+        return logs
+
+    def _transitions(self, out, action) -> list[tuple[torch.Tensor, ...]]:
+        """Each agent's (obs, action, reward, next_obs, terminated) of this step, [B] each."""
+        obs, nxt = out.get((GROUP, "observation_index")), out.get("next")
+        next_obs = nxt.get((GROUP, "observation_index"))
+        reward, terminated = nxt.get((GROUP, "reward"))[..., 0], nxt.get((GROUP, "terminated"))[..., 0]
+        return [(obs[:, i], action[:, i], reward[:, i], next_obs[:, i], terminated[:, i])
+                for i in range(self.info.n_agents)]
+
+    def _update_learners(self, transitions) -> None:
+        for lrn, t in zip(self.learners, transitions, strict=True):
+            lrn.update(*t)

@@ -1,0 +1,52 @@
+"""Learning-curve figures: one function for a run's ``curve.png`` and a sweep's ``curves.png``.
+
+A figure is a row of panels; a panel draws, per labelled group, the mean of its curves ``[runs, points]`` and, where
+there are several runs (seeds or sessions), the 95% bootstrap confidence band of that mean (docs/SPEC.md §3.6).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from dectl.stats import bootstrap_curve
+
+
+@dataclass
+class Panel:
+    ylabel: str
+    groups: Mapping[str, tuple[Sequence[float], np.ndarray]]
+    """label -> (x [points], curves [runs, points])."""
+
+
+def plot_curves(path: Path, panels: Sequence[Panel], title: str = "", xlabel: str = "frames",
+                legend: bool = True) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, len(panels), figsize=(max(7, 4 * len(panels)), 3.5), squeeze=False)
+    for ax, panel in zip(axes[0], panels, strict=True):
+        for label, (x, curves) in panel.groups.items():
+            curves = np.atleast_2d(np.asarray(curves, dtype=float))
+            n = min(len(x), curves.shape[1])
+            if curves.shape[0] > 1:
+                mean, lo, hi = bootstrap_curve(curves[:, :n])
+                ax.fill_between(x[:n], lo, hi, alpha=0.2)
+            else:
+                mean = curves[0, :n]
+            ax.plot(x[:n], mean, marker="." if curves.shape[0] == 1 else None, label=label)
+        ax.set_xlabel(xlabel)
+        ax.set_ylabel(panel.ylabel)
+        ax.grid(alpha=0.3)
+        if legend and len(panel.groups) > 1:
+            ax.legend(fontsize=7)
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
