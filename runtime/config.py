@@ -3,20 +3,28 @@
 ``validate(cfg)`` checks every group against its schema (unknown key, wrong type, out-of-range value) and the
 algorithm × environment pair against the algorithm's capability flags, and returns an :class:`Experiment` of typed
 dataclasses. Every failure is a :class:`~dectl.schema.ConfigError` with one sentence naming the key.
+
+The schemas are the defaults: importing this module registers every schema's defaults in Hydra's ConfigStore —
+``schema/algo/<name>``, ``schema/env/<name>``, ``schema/budget``, ``schema/logger``, ``schema/top`` — and each option
+YAML of ``conf/`` starts from its schema (``defaults: [/schema/algo/<name>@_here_, _self_]``) and holds only what
+differs. The defaults are stored as plain values, not as typed nodes, so a wrong type reaches :func:`validate` and
+its one-sentence message rather than a Hydra merge error.
 """
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
 import torch
+from hydra.core.config_store import ConfigStore
 from omegaconf import DictConfig, OmegaConf
 
 from algorithms import ALGORITHMS, algo_config
 from dectl.schema import ConfigError, build, param
-from envs import env_config, env_info
+from envs import ENVS, env_config, env_info
 from envs.base import EnvInfo
 from runtime.loggers import LoggerConfig
 from runtime.training import TrainingLoop
@@ -38,6 +46,8 @@ class BudgetConfig:
 
 @dataclass
 class TopConfig:
+    """The run's own settings, at the top level of the config."""
+
     seed: int = param(0, "seed of the run (environments, learners, evaluation)", ge=0)
     device: str = param("auto", "'auto' (CUDA when present, else CPU), 'cpu', 'cuda' or 'cuda:N'")
     threads: int = param(0, "torch CPU threads (0: torch's default, or 1 per job in a multirun)", ge=0)
@@ -98,3 +108,27 @@ def validate(cfg: DictConfig | Mapping) -> Experiment:
     exp = Experiment(top, env, algo, budget, logger, info)
     exp.procedure.check(exp)
     return exp
+
+
+def schema_defaults(schema: type, **values) -> dict[str, Any]:
+    """A schema's defaults as plain values (``values`` set fields such as the option's ``name``)."""
+    return dataclasses.asdict(schema(**values))
+
+
+def schemas() -> dict[str, dict[str, Any]]:
+    """Every schema's defaults by its ConfigStore path (``schema/algo/dec_hdrqn``, …)."""
+    out = {f"schema/algo/{name}": schema_defaults(cls.Config, name=name) for name, cls in ALGORITHMS.items()}
+    out.update({f"schema/env/{name}": schema_defaults(schema, name=name) for name, (schema, _) in ENVS.items()})
+    out.update({"schema/budget": schema_defaults(BudgetConfig), "schema/logger": schema_defaults(LoggerConfig),
+                "schema/top": schema_defaults(TopConfig)})
+    return out
+
+
+def register_schemas() -> None:
+    store = ConfigStore.instance()
+    for path, node in schemas().items():
+        group, _, name = path.rpartition("/")
+        store.store(group=group, name=name, node=node)
+
+
+register_schemas()

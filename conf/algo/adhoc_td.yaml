@@ -1,8 +1,5 @@
-# AdHocTD (Silva et al. 2017): confidence from visits and recent TD errors (SPEC.md §3.4).
+# AdHocTD (Silva et al. 2017): confidence from visits and recent TD errors (docs/SPEC.md §3.4).
+# Options and defaults: AdHocConfig in algorithms/teaching/baselines.py.
 defaults:
-  - no_teaching
+  - /schema/algo/adhoc_td@_here_
   - _self_
-
-name: adhoc_td
-upsilon_ask: 0.5    # student asks w.p. (1 + upsilon_ask)^(-psi(s))
-upsilon_give: 1.5   # teacher gives w.p. 1 - (1 + upsilon_give)^(-psi(s))

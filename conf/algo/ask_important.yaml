@@ -1,7 +1,5 @@
-# Student asks when I_S(s, â) > threshold (SPEC.md §3.4; algorithms/heuristics.py).
+# Student asks when I_S(s, â) > threshold (docs/SPEC.md §3.4; algorithms/teaching/heuristics.py).
+# Options and defaults: ThresholdConfig in algorithms/teaching/baselines.py.
 defaults:
-  - no_teaching
+  - /schema/algo/ask_important@_here_
   - _self_
-
-name: ask_important
-threshold: 0.05     # importance threshold k

@@ -1,7 +1,5 @@
-# Teacher advises when I_T(s) >= threshold and the student's action differs (SPEC.md §3.4).
+# Teacher advises when I_T(s) >= threshold and the student's action differs (docs/SPEC.md §3.4).
+# Options and defaults: ThresholdConfig in algorithms/teaching/baselines.py.
 defaults:
-  - no_teaching
+  - /schema/algo/correct_important@_here_
   - _self_
-
-name: correct_important
-threshold: 0.05     # importance threshold k

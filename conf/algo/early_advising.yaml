@@ -1,6 +1,5 @@
-# Teacher advises at every step until its budget is spent (SPEC.md §3.4).
+# Teacher advises at every step until its budget is spent (docs/SPEC.md §3.4).
+# Options and defaults: TeachingConfig in algorithms/teaching/baselines.py.
 defaults:
-  - no_teaching
+  - /schema/algo/early_advising@_here_
   - _self_
-
-name: early_advising

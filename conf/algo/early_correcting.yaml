@@ -1,6 +1,5 @@
-# Teacher advises when the student's intended action differs from its own (SPEC.md §3.4).
+# Teacher advises when the student's intended action differs from its own (docs/SPEC.md §3.4).
+# Options and defaults: TeachingConfig in algorithms/teaching/baselines.py.
 defaults:
-  - no_teaching
+  - /schema/algo/early_correcting@_here_
   - _self_
-
-name: early_correcting

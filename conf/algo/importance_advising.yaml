@@ -1,7 +1,5 @@
-# Teacher advises when I_T(s, â) >= threshold (SPEC.md §3.4).
+# Teacher advises when I_T(s, â) >= threshold (docs/SPEC.md §3.4).
+# Options and defaults: ThresholdConfig in algorithms/teaching/baselines.py.
 defaults:
-  - no_teaching
+  - /schema/algo/importance_advising@_here_
   - _self_
-
-name: importance_advising
-threshold: 0.05     # importance threshold k

@@ -1,9 +1,5 @@
-# Teacher learns when to advise, rewarded I_T(s, â) - threshold (SPEC.md §3.4).
+# Teacher learns when to advise, rewarded I_T(s, â) - threshold (docs/SPEC.md §3.4).
+# Options and defaults: QTeachingConfig in algorithms/teaching/baselines.py.
 defaults:
-  - no_teaching
+  - /schema/algo/q_teaching@_here_
   - _self_
-
-name: q_teaching
-threshold: 0.0      # k: reward I_T(s, â) - k when advising
-teach_lr: 0.1
-teach_epsilon: 0.1

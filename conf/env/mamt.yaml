@@ -1,13 +1,5 @@
-# Multiagent multi-target capture (SPEC.md §2.2); n_targets null = one per agent.
-name: mamt
-n_agents: 2
-n_targets: null
-grid: 4
-agent_noise: 0.1
-flicker: 0.3
-wrap: false
-target_avoids_agents: false
-capture_before_target_moves: true
-one_hot: false
-horizon: 50
-gamma: 0.95
+# Multiagent multi-target capture (docs/SPEC.md §2.2).
+# Options and defaults: MamtConfig in envs/capture.py (env.n_targets: default n_agents).
+defaults:
+  - /schema/env/mamt@_here_
+  - _self_

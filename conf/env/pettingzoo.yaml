@@ -1,9 +1,6 @@
-# Any external PettingZoo ParallelEnv: env.factory=module:callable, env.kwargs={...}.
-# Example: env.factory=envs:pettingzoo_env env.kwargs={name:hallway,length:4}
-name: pettingzoo
-factory: ???
-kwargs: {}
-horizon: 100
-gamma: 0.99
-adapter: dectl      # dectl: thin batched adapter; torchrl: TorchRL PettingZooWrapper + SerialEnv
-parallel: false     # adapter=torchrl only: copies in worker processes
+# Any external PettingZoo ParallelEnv (docs/SPEC.md §2.6): env.factory=module:callable, +env.kwargs.KEY=VALUE.
+# Example: env.factory=envs:pettingzoo_env +env.kwargs.name=hallway +env.kwargs.length=4
+# Options and defaults: PettingZooConfig in envs/pettingzoo_view.py (adapter: dectl | torchrl).
+defaults:
+  - /schema/env/pettingzoo@_here_
+  - _self_

@@ -1,7 +1,5 @@
-# Repeated two-agent matrix game (SPEC.md §2.3): preset coordination | climbing | penalty | custom.
-name: repeated_game
-preset: coordination
-payoff: null
-penalty_k: -10.0
-n_agents: 2
-gamma: 0.95
+# Repeated two-agent matrix game (docs/SPEC.md §2.3): env.preset=coordination|climbing|penalty|custom.
+# Options and defaults: RepeatedGameConfig in envs/repeated_game.py.
+defaults:
+  - /schema/env/repeated_game@_here_
+  - _self_

@@ -1,7 +1,5 @@
-# Room game (SPEC.md §2.5); horizon null = 2 * (width + height).
-name: room
-n_agents: 2
-width: 5
-height: 5
-horizon: null
-gamma: 0.95
+# Room game (docs/SPEC.md §2.5); horizon null = 2 * (width + height).
+# Options and defaults: RoomConfig in envs/goal_games.py.
+defaults:
+  - /schema/env/room@_here_
+  - _self_

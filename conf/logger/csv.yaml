@@ -1,3 +1,4 @@
-name: csv
-project: dectl
-replay_episodes: 1
+# metrics.csv only (it is always written). Options and defaults: LoggerConfig in runtime/loggers.py.
+defaults:
+  - /schema/logger@_here_
+  - _self_

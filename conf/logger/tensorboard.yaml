@@ -1,3 +1,6 @@
+# TensorBoard event files under <run dir>/tensorboard/ (TorchRL's TensorboardLogger).
+defaults:
+  - /schema/logger@_here_
+  - _self_
+
 name: tensorboard
-project: dectl
-replay_episodes: 1

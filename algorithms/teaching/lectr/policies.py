@@ -38,7 +38,9 @@ class LectrConfig:
     """LeCTR: advising policies learned across sessions of task-level learning (docs/SPEC.md §3.5)."""
 
     name: str = param("lectr", "algorithm name")
-    learner: LearnerConfig = param(help="the task-level learners' hyperparameters", factory=LearnerConfig)
+    learner: LearnerConfig = param(help="the task-level learners' hyperparameters (ε over 2,000 steps per session: "
+                                        "sessions are shorter than a standard run)",
+                                   factory=lambda: LearnerConfig(epsilon_frames=2000))
     team: list[str] = param(help="per-agent learner kinds; [] = learner.kind for every agent", factory=list)
     meta_reward: str = param("veg", "meta-reward: veg, jvg, qtr or tdg", choices=META_REWARDS)
     veg_threshold: float = param(0.0, "τ of VEG: a value gain above it counts", ge=0.0)
