@@ -13,6 +13,7 @@ from algorithms.recurrent.hysteretic_loss import HystereticDQNLoss
 from algorithms.recurrent.network import RecurrentQNetwork
 from dectl.outputs import read_metrics
 from dectl.schema import ConfigError
+from envs import make_env
 from runtime.config import validate
 from runtime.run import run_experiment
 
@@ -383,3 +384,72 @@ def test_constant_rows_match_separate_calls_and_get_no_gradient(share_params):
     h, c = (s.clone().requires_grad_() for s in state)
     assert torch.autograd.gradcheck(
         lambda f, h, c: net(obs, (h, c), reset, weights={"flat": f}, constant=constant)[0][:, :, :2], (flat, h, c))
+
+
+def _grads_of(net, obs, state, reset, constant, flat):
+    q, (h, c) = net(obs, state, reset, weights={"flat": flat}, constant=constant)
+    n = obs.shape[2]
+    weights = [torch.randn(q[:, :, :n].shape, generator=torch.Generator().manual_seed(1), dtype=q.dtype),
+               torch.randn(h[:, :n].shape, generator=torch.Generator().manual_seed(2), dtype=h.dtype)]
+    out = (q[:, :, :n] * weights[0]).sum() + (h[:, :n] * weights[1]).sum() + c[:, :n].sum()
+    inputs = [flat, *(s for s in state if s.requires_grad)]
+    return q.detach(), h.detach(), torch.autograd.grad(out, inputs)
+
+
+@pytest.mark.parametrize("share_params", [False, True])
+@pytest.mark.parametrize("with_constant", [False, True])
+def test_autograd_path_of_the_network_matches_the_written_out_backward(share_params, with_constant):
+    """backward=autograd runs the same network: equal Q-values, states and gradients (parameters, initial state)."""
+    torch.manual_seed(0)
+    written = RecurrentQNetwork(2, 3, 4, share_params=share_params, hidden=(4, 5, 3, 4)).double()
+    plain = RecurrentQNetwork(2, 3, 4, share_params=share_params, hidden=(4, 5, 3, 4), backward="autograd").double()
+    plain.load_state_dict(written.state_dict())
+    obs = torch.randn(5, 4, 2, 3, dtype=torch.double)
+    reset = torch.zeros(5, 4, 2, dtype=torch.bool)
+    reset[1, 2, 0] = reset[3, 1, 1] = True
+    agents = 4 if with_constant else 2
+    state = tuple(torch.randn(5, agents, 3, dtype=torch.double, requires_grad=True) for _ in range(2))
+    constant = {"flat": torch.randn_like(written.flat) * 0.3} if with_constant else None
+    results = [_grads_of(net, obs, state, reset, constant, net.flat.detach().clone().requires_grad_())
+               for net in (written, plain)]
+    (q_w, h_w, g_w), (q_a, h_a, g_a) = results
+    assert torch.allclose(q_w, q_a) and torch.allclose(h_w, h_a)
+    for a, b in zip(g_w, g_a, strict=True):
+        assert torch.allclose(a, b, atol=1e-10)
+
+
+def test_autograd_path_of_the_loss_matches_the_written_out_gradient():
+    from algorithms.recurrent.hysteretic_loss import _HystereticTD, hysteretic_td
+
+    torch.manual_seed(0)
+    q = torch.randn(6, 4, 2, 3, dtype=torch.double, requires_grad=True)
+    target, mask = torch.randn(6, 3, 2, dtype=torch.double), (torch.rand(6, 3, 2) > 0.3).double()
+    action = torch.randint(0, 3, (6, 3, 2))
+    (l_w, t_w, d_w), (l_a, t_a, d_a) = _HystereticTD.apply(q, target, action, mask, 0.3), \
+        hysteretic_td(q, target, action, mask, 0.3)
+    assert torch.allclose(l_w, l_a) and torch.equal(t_w, t_a) and torch.equal(d_w, d_a)
+    (g_w,), (g_a,) = torch.autograd.grad(l_w, q), torch.autograd.grad(l_a, q)
+    assert torch.allclose(g_w, g_a)
+
+
+def test_both_backward_paths_train_dec_hdrqn_to_the_same_parameters():
+    """A few dozen gradient steps on the same transitions: the two paths end at the same parameters."""
+    env = {"name": "mast", "grid": 3}
+    algos = []
+    for backward in ("written", "autograd"):
+        exp = validate(smoke_config(env, {"name": "dec_hdrqn", "num_envs": 4, "batch_size": 8, "buffer_episodes": 16,
+                                          "warmup_episodes": 2, "updates_per_frame": 0.5, "backward": backward}))
+        torch.manual_seed(0)
+        algos.append(exp.algorithm(exp.algo, exp.info, "cpu", 0))
+    assert algos[1].net.backward == "autograd" and algos[1].loss.td_loss is not algos[0].loss.td_loss
+    env_ = make_env(env, num_envs=4, seed=0)
+    td = env_.reset()
+    updates = 0
+    while updates < 40:
+        out, td = env_.step_and_maybe_reset(algos[0].act(td, explore=True))
+        for algo in algos:
+            algo.learn(out.clone())
+        updates = algos[0].updates
+    assert algos[1].updates == updates
+    assert torch.allclose(algos[0].net.flat, algos[1].net.flat, atol=1e-5)
+    assert not torch.allclose(algos[0].net.flat, algos[1].loss.target_value_network_params["flat"])  # it learned

@@ -23,7 +23,7 @@ from algorithms.base import Algorithm
 from algorithms.exploration import epsilon_greedy, linear_schedule
 from algorithms.recurrent.cert import CERTBuffer
 from algorithms.recurrent.hysteretic_loss import HystereticDQNLoss
-from algorithms.recurrent.network import RecurrentQNetwork
+from algorithms.recurrent.network import BACKWARDS, RecurrentQNetwork
 from dectl.schema import ConfigError, param, prob
 from envs.base import GROUP, EnvInfo
 
@@ -52,6 +52,9 @@ class DecHDRQNConfig:
     grad_clip: float = param(10.0, "gradient-norm clip (0 = none)", ge=0.0)
     share_params: bool = param(False, "one parameter set for all agents (off: each agent its own)")
     concurrent: bool = param(True, "CERT concurrent sampling (off: each agent samples independently)")
+    backward: str = param("written", "gradients of the network and loss: written (written-out backward passes, "
+                                     "fast on CPU) or autograd (plain autograd: edit the network here)",
+                          choices=BACKWARDS)
 
     def check(self, prefix: str) -> None:
         if self.buffer_episodes < max(self.batch_size, self.num_envs + 1):
@@ -74,10 +77,10 @@ class DecHDRQN(Algorithm):
 
     def __init__(self, config: DecHDRQNConfig, info: EnvInfo, device, seed: int):
         super().__init__(config, info, device, seed)
-        self.net = RecurrentQNetwork(info.n_agents, info.obs_dim, info.max_actions, config.share_params).to(
-            self.device)
+        self.net = RecurrentQNetwork(info.n_agents, info.obs_dim, info.max_actions, config.share_params,
+                                     backward=config.backward).to(self.device)
         self._valid = self.valid_actions()
-        self.loss = HystereticDQNLoss(self.net, info.gamma, config.beta, self._valid).to(self.device)
+        self.loss = HystereticDQNLoss(self.net, info.gamma, config.beta, self._valid, config.backward).to(self.device)
         self.target_updater = HardUpdate(self.loss, value_network_update_interval=config.target_update_every)
         self.optimizer = torch.optim.Adam(self.loss.parameters(), lr=config.lr, fused=True)
         self.buffer = CERTBuffer(config.buffer_episodes, info.horizon, info.n_agents, info.obs_dim,

@@ -10,7 +10,9 @@ its own L⁽ⁱ⁾. β = 1 is the plain double-DQN squared loss (Dec-DRQN). Both
 observations from a zero recurrent state — or, when the batch carries a burn-in prefix (``burn_obs``,
 ``burn_state``, ``burn_reset``), from the stored state run through the prefix without gradient (as R2D2). The
 target network is TorchRL's target-parameter copy, updated with ``torchrl.objectives.HardUpdate``; it runs in the
-same call as the online network, as constant parameter rows that receive no gradient.
+same call as the online network, as constant parameter rows that receive no gradient. The TD part's gradient is
+written out (``backward="written"``, one autograd node); ``backward="autograd"`` computes the same loss with plain
+differentiable operations (:func:`hysteretic_td`).
 """
 
 from __future__ import annotations
@@ -29,8 +31,9 @@ class HystereticDQNLoss(LossModule):
     target_value_network_params: TensorDictBase
 
     def __init__(self, value_network: torch.nn.Module, gamma: float, beta: float = 1.0,
-                 valid_actions: torch.Tensor | None = None):
+                 valid_actions: torch.Tensor | None = None, backward: str = "written"):
         super().__init__()
+        self.td_loss = _HystereticTD.apply if backward == "written" else hysteretic_td
         self.convert_to_functional(value_network, "value_network", create_target_params=True)
         self._param_keys = {".".join(k) if isinstance(k, tuple) else k: k  # name the network takes → TensorDict key
                             for k in self.value_network_params.keys(include_nested=True, leaves_only=True)}
@@ -66,7 +69,7 @@ class HystereticDQNLoss(LossModule):
                 q_next = q_next.masked_fill(~self.valid_actions, -torch.inf)
             best = q_next.argmax(-1, keepdim=True)
             target = reward + self.gamma * (~terminated).float() * q_target[:, 1:].gather(-1, best).squeeze(-1)
-        loss, taken, delta = _HystereticTD.apply(q, target, action, mask, self.beta)  # taken, δ: [b, τ, n]
+        loss, taken, delta = self.td_loss(q, target, action, mask, self.beta)  # taken, δ: [b, τ, n]
         valid = mask.sum().clamp(min=1.0)
         return TensorDict(
             {
@@ -77,6 +80,16 @@ class HystereticDQNLoss(LossModule):
             },
             batch_size=[],
         )
+
+
+def hysteretic_td(q, target, action, mask, beta):
+    """Σ_i Σ_t mask · w(δ) · δ² / Σ_t mask with δ = target − Q(h_t, a_t), as plain differentiable operations;
+    also the taken Q-values and δ (no gradient). ``q`` [b, τ+1, n, A]; the rest [b, τ, n]."""
+    taken = q[:, :-1].gather(-1, action.unsqueeze(-1)).squeeze(-1)
+    delta = target - taken
+    weight = torch.where(delta < 0, torch.full_like(delta, beta), torch.ones_like(delta))
+    per_agent = (weight * delta.square() * mask).sum((0, 1)) / mask.sum((0, 1)).clamp(min=1.0)
+    return per_agent.sum(), taken.detach(), delta.detach()
 
 
 class _HystereticTD(torch.autograd.Function):

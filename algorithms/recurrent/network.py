@@ -9,9 +9,13 @@ i's outputs depend only on row i. TorchRL's ``LSTMModule`` and ``torch.nn.LSTM``
 and cannot carry a different one per agent in a single call, hence the small LSTM written here (PyTorch's equations,
 gates ordered i, f, o, g so that one sigmoid covers three of them; input and recurrent biases as ``torch.nn.LSTM``).
 
-On CPU an update is many small operations, so the differentiable path is one ``autograd.Function`` with the backward
-pass written out (fewer, larger operations than autograd's graph of the unrolled LSTM; checked against finite
-differences), and one flat parameter makes the optimizer step and gradient clipping single-tensor operations.
+On CPU an update is many small operations, so by default (``backward="written"``) the differentiable path is one
+``autograd.Function`` with the backward pass written out (fewer, larger operations than autograd's graph of the
+unrolled LSTM; checked against finite differences), and one flat parameter makes the optimizer step and gradient
+clipping single-tensor operations. ``backward="autograd"`` runs the same function, :func:`forward_autograd`, as
+ordinary differentiable operations (``nn.LSTMCell``'s equations on the stacked parameters) and lets autograd derive
+the gradient: the path to edit when changing the network (the written-out backward must then be re-derived, or left
+off); ``tests/test_dec_hdrqn.py`` keeps the two paths equal in values and gradients.
 """
 
 from __future__ import annotations
@@ -25,6 +29,7 @@ _leaky_backward = torch.ops.aten.leaky_relu_backward
 _tanh_backward = torch.ops.aten.tanh_backward
 _sigmoid_backward_into = torch.ops.aten.sigmoid_backward.grad_input  # (grad, σ, grad_input=out): grad · σ · (1 − σ)
 _tanh_backward_into = torch.ops.aten.tanh_backward.grad_input  # (grad, tanh, grad_input=out): grad · (1 − tanh²)
+BACKWARDS = ("written", "autograd")
 
 
 class RecurrentQNetwork(nn.Module):
@@ -39,8 +44,12 @@ class RecurrentQNetwork(nn.Module):
     """
 
     def __init__(self, n_agents: int, obs_dim: int, n_actions: int, share_params: bool = False,
-                 hidden: tuple[int, int, int, int] = (32, 64, 64, 32), negative_slope: float = 0.01):
+                 hidden: tuple[int, int, int, int] = (32, 64, 64, 32), negative_slope: float = 0.01,
+                 backward: str = "written"):
         super().__init__()
+        if backward not in BACKWARDS:
+            raise ValueError(f"backward must be one of {BACKWARDS} (got {backward!r})")
+        self.backward = backward
         groups = 1 if share_params else n_agents
         h1, h2, h_lstm, h3 = hidden
         self.n_agents, self.hidden, self.slope = n_agents, h_lstm, negative_slope
@@ -70,10 +79,11 @@ class RecurrentQNetwork(nn.Module):
             self._views = (flat.data_ptr(), self._slice(flat))
         return self._views[1]
 
-    def _slice(self, flat: torch.Tensor) -> dict[str, torch.Tensor]:
+    def _slice(self, flat: torch.Tensor, detach: bool = True) -> dict[str, torch.Tensor]:
         out, offset = {}, 0
+        source = flat.detach() if detach else flat
         for name, (rows, cols) in self.layout:
-            out[name] = flat.detach()[:, offset : offset + rows * cols].view(-1, rows, cols)
+            out[name] = source[:, offset : offset + rows * cols].view(-1, rows, cols)
             offset += rows * cols
         return out
 
@@ -112,11 +122,16 @@ class RecurrentQNetwork(nn.Module):
             keep = (~twice(reset, 2)).permute(2, 1, 0).unsqueeze(-1).to(obs.dtype)  # [copies·n, T, B, 1]
             if fold:
                 keep = keep.view(copies, n, T, B, 1).transpose(1, 2).reshape(copies, T, n * B, 1)
-        w = self.unflatten(flat) if extra is None else self._stacked(flat, extra)
         x = x.contiguous()
-        if torch.is_grad_enabled() and (flat.requires_grad or (h is not None and h.requires_grad)):
+        differentiable = torch.is_grad_enabled() and (flat.requires_grad or (h is not None and h.requires_grad))
+        if differentiable and self.backward == "autograd":
+            both = flat if extra is None else torch.cat([flat, extra.detach()])
+            q, h, c = forward_autograd(self, self._slice(both, detach=False), x, h, c, keep, n_grad=flat.shape[0])
+        elif differentiable:
+            w = self.unflatten(flat) if extra is None else self._stacked(flat, extra)
             q, h, c = _RecurrentQ.apply(flat, x, h, c, keep, self, w)
         else:
+            w = self.unflatten(flat) if extra is None else self._stacked(flat, extra)
             q, h, c, _ = _run(self, w, x, h, c, keep, save=False)
 
         def from_rows(y):  # [G, rows, ...] → [B, copies·n, ...]
@@ -159,6 +174,37 @@ def _run(net: RecurrentQNetwork, w: dict[str, torch.Tensor], x, h, c, keep, save
     q = torch.baddbmm(w["head2_b"], a4, w["head2_w"]).view(G, T, R, -1)
     saved = (x, a1, a2, a3, a4, act, cell, tanh_cell, y, h0, c0) if save else None
     return q, h, c, saved
+
+
+def forward_autograd(net: RecurrentQNetwork, w: dict[str, torch.Tensor], x, h, c, keep, n_grad: int):
+    """``_run``'s function as plain differentiable operations (``nn.LSTMCell``'s equations per parameter row):
+    autograd derives its gradient. Rows from ``n_grad`` on (constant parameter rows) get no gradient, not even
+    through their initial state."""
+    G, T, R, d = x.shape
+    H = net.hidden
+    if n_grad < G and h is not None:
+        h, c = torch.cat([h[:n_grad], h[n_grad:].detach()]), torch.cat([c[:n_grad], c[n_grad:].detach()])
+
+    def leaky(z):
+        return nn.functional.leaky_relu(z, net.slope)
+
+    a1 = leaky(torch.baddbmm(w["enc1_b"], x.view(G, T * R, d), w["enc1_w"]))
+    a2 = leaky(torch.baddbmm(w["enc2_b"], a1, w["enc2_w"]))
+    gates_in = torch.baddbmm(w["lstm_in_b"] + w["lstm_rec_b"], a2, w["lstm_in_w"]).view(G, T, R, 4 * H)
+    outputs = []
+    for t in range(T):
+        if keep is not None and h is not None:
+            h, c = h * keep[:, t], c * keep[:, t]
+        gates = gates_in[:, t] if h is None else torch.baddbmm(gates_in[:, t], h, w["lstm_rec_w"])
+        i, f, o = torch.sigmoid(gates[..., : 3 * H]).chunk(3, -1)
+        g = torch.tanh(gates[..., 3 * H :])
+        c = i * g if c is None else f * c + i * g
+        h = o * torch.tanh(c)
+        outputs.append(h)
+    a3 = leaky(torch.stack(outputs, 1).view(G, T * R, H))
+    a4 = leaky(torch.baddbmm(w["head1_b"], a3, w["head1_w"]))
+    q = torch.baddbmm(w["head2_b"], a4, w["head2_w"]).view(G, T, R, -1)
+    return q, h, c
 
 
 class _RecurrentQ(torch.autograd.Function):
