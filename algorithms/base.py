@@ -32,6 +32,9 @@ from dectl.context import Outcome, RunContext
 from dectl.schema import ConfigError
 from envs.base import EnvInfo
 
+MAX_TABLE_ENTRIES = 100_000_000
+"""Largest table (observations × actions, per agent and session) a tabular algorithm accepts."""
+
 
 class Procedure:
     """What a run executes, on the runtime's services (the seam for an outer loop; see the module docstring).
@@ -88,6 +91,11 @@ class Algorithm:
             raise ConfigError(
                 f"algo={cls.name} is tabular and needs discrete observations, but env={info.name} has "
                 f"continuous {info.obs_dim}-dimensional observations."
+            )
+        if cls.needs_discrete_observations and info.obs_cardinality * info.max_actions > MAX_TABLE_ENTRIES:
+            raise ConfigError(
+                f"algo={cls.name}: env={info.name} has {info.obs_cardinality:,} observations per agent, too many "
+                "for a Q table; use a recurrent Q-network instead."
             )
         if info.n_agents < cls.min_agents:
             raise ConfigError(f"algo={cls.name} needs a team of at least {cls.min_agents} agents (env={info.name} has "

@@ -193,3 +193,17 @@ def test_lectr_runs_with_more_agents_and_heterogeneous_teams(env, algo, tmp_path
     assert len(run.policies.pairs) == exp.info.n_agents * (exp.info.n_agents - 1)
     summary = run.run().summary
     assert set(summary["per_session"]) == {"lectr", "no_teaching", "early_advising"}
+
+
+def test_critic_target_follows_the_critic_by_polyak_averaging():
+    pol = AdvisingPolicies(2, 3, (3, 3), hidden=8, target_tau=0.25)
+    online, target = pol.critic_td.critic_params, pol.critic_td.target_critic_params
+    assert all(torch.equal(online[k], target[k]) for k in online.keys(True, True))  # the copy starts equal
+    before = target.clone()
+    g = torch.Generator().manual_seed(0)
+    student, pair = torch.randn(8, 2, pol.student_dim, generator=g), torch.randn(8, 2, pol.pair_dim, generator=g)
+    request, advice = torch.randint(0, 2, (8, 2), generator=g), torch.randint(0, 4, (8, 2), generator=g)
+    pol.update(student, pair, request, advice, torch.ones(8), student, pair, generator=g)
+    for k in online.keys(True, True):
+        assert not torch.equal(online[k], before[k])  # the critic learned
+        assert torch.allclose(target[k], 0.75 * before[k] + 0.25 * online[k], atol=1e-6)

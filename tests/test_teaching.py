@@ -234,9 +234,9 @@ def test_learners_reset_to_fresh_tables():
     lrn = q_learner([[0.0, 1.0]] * 2)
     lrn.update(torch.tensor([0]), torch.tensor([1]), torch.tensor([1.0]), torch.tensor([1]),
                torch.tensor([True]))
-    assert lrn.visits.sum() == 1 and lrn.steps == 1
+    assert lrn.visits.sum() == 1 and lrn.frames == 1
     lrn.reset()
-    assert lrn.q.abs().sum() == 0 and lrn.visits.sum() == 0 and lrn.td_avg.sum() == 0 and lrn.steps == 0
+    assert lrn.q.abs().sum() == 0 and lrn.visits.sum() == 0 and lrn.td_avg.sum() == 0 and lrn.frames == 0
 
 
 def test_heterogeneous_team_trains_end_to_end(tmp_path):

@@ -1,32 +1,29 @@
-"""Independent (optionally hysteretic) tabular Q-learning, batched over episodes: ``algo=iql`` (SPEC.md §3.5's
-task-level learner, §1's independent learners).
+"""Independent (optionally hysteretic) tabular Q-learning: ``algo=iql`` (docs/SPEC.md §1's independent learners,
+§3.4's task-level learner).
 
 Each agent i has its own table Q⁽ⁱ⁾[s, a] over its own discrete observation s (``("agents", "observation_index")``)
-and learns from its own action and the team reward only:
+and learns from its own action and the team reward only — a team of the :class:`~algorithms.tabular.learners.
+TabularQLearner` that the teaching algorithms use:
 
     δ = r + γ(1 − terminated) max_a' Q⁽ⁱ⁾[s', a'] − Q⁽ⁱ⁾[s, a],   Q⁽ⁱ⁾[s, a] += α·w(δ)·δ,   w = 1 if δ ≥ 0 else β
 
-β = 1 is plain Q-learning; β < 1 is hysteretic Q-learning (Matignon et al. 2007). With B parallel episodes, the c
-samples of one step that hit the same (s, a), with rates α_j ∈ {α, βα}, are applied as one update that c sequential
-updates would make against the same targets: Q += (1 − Π_j(1 − α_j)) · Σ_j α_j δ_j / Σ_j α_j (with B = 1 this is
-the classic online update), so a frame is worth the same whatever B. ``sessions`` > 1 splits the batch into independent learner instances — a table of
-shape [sessions, n, S, A], episode b belonging to session b // (B / sessions) — so many learners train in one call.
+β = 1 is plain Q-learning; β < 1 is hysteretic Q-learning (Matignon et al. 2007). With B parallel episodes, the
+samples of one step that hit the same (s, a) are applied as sequential updates against the same targets would be
+(``apply_tabular_update``), so a frame is worth the same whatever B. ``sessions`` > 1 splits the batch into
+independent learner instances — episode b belonging to session b // (B / sessions) — so many learners train in one
+call; ε decays over the frames each session has seen.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
-import torch
 from tensordict import TensorDictBase
 
 from algorithms.base import Algorithm
-from algorithms.exploration import epsilon_greedy, linear_schedule
-from algorithms.tabular.learners import apply_tabular_update
+from algorithms.tabular.learners import LearnerConfig, TabularQLearner, team_act, team_update
 from dectl.schema import ConfigError, param, prob
 from envs.base import GROUP, EnvInfo
-
-MAX_TABLE_ENTRIES = 200_000_000
 
 
 @dataclass
@@ -41,12 +38,17 @@ class TabularQConfig:
                         gt=0.0, le=1.0)
     epsilon_start: float = prob(1.0, "initial exploration rate")
     epsilon_end: float = prob(0.05, "final exploration rate")
-    epsilon_frames: int = param(18_000, "frames over which ε decays linearly", ge=0)
+    epsilon_frames: int = param(18_000, "frames (per session) over which ε decays linearly", ge=0)
     init_q: float = param(0.0, "initial Q value")
 
     def check(self, prefix: str) -> None:
         if self.num_envs % self.sessions:
             raise ConfigError(f"{prefix}.sessions ({self.sessions}) must divide {prefix}.num_envs ({self.num_envs}).")
+
+    def learner(self) -> LearnerConfig:
+        return LearnerConfig(kind="q" if self.beta == 1.0 else "hysteretic_q", lr=self.lr, beta=self.beta,
+                             epsilon_start=self.epsilon_start, epsilon_end=self.epsilon_end,
+                             epsilon_frames=self.epsilon_frames, init_q=self.init_q)
 
 
 class TabularQ(Algorithm):
@@ -55,70 +57,33 @@ class TabularQ(Algorithm):
     needs_discrete_observations = True
     metric_keys = ("td_error", "epsilon")
 
-    @classmethod
-    def check_env(cls, info: EnvInfo) -> None:
-        super().check_env(info)
-        if info.obs_cardinality * info.n_agents * info.max_actions > MAX_TABLE_ENTRIES:
-            raise ConfigError(
-                f"algo={cls.name}: env={info.name} has {info.obs_cardinality:,} observations per agent, too many "
-                "for a Q table; use a recurrent Q-network instead."
-            )
-
     def __init__(self, config: TabularQConfig, info: EnvInfo, device, seed: int):
         super().__init__(config, info, device, seed)
-        G, n, S, A = config.sessions, info.n_agents, info.obs_cardinality, info.max_actions
-        self.q = torch.full((G, n, S, A), float(config.init_q), device=self.device)
-        self._valid = self.valid_actions()
-        self.per_session = config.num_envs // G
+        self.learners = [
+            TabularQLearner(config.learner(), info.obs_cardinality, info.n_actions[i], info.gamma, config.sessions,
+                            self.device, self.rng, beta=config.beta)
+            for i in range(info.n_agents)
+        ]
 
     @property
     def epsilon(self) -> float:
-        c = self.config
-        return linear_schedule(c.epsilon_start, c.epsilon_end, c.epsilon_frames, self.frames)
-
-    def _rows(self, obs_index: torch.Tensor) -> torch.Tensor:
-        """Row of Q.view(-1, A) for each (episode, agent): [B, n]."""
-        B, n = obs_index.shape
-        G, _, S, _ = self.q.shape
-        session = torch.arange(B, device=self.device) // (B // G) if G > 1 else torch.zeros(B, dtype=torch.long,
-                                                                                         device=self.device)
-        agent = torch.arange(n, device=self.device)
-        return (session.unsqueeze(1) * n + agent) * S + obs_index
-
-    def q_values(self, obs_index: torch.Tensor) -> torch.Tensor:
-        """Q⁽ⁱ⁾(o⁽ⁱ⁾, ·) for each episode and agent: [B, n, A] (invalid actions −inf)."""
-        q = self.q.view(-1, self.q.shape[-1])[self._rows(obs_index)]
-        return q.masked_fill(~self._valid, -torch.inf)
+        return self.learners[0].epsilon
 
     def act(self, td: TensorDictBase, explore: bool) -> TensorDictBase:
-        q = self.q_values(td.get((GROUP, "observation_index")))
-        action = epsilon_greedy(q, self._valid, self.epsilon if explore else 0.0, self.rng)
-        td.set((GROUP, "action"), action)
+        td.set((GROUP, "action"), team_act(self.learners, td.get((GROUP, "observation_index")), explore))
         return td
 
     def learn(self, td: TensorDictBase) -> dict[str, float]:
         super().learn(td)
-        c, A = self.config, self.q.shape[-1]
-        rows = self._rows(td.get((GROUP, "observation_index")))
-        next_rows = self._rows(td.get(("next", GROUP, "observation_index")))
-        action = td.get((GROUP, "action"))
-        reward = td.get(("next", GROUP, "reward")).squeeze(-1)
-        terminated = td.get(("next", GROUP, "terminated")).squeeze(-1)
-        table = self.q.view(-1, A)
-        next_value = table[next_rows].masked_fill(~self._valid, -torch.inf).max(-1).values
-        target = reward + self.info.gamma * next_value * (~terminated).float()
-        flat = (rows * A + action).reshape(-1)
-        delta = (target - table.view(-1)[flat].view_as(target)).reshape(-1)
-        rate = torch.where(delta < 0, c.lr * c.beta, c.lr)
-        apply_tabular_update(self.q, flat, delta, rate)
-        return {"td_error": float(delta.abs().mean())}
+        return {"td_error": team_update(self.learners, td)}
 
     def diagnostics(self) -> dict[str, float]:
         return {"epsilon": self.epsilon}
 
     def state_dict(self):
-        return {**super().state_dict(), "q": self.q.clone()}
+        return {**super().state_dict(), "learners": [lrn.state_dict() for lrn in self.learners]}
 
     def load_state_dict(self, state):
         super().load_state_dict(state)
-        self.q.copy_(state["q"])
+        for lrn, s in zip(self.learners, state["learners"], strict=True):
+            lrn.load_state_dict(s)

@@ -1,4 +1,5 @@
-"""Task-level learners behind one interface (SPEC.md §3.4–3.5): what advising reads from and feeds into.
+"""Tabular learners behind one interface (docs/SPEC.md §3.4–3.5): ``algo=iql``'s team, and what advising reads
+from and feeds into.
 
 A :class:`TaskLearner` is one agent's learner, batched over ``sessions`` independent instances (episode b of a batch
 of B belongs to session b // (B / sessions)), each with its own table: a learner of shape [sessions, states, actions]
@@ -15,8 +16,10 @@ It also keeps, per session and observation, the visit count and an exponential m
 confidence the AdHoc advisers (Silva et al. 2017) read. Learners of different kinds and action counts can be teamed:
 ``make_learner`` builds each agent's from ``kind``.
 
-A recurrent learner (the DRQN of ``algorithms/recurrent_q.py``) fits the same interface by keeping its recurrent state
-per episode inside the learner and replaying its own CERT buffer in ``update``; it is not wired in yet.
+Exploration schedules count the frames each session has seen (``frames``: a batch of B episodes over G sessions adds
+B / G per update). A recurrent learner (the DRQN of ``algorithms/recurrent/network.py``) would fit the same interface
+by keeping its recurrent state per episode inside the learner and replaying its own CERT buffer in ``update``; it is
+not wired in yet.
 """
 
 from __future__ import annotations
@@ -24,9 +27,11 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import torch
+from tensordict import TensorDictBase
 
-from algorithms.exploration import greedy, linear_schedule
+from algorithms.exploration import epsilon_greedy, greedy, linear_schedule
 from dectl.schema import ConfigError, param, prob
+from envs.base import GROUP
 
 LEARNER_KINDS = ("q", "hysteretic_q", "actor_critic")
 
@@ -41,10 +46,11 @@ class LearnerConfig:
     beta: float = param(0.2, "hysteretic_q: learning-rate factor for negative TD errors", gt=0.0, le=1.0)
     epsilon_start: float = prob(1.0, "initial ε of ε-greedy exploration (Q-learners)")
     epsilon_end: float = prob(0.05, "final ε")
-    epsilon_frames: int = param(18_000, "steps (per session) over which ε decays linearly", ge=0)
+    epsilon_frames: int = param(18_000, "frames (per session) over which ε decays linearly", ge=0)
     actor_lr: float = param(0.1, "actor_critic: step size of the softmax policy's preferences", gt=0.0)
     td_ema: float = param(0.1, "rate of the moving average of |TD error| per observation (AdHocTD's confidence)",
                           gt=0.0, le=1.0)
+    init_q: float = param(0.0, "initial Q value of the Q-learners")
 
 
 def session_rows(batch: int, sessions: int, device) -> torch.Tensor:
@@ -79,11 +85,14 @@ class TaskLearner:
         self.rng = generator or torch.Generator(device=self.device)
         self.visits = torch.zeros(sessions, n_obs, device=self.device)
         self.td_avg = torch.zeros(sessions, n_obs, device=self.device)
-        self.steps = 0
+        self.frames = 0
         self._all_valid = torch.ones(n_actions, dtype=torch.bool, device=self.device)
 
     def _rows(self, obs_index: torch.Tensor) -> torch.Tensor:
         return session_rows(obs_index.shape[0], self.sessions, self.device) * self.n_obs + obs_index
+
+    def _count(self, obs_index: torch.Tensor) -> None:
+        self.frames += obs_index.shape[0] // self.sessions
 
     def _record(self, rows: torch.Tensor, delta: torch.Tensor) -> None:
         """Visit counts and the moving average of |δ| (set to |δ| on the first visit)."""
@@ -116,7 +125,7 @@ class TaskLearner:
     def reset(self) -> None:
         self.visits.zero_()
         self.td_avg.zero_()
-        self.steps = 0
+        self.frames = 0
 
     def _tables(self) -> dict[str, torch.Tensor]:
         return {"visits": self.visits, "td_avg": self.td_avg}
@@ -129,13 +138,13 @@ class TaskLearner:
             src = state[key][session]
             rows = torch.arange(self.n_obs, device=self.device).clamp(max=src.shape[0] - 1)
             table.copy_(src.to(self.device)[rows].expand_as(table))
-        self.steps = int(state["steps"])
+        self.frames = int(state["frames"])
 
     def state_dict(self) -> dict:
-        return {"steps": self.steps, **{k: v.clone() for k, v in self._tables().items()}}
+        return {"frames": self.frames, **{k: v.clone() for k, v in self._tables().items()}}
 
     def load_state_dict(self, state: dict) -> None:
-        self.steps = int(state["steps"])
+        self.frames = int(state["frames"])
         for key, table in self._tables().items():
             table.copy_(state[key])
 
@@ -148,23 +157,18 @@ class TabularQLearner(TaskLearner):
     def __init__(self, config: LearnerConfig, *args, beta: float = 1.0, **kwargs):
         super().__init__(config, *args, **kwargs)
         self.beta = beta
-        self.q = torch.zeros(self.sessions, self.n_obs, self.n_actions, device=self.device)
+        self.q = torch.full((self.sessions, self.n_obs, self.n_actions), float(config.init_q), device=self.device)
 
     @property
     def epsilon(self) -> float:
         c = self.config
-        return linear_schedule(c.epsilon_start, c.epsilon_end, c.epsilon_frames, self.steps)
+        return linear_schedule(c.epsilon_start, c.epsilon_end, c.epsilon_frames, self.frames)
 
     def q_values(self, obs_index):
         return self.q.view(-1, self.n_actions)[self._rows(obs_index)]
 
     def act(self, obs_index, explore):
-        action = greedy(self.q_values(obs_index), self._all_valid, self.rng)
-        if explore:
-            B = action.shape[0]
-            random = torch.randint(self.n_actions, (B,), generator=self.rng, device=self.device)
-            action = torch.where(torch.rand(B, generator=self.rng, device=self.device) < self.epsilon, random, action)
-        return action
+        return epsilon_greedy(self.q_values(obs_index), self._all_valid, self.epsilon if explore else 0.0, self.rng)
 
     def td_error(self, obs, action, reward, next_obs, terminated):
         table = self.q.view(-1, self.n_actions)
@@ -172,7 +176,7 @@ class TabularQLearner(TaskLearner):
         return target - self.q.view(-1)[self._rows(obs) * self.n_actions + action]
 
     def update(self, obs, action, reward, next_obs, terminated):
-        self.steps += 1
+        self._count(obs)
         rows = self._rows(obs)
         flat = rows * self.n_actions + action
         delta = self.td_error(obs, action, reward, next_obs, terminated)
@@ -183,7 +187,7 @@ class TabularQLearner(TaskLearner):
 
     def reset(self):
         super().reset()
-        self.q.zero_()
+        self.q.fill_(float(self.config.init_q))
 
     def _tables(self):
         return {**super()._tables(), "q": self.q}
@@ -218,7 +222,7 @@ class TabularActorCritic(TaskLearner):
         return reward + self.gamma * v[self._rows(next_obs)] * (~terminated).float() - v[self._rows(obs)]
 
     def update(self, obs, action, reward, next_obs, terminated):
-        self.steps += 1
+        self._count(obs)
         rows, v = self._rows(obs), self.v.view(-1)
         delta = self.td_error(obs, action, reward, next_obs, terminated)
         pi = torch.softmax(self.theta.view(-1, self.n_actions)[rows], -1)
@@ -263,3 +267,23 @@ def make_learner(kind: str, config: LearnerConfig, n_obs: int, n_actions: int, g
     if kind == "actor_critic":
         return TabularActorCritic(*args, **kwargs)
     raise ValueError(f"unknown learner kind {kind!r} (known: {', '.join(LEARNER_KINDS)})")
+
+
+def transitions(td: TensorDictBase, n_agents: int) -> list[tuple[torch.Tensor, ...]]:
+    """Each agent's (obs, action, reward, next_obs, terminated) of one step of the batch, [B] each."""
+    obs, action = td.get((GROUP, "observation_index")), td.get((GROUP, "action"))
+    nxt = td.get("next")
+    next_obs = nxt.get((GROUP, "observation_index"))
+    reward, terminated = nxt.get((GROUP, "reward"))[..., 0], nxt.get((GROUP, "terminated"))[..., 0]
+    return [(obs[:, i], action[:, i], reward[:, i], next_obs[:, i], terminated[:, i]) for i in range(n_agents)]
+
+
+def team_act(learners: list[TaskLearner], obs_index: torch.Tensor, explore: bool) -> torch.Tensor:
+    """[B, n] each agent's own action at its own observation."""
+    return torch.stack([lrn.act(obs_index[:, i], explore) for i, lrn in enumerate(learners)], 1)
+
+
+def team_update(learners: list[TaskLearner], td: TensorDictBase) -> float:
+    """Every agent's update on its own transition of the step; the mean |δ|."""
+    deltas = [lrn.update(*t) for lrn, t in zip(learners, transitions(td, len(learners)), strict=True)]
+    return float(torch.stack(deltas).mean())

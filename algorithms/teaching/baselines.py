@@ -16,7 +16,15 @@ import torch
 from tensordict import TensorDictBase
 
 from algorithms.base import Algorithm
-from algorithms.tabular.learners import LearnerConfig, TabularQLearner, check_team, make_learner, team_kinds
+from algorithms.tabular.learners import (
+    LearnerConfig,
+    TabularQLearner,
+    check_team,
+    make_learner,
+    team_act,
+    team_kinds,
+    team_update,
+)
 from algorithms.teaching.advising import Adviser, AdvisingProtocol
 from algorithms.teaching.heuristics import (
     AdHoc,
@@ -104,7 +112,7 @@ class TeachingAlgorithm(Algorithm):
 
     def act(self, td: TensorDictBase, explore: bool) -> TensorDictBase:
         obs = td.get((GROUP, "observation_index"))
-        intended = torch.stack([lrn.act(obs[:, i], explore) for i, lrn in enumerate(self.learners)], 1)
+        intended = team_act(self.learners, obs, explore)
         if not explore:  # greedy evaluation of the task-level policies, no advising
             td.set((GROUP, "action"), intended)
             return td
@@ -116,14 +124,7 @@ class TeachingAlgorithm(Algorithm):
 
     def learn(self, td: TensorDictBase) -> dict[str, float]:
         super().learn(td)
-        obs = td.get((GROUP, "observation_index"))
-        next_obs = td.get(("next", GROUP, "observation_index"))
-        action = td.get((GROUP, "action"))
-        reward = td.get(("next", GROUP, "reward"))[..., 0]
-        terminated = td.get(("next", GROUP, "terminated"))[..., 0]
-        td_errors = [lrn.update(obs[:, i], action[:, i], reward[:, i], next_obs[:, i], terminated[:, i])
-                     for i, lrn in enumerate(self.learners)]
-        return {"td_error": float(torch.stack(td_errors).mean())}
+        return {"td_error": team_update(self.learners, td)}
 
     def diagnostics(self) -> dict[str, float]:
         eps = [lrn.epsilon for lrn in self.learners if isinstance(lrn, TabularQLearner)]

@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import torch
 
-from algorithms.exploration import greedy
+from algorithms.exploration import epsilon_greedy
 from algorithms.tabular.learners import session_rows
 from algorithms.teaching.advising import Adviser, PairView, StudentView, importance, teacher_action
 
@@ -95,9 +95,7 @@ class QTeaching(Adviser):
         B = view.obs.shape[0]
         session = session_rows(B, self.table.shape[0], view.obs.device)
         values = self.table[session, view.teacher, view.student.student, view.obs]  # [B, 2]
-        choice = greedy(values, torch.ones(2, dtype=torch.bool, device=values.device), self.rng)
-        random = torch.randint(2, (B,), generator=self.rng, device=values.device)
-        choice = torch.where(torch.rand(B, generator=self.rng, device=values.device) < self.epsilon, random, choice)
+        choice = epsilon_greedy(values, torch.ones(2, dtype=torch.bool, device=values.device), self.epsilon, self.rng)
         give = choice == 1
         reachable = view.reachable  # only decisions the protocol carries out are learned from
         reward = torch.where(give, view.teacher_importance() - self.k, torch.zeros_like(values[:, 0]))

@@ -10,19 +10,21 @@ Pairs p = (student i, teacher j), i ≠ j, in a fixed order. Meta-observations, 
 Meta-actions: student i ∈ {no request, request}; teacher of pair p ∈ {advise action 0 … A−1, no advice (= A)},
 restricted to the actions both agents have. Actors see only their own meta-observation; the critic
 Q̃(õ_all, ã_all) sees every pair's meta-observation and every meta-action, and is trained by TD on the team's
-meta-reward with discount γ̃ and a Polyak-averaged target copy. Each actor follows the counterfactual advantage
+meta-reward with discount γ̃ (:class:`CentralizedCriticTD`, a TorchRL ``LossModule`` whose target copy TorchRL's
+``SoftUpdate`` moves by Polyak averaging). Each actor follows the counterfactual advantage
 (COMA): A_k = Q̃(õ, ã) − Σ_a π_k(a|õ_k) Q̃(õ, (a, ã_−k)), with an entropy bonus so that advising does not collapse
 early.
 """
 
 from __future__ import annotations
 
-import copy
 from dataclasses import dataclass
 
 import torch
+from tensordict import TensorDictBase
 from torch import nn
 from torch.nn import functional as F
+from torchrl.objectives import LossModule, SoftUpdate
 
 from algorithms.tabular.learners import LearnerConfig, check_team
 from algorithms.teaching.advising import Adviser
@@ -102,6 +104,30 @@ def mlp(inputs: int, hidden: int, outputs: int) -> nn.Sequential:
                          nn.Linear(hidden, outputs))
 
 
+class CentralizedCriticTD(LossModule):
+    """The centralized critic's TD loss, (Q̃(x) − (r̃ + γ̃ Q̄(x′)))², with TorchRL's target-parameter copy Q̄."""
+
+    critic: nn.Module
+    critic_params: TensorDictBase
+    target_critic_params: TensorDictBase
+
+    def __init__(self, critic: nn.Module, meta_gamma: float):
+        super().__init__()
+        self.convert_to_functional(critic, "critic", create_target_params=True)
+        self.meta_gamma = meta_gamma
+
+    def value(self, x: torch.Tensor, target: bool = False) -> torch.Tensor:
+        if not target:
+            return self.critic(x).squeeze(-1)
+        with self.target_critic_params.to_module(self.critic):
+            return self.critic(x).squeeze(-1)
+
+    def forward(self, x: torch.Tensor, reward: torch.Tensor, next_x: torch.Tensor) -> torch.Tensor:
+        with torch.no_grad():
+            target = reward + self.meta_gamma * self.value(next_x, target=True)
+        return F.mse_loss(self.value(x), target)
+
+
 class AdvisingPolicies(nn.Module):
     def __init__(self, n_agents: int, obs_dim: int, n_actions: tuple[int, ...], hidden: int = 64,
                  actor_lr: float = 3e-4, critic_lr: float = 1e-3, meta_gamma: float = 0.9, entropy: float = 0.01,
@@ -111,13 +137,13 @@ class AdvisingPolicies(nn.Module):
         self.n, self.A, self.obs_dim = n, A, obs_dim
         self.pairs = [(i, j) for i in range(n) for j in range(n) if i != j]
         P = len(self.pairs)
-        self.meta_gamma, self.entropy, self.target_tau = meta_gamma, entropy, target_tau
+        self.entropy = entropy
         self.student_dim, self.pair_dim = obs_dim + A, obs_dim + 2 * A + n
         self.students = nn.ModuleList(mlp(self.student_dim, hidden, 2) for _ in range(n))
         self.teachers = nn.ModuleList(mlp(self.pair_dim, hidden, A + 1) for _ in range(n))  # one per teacher
         critic_in = P * self.pair_dim + n * 2 + P * (A + 1)
-        self.critic = mlp(critic_in, 2 * hidden, 1)
-        self.target_critic = copy.deepcopy(self.critic).requires_grad_(False)
+        self.critic_td = CentralizedCriticTD(mlp(critic_in, 2 * hidden, 1), meta_gamma)
+        self.target_updater = SoftUpdate(self.critic_td, tau=target_tau)
         valid = torch.zeros(P, A + 1, dtype=torch.bool)
         for p, (i, j) in enumerate(self.pairs):
             valid[p, : min(n_actions[i], n_actions[j])] = True
@@ -125,7 +151,7 @@ class AdvisingPolicies(nn.Module):
         self.register_buffer("advice_valid", valid)
         actor_params = [*self.students.parameters(), *self.teachers.parameters()]
         self.actor_opt = torch.optim.Adam(actor_params, lr=actor_lr, fused=True)
-        self.critic_opt = torch.optim.Adam(self.critic.parameters(), lr=critic_lr, fused=True)
+        self.critic_opt = torch.optim.Adam(self.critic_td.critic.parameters(), lr=critic_lr, fused=True)
 
     # ---------------------------------------------------------------- meta-observations
     def meta_obs(self, obs: torch.Tensor, q_own: torch.Tensor, q_teacher: torch.Tensor):
@@ -157,8 +183,7 @@ class AdvisingPolicies(nn.Module):
                           F.one_hot(advice, self.A + 1).float().reshape(B, -1)], -1)
 
     def q(self, pair_obs, request, advice, target: bool = False) -> torch.Tensor:
-        net = self.target_critic if target else self.critic
-        return net(self._critic_in(pair_obs, request, advice)).squeeze(-1)
+        return self.critic_td.value(self._critic_in(pair_obs, request, advice), target)
 
     def _counterfactual_q(self, pair_obs, request, advice):
         """Q̃ with each actor's action replaced by each alternative: students [B, n, 2], teachers [B, P, A+1]."""
@@ -189,8 +214,8 @@ class AdvisingPolicies(nn.Module):
         """One actor-critic step on a batch of meta-transitions (one per session)."""
         with torch.no_grad():
             next_request, next_advice = self.sample(next_student_obs, next_pair_obs, generator)
-            target = reward + self.meta_gamma * self.q(next_pair_obs, next_request, next_advice, target=True)
-        critic_loss = F.mse_loss(self.q(pair_obs, request, advice), target)
+        critic_loss = self.critic_td(self._critic_in(pair_obs, request, advice), reward,
+                                     self._critic_in(next_pair_obs, next_request, next_advice))
         self.critic_opt.zero_grad(set_to_none=True)
         critic_loss.backward()
         self.critic_opt.step()
@@ -211,9 +236,7 @@ class AdvisingPolicies(nn.Module):
         self.actor_opt.zero_grad(set_to_none=True)
         loss.backward()
         self.actor_opt.step()
-        with torch.no_grad():
-            for p, tp in zip(self.critic.parameters(), self.target_critic.parameters(), strict=True):
-                tp.lerp_(p, self.target_tau)
+        self.target_updater.step()
         return {"critic_loss": float(critic_loss.detach()), "actor_entropy": entropy / 2}
 
     def optim_state(self) -> dict:

@@ -11,7 +11,8 @@ from __future__ import annotations
 
 import torch
 
-from algorithms.tabular.learners import make_learner, team_kinds
+from algorithms.tabular.learners import make_learner, team_act, team_kinds
+from algorithms.tabular.learners import transitions as learner_transitions
 from algorithms.teaching.advising import Adviser, AdvisingProtocol
 from algorithms.teaching.lectr.meta_rewards import (
     JointValueGain,
@@ -74,8 +75,7 @@ class SessionBatch:
         return own, teacher
 
     def greedy_policy(self, td):
-        obs = td.get((GROUP, "observation_index"))
-        td.set((GROUP, "action"), torch.stack([lrn.act(obs[:, i], False) for i, lrn in enumerate(self.learners)], 1))
+        td.set((GROUP, "action"), team_act(self.learners, td.get((GROUP, "observation_index")), False))
         return td
 
     def greedy_return(self, env, seed) -> torch.Tensor:
@@ -96,7 +96,7 @@ class SessionBatch:
         ``learn_advisers``, also train the advising policies."""
         td, cfg = self.td, self.cfg
         obs = td.get((GROUP, "observation_index"))
-        intended = torch.stack([lrn.act(obs[:, i], True) for i, lrn in enumerate(self.learners)], 1)
+        intended = team_act(self.learners, obs, True)
         if isinstance(policies, AdvisingPolicies):
             own, teach = self.values(obs, policies.pairs)
             s_obs, p_obs = policies.meta_obs(td.get((GROUP, "observation")), own, teach)
@@ -107,7 +107,7 @@ class SessionBatch:
         step = self.protocol.step(adviser, obs, intended)
         td.set((GROUP, "action"), step.action)
         out, self.td = self.env.step_and_maybe_reset(td)
-        transitions = self._transitions(out, step.action)
+        transitions = learner_transitions(out, self.info.n_agents)
         if not learn_advisers:
             self._update_learners(transitions)
             return {}
@@ -126,14 +126,6 @@ class SessionBatch:
             self.pending.clear()
             logs.update(policies.update(*batch, generator=self.rng))
         return logs
-
-    def _transitions(self, out, action) -> list[tuple[torch.Tensor, ...]]:
-        """Each agent's (obs, action, reward, next_obs, terminated) of this step, [B] each."""
-        obs, nxt = out.get((GROUP, "observation_index")), out.get("next")
-        next_obs = nxt.get((GROUP, "observation_index"))
-        reward, terminated = nxt.get((GROUP, "reward"))[..., 0], nxt.get((GROUP, "terminated"))[..., 0]
-        return [(obs[:, i], action[:, i], reward[:, i], next_obs[:, i], terminated[:, i])
-                for i in range(self.info.n_agents)]
 
     def _update_learners(self, transitions) -> None:
         for lrn, t in zip(self.learners, transitions, strict=True):
