@@ -11,7 +11,7 @@ from conftest import smoke_config
 
 from algorithms.tabular.learners import LearnerConfig, TabularQLearner
 from algorithms.teaching.lectr.meta_rewards import qtr_reward, tdg_reward, veg_reward
-from algorithms.teaching.lectr.policies import AdvisingPolicies
+from algorithms.teaching.lectr.policies import AdvisingPolicies, make_policies
 from algorithms.teaching.lectr.procedure import LectrProcedure
 from algorithms.teaching.lectr.sessions import SessionBatch
 from dectl.context import RunContext
@@ -48,6 +48,17 @@ def test_veg_rewards_a_value_gain_above_the_threshold():
     before = after
     lrn.update(obs, torch.tensor([0]), torch.tensor([0.0]), nxt, torch.tensor([True]))  # no gain at state 0
     assert veg_reward(before, lrn.q_values(obs).max(-1).values, 0.0).item() == 0.0
+
+
+def test_sessions_pass_the_veg_threshold_to_the_meta_reward():
+    """Wiring: a threshold above any value gain makes VEG 0 at every step; at τ = 0 the early steps earn some."""
+    def meta_rewards(threshold):
+        exp = experiment(veg_threshold=threshold)
+        batch = SessionBatch(exp.algo, exp.env, exp.info, 8, 0, "cpu")
+        policies = make_policies(exp.algo, exp.info, "cpu")
+        return [batch.step(policies, learn_advisers=True)["meta_reward"] for _ in range(30)]
+
+    assert max(meta_rewards(0.0)) > 0 and max(meta_rewards(10.0)) == 0.0
 
 
 def test_tdg_is_the_reduction_of_the_td_error_on_that_experience():
@@ -156,6 +167,36 @@ def test_resume_continues_meta_training_at_the_next_round(tmp_path):
     summary = run_experiment(experiment(rounds=2), tmp_path, resume=True).summary
     rows = list(csv.DictReader(open(tmp_path / "meta_train.csv")))
     assert [int(r["round"]) for r in rows] == [0, 1] and summary["status"] == "completed"
+
+
+def _rows(path, drop=("wall_time_s", "rss_mb")):
+    return [{k: v for k, v in r.items() if k not in drop} for r in csv.DictReader(open(path))]
+
+
+def test_resume_after_a_crash_reproduces_the_uninterrupted_run_exactly(tmp_path, monkeypatch):
+    """A run killed while checkpointing its second round — its second meta_train.csv row already written — resumes
+    from the first round's checkpoint, drops that row, and ends with the uninterrupted run's every output."""
+    exp = experiment(rounds=3, session_frames=40, meta_reward="tdg")
+    run_experiment(exp, tmp_path / "whole")
+    calls = {"n": 0}
+    save = RunContext.save_checkpoint
+
+    def crash_on_second(self, state):
+        calls["n"] += 1
+        if calls["n"] == 2:
+            raise KeyboardInterrupt("killed")
+        save(self, state)
+
+    monkeypatch.setattr(RunContext, "save_checkpoint", crash_on_second)
+    with pytest.raises(KeyboardInterrupt):
+        run_experiment(exp, tmp_path / "split")
+    monkeypatch.setattr(RunContext, "save_checkpoint", save)
+    assert len(_rows(tmp_path / "split" / "meta_train.csv")) == 2  # the row checkpointing did not cover
+    run_experiment(exp, tmp_path / "split", resume=True)
+    for name in ("meta_train.csv", "metrics.csv"):
+        assert _rows(tmp_path / "split" / name) == _rows(tmp_path / "whole" / name), name
+    advisers = [torch.load(tmp_path / d / "advisers.pt", weights_only=True)["policies"] for d in ("split", "whole")]
+    assert all(torch.equal(advisers[0][k], advisers[1][k]) for k in advisers[1])
 
 
 def test_bad_lectr_configs_are_refused(tmp_path):
