@@ -1,4 +1,4 @@
-"""Typed, range-checked config schemas (ARCHITECTURE.md "Config composes, code computes").
+"""Typed, range-checked config schemas (docs/ARCHITECTURE.md "Config composes, code computes").
 
 Every config group option (an environment, an algorithm, a logger, a budget) is a dataclass whose fields are declared
 with :func:`param`: a default, a one-line help text and an allowed range. :func:`build` merges a user's mapping into

@@ -1,4 +1,4 @@
-"""Statistics of SPEC.md §3.6: curve AUC and final value, bootstrap confidence intervals, Welch's t-test."""
+"""Statistics of docs/SPEC.md §3.6: curve AUC and final value, bootstrap confidence intervals, Welch's t-test."""
 
 from __future__ import annotations
 

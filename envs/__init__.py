@@ -1,4 +1,4 @@
-"""DecTL environments: batched Dec-POMDP domains (SPEC.md §2) and their registry.
+"""DecTL environments: batched Dec-POMDP domains (docs/SPEC.md §2) and their registry.
 
 ``make_env(config, num_envs, device, seed)`` builds a TorchRL environment in the canonical multi-agent layout from an
 env config (a mapping with ``name`` and the options of that environment's schema); ``pettingzoo_env(name, **options)``

@@ -52,7 +52,7 @@ class EnvInfo:
 
 
 class BatchedDecPOMDP(EnvBase):
-    """TorchRL ``EnvBase`` stepping ``num_envs`` episodes of an n-agent Dec-POMDP at once (SPEC.md §2)."""
+    """TorchRL ``EnvBase`` stepping ``num_envs`` episodes of an n-agent Dec-POMDP at once (docs/SPEC.md §2)."""
 
     batch_locked = True
     name = "dec_pomdp"

@@ -1,11 +1,11 @@
-"""Multiagent target capture: MAST (single target) and MAMT (multiple targets), SPEC.md §2.1–2.2.
+"""Multiagent target capture: MAST (single target) and MAMT (multiple targets), docs/SPEC.md §2.1–2.2.
 
 Coordinates are (x, y) on an m×m grid; actions are 0 north (y+1), 1 south (y−1), 2 west (x−1), 3 east (x+1),
 4 stay. By default (``capture_before_target_moves``, as in the public reference implementation of this domain) the
 agents move first, a capture is checked, and only then do uncaptured targets move, a capture being checked again; with
 the option off, agents and targets move simultaneously and capture is checked once on the new positions. With
 ``target_avoids_agents`` the target chooses uniformly among the moves that do not land on an agent's new cell
-(uniformly among all five if every one does) — this project's definition, SPEC.md leaves it open.
+(uniformly among all five if every one does) — this project's definition, docs/SPEC.md leaves it open.
 """
 
 from __future__ import annotations
@@ -23,7 +23,7 @@ MOVES = ((0, 1), (0, -1), (-1, 0), (1, 0), (0, 0))
 
 @dataclass
 class MastConfig:
-    """MAST: n agents must all stand on one randomly moving target's cell (SPEC.md §2.1)."""
+    """MAST: n agents must all stand on one randomly moving target's cell (docs/SPEC.md §2.1)."""
 
     name: str = param("mast", "environment name")
     n_agents: int = param(2, "number of agents", ge=1)
@@ -45,7 +45,7 @@ class MastConfig:
 
 @dataclass
 class MamtConfig(MastConfig):
-    """MAMT: every target cell must be occupied by at least one agent at the same step (SPEC.md §2.2)."""
+    """MAMT: every target cell must be occupied by at least one agent at the same step (docs/SPEC.md §2.2)."""
 
     name: str = param("mamt", "environment name")
     n_targets: int | None = param(None, "number of targets k (default: n_agents)", ge=1)

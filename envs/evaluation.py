@@ -1,4 +1,4 @@
-"""Greedy evaluation over M batched episodes and the per-episode metrics of SPEC.md §3.6.
+"""Greedy evaluation over M batched episodes and the per-episode metrics of docs/SPEC.md §3.6.
 
 Every evaluation re-seeds its environment with the same seed, so all evaluations of a run (and of every run with the
 same seed) face the same episodes: learning curves compare policies on common random numbers.
@@ -40,7 +40,7 @@ class EpisodeStats:
 
 
 def specialization_index(covered: torch.Tensor, n_targets: int) -> float:
-    """How consistently each agent covers the same target, over successful episodes (SPEC.md claim C4).
+    """How consistently each agent covers the same target, over successful episodes (docs/SPEC.md claim C4).
 
     ``covered`` [E, n]: the target index each agent stood on at the capture. Only captures where the agents split
     the targets (each on a different one) count: where targets share a cell, which one an agent "took" is undefined.

@@ -1,4 +1,4 @@
-"""Hallway and Room games of the learning-to-teach chapter, SPEC.md §2.4–2.5.
+"""Hallway and Room games of the learning-to-teach chapter, docs/SPEC.md §2.4–2.5.
 
 Both are one game: every agent walks its own copy of a grid from a start cell to a goal cell, observing only its own
 position (one-hot); the episode ends as soon as any agent reaches its goal, with team reward +1 if all agents reach
@@ -22,7 +22,7 @@ HALLWAY_MOVES = ((-1, 0), (0, 0), (1, 0), (2, 0))  # left, stay, right; jump (+2
 
 @dataclass
 class HallwayConfig:
-    """Hallway game (SPEC.md §2.4)."""
+    """Hallway game (docs/SPEC.md §2.4)."""
 
     name: str = param("hallway", "environment name")
     n_agents: int = param(2, "number of agents", ge=1)
@@ -40,7 +40,7 @@ class HallwayConfig:
 
 @dataclass
 class RoomConfig:
-    """Room game (SPEC.md §2.5)."""
+    """Room game (docs/SPEC.md §2.5)."""
 
     name: str = param("room", "environment name")
     n_agents: int = param(2, "number of agents (one per corner)", ge=1, le=4)

@@ -1,4 +1,4 @@
-"""PettingZoo views of DecTL environments, and DecTL views of external PettingZoo environments (ARCHITECTURE.md
+"""PettingZoo views of DecTL environments, and DecTL views of external PettingZoo environments (docs/ARCHITECTURE.md
 "Ecosystem both ways").
 
 * :class:`DecPOMDPParallelEnv` exposes one episode of any :class:`~envs.base.BatchedDecPOMDP` as a PettingZoo

@@ -1,4 +1,4 @@
-"""Repeated two-agent coordination game, SPEC.md §2.3.
+"""Repeated two-agent coordination game, docs/SPEC.md §2.3.
 
 One state, episodes of one step: agent 0 picks a row, agent 1 a column, both receive the payoff-matrix entry.
 The observation is the constant 1. ``success`` means the joint action reached the matrix's maximum payoff. The
@@ -28,7 +28,7 @@ def penalty_matrix(k: float) -> list[list[float]]:
 
 @dataclass
 class RepeatedGameConfig:
-    """Repeated coordination game (SPEC.md §2.3)."""
+    """Repeated coordination game (docs/SPEC.md §2.3)."""
 
     name: str = param("repeated_game", "environment name")
     preset: str = param("coordination", "payoff preset", choices=("coordination", "climbing", "penalty", "custom"))

@@ -1,4 +1,4 @@
-"""Evaluate the final greedy policy of finished runs again, on more episodes (SPEC.md §3.6 metrics).
+"""Evaluate the final greedy policy of finished runs again, on more episodes (docs/SPEC.md §3.6 metrics).
 
     python experiments/evaluate.py outputs/multirun/<date>/<time> [--episodes 1000]   # every run of a sweep
     python experiments/evaluate.py outputs/<date>/<time>                               # one run

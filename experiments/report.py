@@ -1,4 +1,4 @@
-"""Report a sweep: learning curves with 95% bootstrap CIs, AUC/final tables and pairwise Welch tests (SPEC.md §3.6).
+"""Report a sweep: learning curves with 95% bootstrap CIs, AUC/final tables and pairwise Welch tests (docs/SPEC.md §3.6).
 
     python experiments/report.py outputs/multirun/2026-12-12/10-00-00 [--metric eval_return] [--also COLUMN ...]
                                                                       [--out DIR]

@@ -1,4 +1,4 @@
-"""Bad configs fail before any work with one sentence naming the key (ARCHITECTURE.md principles)."""
+"""Bad configs fail before any work with one sentence naming the key (docs/ARCHITECTURE.md principles)."""
 
 from __future__ import annotations
 

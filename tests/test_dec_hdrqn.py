@@ -1,4 +1,4 @@
-"""Dec-HDRQN pieces: the hysteretic loss, the per-agent recurrent network and the CERT buffer (SPEC.md §3.1–3.2)."""
+"""Dec-HDRQN pieces: the hysteretic loss, the per-agent recurrent network and the CERT buffer (docs/SPEC.md §3.1–3.2)."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Statistical and exact checks of each domain's dynamics against SPEC.md §2."""
+"""Statistical and exact checks of each domain's dynamics against docs/SPEC.md §2."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""The environment contract every batched domain honours (ARCHITECTURE.md data format, SPEC.md §2)."""
+"""The environment contract every batched domain honours (docs/ARCHITECTURE.md data format, docs/SPEC.md §2)."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""LeCTR (SPEC.md §3.5): meta-rewards, what actors and critic see, sessions, cost, saving and loading advisers."""
+"""LeCTR (docs/SPEC.md §3.5): meta-rewards, what actors and critic see, sessions, cost, saving and loading advisers."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""report.py on synthetic sweeps, and the statistics it uses (SPEC.md §3.6)."""
+"""report.py on synthetic sweeps, and the statistics it uses (docs/SPEC.md §3.6)."""
 
 from __future__ import annotations
 

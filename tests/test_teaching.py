@@ -1,4 +1,4 @@
-"""Action advising (SPEC.md §3.4): the protocol, every heuristic's decisions on hand-made Q tables, budgets, costs,
+"""Action advising (docs/SPEC.md §3.4): the protocol, every heuristic's decisions on hand-made Q tables, budgets, costs,
 heterogeneous teams and the task-level learners."""
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Concurrent Experience Replay Trajectories — CERTs (SPEC.md §3.2).
+"""Concurrent Experience Replay Trajectories — CERTs (docs/SPEC.md §3.2).
 
 Each agent's experience ⟨o_t⁽ⁱ⁾, a_t⁽ⁱ⁾, r_t, o_{t+1}⁽ⁱ⁾, d_t⟩ is indexed by (episode e, step t). The storage
 is one tensor per field with an agent dimension; agent i's buffer is the slice ``[..., i, ...]`` and nothing of

@@ -1,4 +1,4 @@
-"""Dec-DRQN and Dec-HDRQN: independent recurrent Q-learners with hysteresis and CERTs (SPEC.md §3.1–3.2).
+"""Dec-DRQN and Dec-HDRQN: independent recurrent Q-learners with hysteresis and CERTs (docs/SPEC.md §3.1–3.2).
 
 Each agent has its own recurrent Q-network (parameters stacked along the agent dimension, one batched call for all
 agents), its own slice of a concurrent experience replay buffer, and learns from its own observations, actions and

@@ -1,4 +1,4 @@
-"""The hysteretic double-DQN loss over recurrent traces (SPEC.md §3.1), as a TorchRL ``LossModule``.
+"""The hysteretic double-DQN loss over recurrent traces (docs/SPEC.md §3.1), as a TorchRL ``LossModule``.
 
 For each agent i and valid (unpadded) step t of a sampled trace:
 

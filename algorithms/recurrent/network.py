@@ -1,4 +1,4 @@
-"""Per-agent recurrent Q-networks with parameters stacked along the agent dimension (SPEC.md §3.1).
+"""Per-agent recurrent Q-networks with parameters stacked along the agent dimension (docs/SPEC.md §3.1).
 
     obs → Linear(32) → Linear(64) → LSTM(64) → Linear(32) → |A|, leaky-ReLU between layers
 

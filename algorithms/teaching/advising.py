@@ -17,7 +17,7 @@ Accounting, per session: advice requested (student asks), given (teacher answers
 from the intended one), the teacher's budget left (advice it may still give this session; ``None`` = unlimited), and
 the communication cost paid, c per advice given.
 
-Importance (SPEC.md §3.4): I_p(s, â) = max_a Q_p(s, a) − Q_p(s, â), with â the student's intended action when it is
+Importance (docs/SPEC.md §3.4): I_p(s, â) = max_a Q_p(s, a) − Q_p(s, â), with â the student's intended action when it is
 known to p, else the worst action (then I_p(s) = max − min).
 """
 

@@ -1,4 +1,4 @@
-"""The heuristic teaching baselines of SPEC.md §3.4, as :class:`~algorithms.advising.Adviser` rules.
+"""The heuristic teaching baselines of docs/SPEC.md §3.4, as :class:`~algorithms.advising.Adviser` rules.
 
 k is each rule's ``threshold``; "advise" always means the teacher's greedy action at the student's observation,
 π_T(s) (for AdHoc: the action the teacher would itself take there). The protocol enforces budgets.
@@ -13,7 +13,7 @@ early_correcting       teacher advises when π_S(s) ≠ π_T(s) (π_S(s): the st
 correct_important      teacher advises when I_T(s) ≥ k and π_S(s) ≠ π_T(s)
 q_teaching             teacher learns when to advise: per student state a value for {silent, advise}, ε-greedy,
                        rewarded I_T(s, â) − k when it advises and 0 when silent (a one-step, bandit form of
-                       Q-teaching; k = 0 is SPEC.md's reward)
+                       Q-teaching; k = 0 is docs/SPEC.md's reward)
 adhoc_visit            student asks w.p. (1+υ_a)^(−ψ_S(s)), teacher gives w.p. 1 − (1+υ_b)^(−ψ_T(s)),
                        ψ(s) = √visits(s) of that agent's own learner
 adhoc_td               as adhoc_visit with ψ(s) = √visits(s) / (recent mean |TD error| at s)

@@ -1,5 +1,5 @@
 # @package _global_
-# Claim C1 (SPEC.md §4): Dec-HDRQN learns MAST where Dec-DRQN fails or is slower; the gap grows with grid size.
+# Claim C1 (docs/SPEC.md §4): Dec-HDRQN learns MAST where Dec-DRQN fails or is slower; the gap grows with grid size.
 #   python experiments/run.py -m +experiment=c1_hysteresis [hydra/launcher=joblib]
 #   python experiments/report.py outputs/multirun/<date>/<time> --metric eval_discounted_return
 defaults:

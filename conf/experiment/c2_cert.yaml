@@ -1,5 +1,5 @@
 # @package _global_
-# Claim C2 (SPEC.md §4): concurrent sampling (CERTs) beats non-concurrent sampling on MAST.
+# Claim C2 (docs/SPEC.md §4): concurrent sampling (CERTs) beats non-concurrent sampling on MAST.
 #   python experiments/run.py -m +experiment=c2_cert
 defaults:
   - override /env: mast

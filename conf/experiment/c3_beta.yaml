@@ -1,5 +1,5 @@
 # @package _global_
-# Claim C3 (SPEC.md §4): performance is sensitive to the hysteresis β; an intermediate β is best.
+# Claim C3 (docs/SPEC.md §4): performance is sensitive to the hysteresis β; an intermediate β is best.
 #   python experiments/run.py -m +experiment=c3_beta
 defaults:
   - override /env: mast

@@ -1,5 +1,5 @@
 # @package _global_
-# Claim C6 (SPEC.md §4): LeCTR beats no teaching and every heuristic baseline in AUC. Each run meta-tests LeCTR and
+# Claim C6 (docs/SPEC.md §4): LeCTR beats no teaching and every heuristic baseline in AUC. Each run meta-tests LeCTR and
 # every baseline on the same held-out seeds (10 test sessions), learners and (unlimited) budget.
 #   python experiments/run.py -m +experiment=c6_lectr_vs_baselines hydra/launcher=joblib
 #   (each run's report.md holds its table; python experiments/report.py <sweep> compares across envs)

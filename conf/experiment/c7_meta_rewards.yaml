@@ -1,5 +1,5 @@
 # @package _global_
-# Claim C7 (SPEC.md §4): VEG is the best of the meta-rewards (Hallway).
+# Claim C7 (docs/SPEC.md §4): VEG is the best of the meta-rewards (Hallway).
 #   python experiments/run.py -m +experiment=c7_meta_rewards hydra/launcher=joblib
 #   python experiments/report.py outputs/multirun/<date>/<time>
 defaults:

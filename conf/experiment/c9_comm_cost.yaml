@@ -1,5 +1,5 @@
 # @package _global_
-# Claim C9 (SPEC.md §4): advice exchanged falls as the communication cost rises (Hallway).
+# Claim C9 (docs/SPEC.md §4): advice exchanged falls as the communication cost rises (Hallway).
 #   python experiments/run.py -m +experiment=c9_comm_cost hydra/launcher=joblib
 #   python experiments/report.py outputs/multirun/<date>/<time>     (column "advice exchanged")
 defaults:

@@ -1,5 +1,5 @@
 # @package _global_
-# Every teaching baseline of SPEC.md §3.4 (and no teaching) on Hallway, Room and the repeated coordination game.
+# Every teaching baseline of docs/SPEC.md §3.4 (and no teaching) on Hallway, Room and the repeated coordination game.
 # Each run trains 10 independent sessions (teams from scratch) at once; report.py counts each as a sample.
 #   python experiments/run.py -m +experiment=teaching_baselines hydra/launcher=joblib
 #   python experiments/report.py outputs/multirun/<date>/<time> --also advice_given comm_cost
