@@ -21,6 +21,9 @@ import numpy as np
 import torch
 from gymnasium import spaces
 from pettingzoo import ParallelEnv
+from torchrl.envs import ParallelEnv as TorchRLParallelEnv
+from torchrl.envs import PettingZooWrapper, SerialEnv
+from torchrl.envs.utils import MarlGroupMapType
 
 from dectl.loading import load_object
 from dectl.schema import ConfigError, param
@@ -108,9 +111,6 @@ class _WrappedCopy:
         self.config, self.seed = config, seed
 
     def __call__(self):
-        from torchrl.envs import PettingZooWrapper
-        from torchrl.envs.utils import MarlGroupMapType
-
         return PettingZooWrapper(
             env=_build_raw(self.config),
             group_map=MarlGroupMapType.ALL_IN_ONE_GROUP,
@@ -235,9 +235,6 @@ def make_external(config: PettingZooConfig, num_envs: int = 1, device="cpu", see
     """A batched [num_envs] TorchRL env over copies of the external PettingZoo env, with ``.info`` set."""
     if config.adapter == "dectl":
         return PettingZooBatch(config, num_envs=num_envs, device=device, seed=seed)
-    from torchrl.envs import ParallelEnv as TorchRLParallelEnv
-    from torchrl.envs import SerialEnv
-
     info = external_info(config)
     batched_cls = TorchRLParallelEnv if config.parallel else SerialEnv
     env = batched_cls(num_envs, _WrappedCopy(config, seed), device=device)
