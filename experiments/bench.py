@@ -24,14 +24,13 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import torch  # noqa: E402
-import yaml  # noqa: E402
 
 from algorithms.teaching.baselines import TEACHING_ALGORITHMS  # noqa: E402
 from dectl.loading import load_object  # noqa: E402
 from dectl.outputs import read_metrics, resident_mb  # noqa: E402
 from envs import BATCHED, make_env, pettingzoo_env  # noqa: E402
 from envs.base import GROUP  # noqa: E402
-from runtime.config import validate  # noqa: E402
+from runtime.config import compose, validate  # noqa: E402
 from runtime.run import run_experiment  # noqa: E402
 
 BATCHES = (1, 64, 1024, 16384)
@@ -158,22 +157,19 @@ TARGETS = {4: 0.63, 6: 0.25}
 
 def bench_train(args) -> list[dict]:
     """Greedy discounted return Σγᵗrₜ (200 episodes per evaluation) over wall-clock time, median over seeds."""
-    env_cfg = yaml.safe_load((Path(__file__).resolve().parents[1] / "conf/env/mast_reference.yaml").read_text())
-    overrides = {}
     for item in args.algo:
-        key, sep, value = item.partition("=")
-        if not sep:
+        if "=" not in item:
             raise SystemExit(f"--algo takes KEY=VALUE pairs of dec_hdrqn's config, got {item!r}")
-        overrides[key] = yaml.safe_load(value)
     label = " ".join(args.algo) or "defaults"
     rows = []
     for grid in args.grids:
         runs = []
         for seed in range(args.seeds):
-            cfg = {"seed": seed, "env": {**env_cfg, "grid": grid}, "algo": {"name": "dec_hdrqn", **overrides},
-                   "logger": {"name": "csv"},
-                   "budget": {"frames": 10**9, "eval_every": 2000, "eval_episodes": 200, "checkpoint_every": 10**9,
-                              "max_seconds": args.train_seconds, "progress": False}}
+            cfg = compose(["algo=dec_hdrqn", "env=mast_reference", f"env.grid={grid}", f"seed={seed}",
+                           *(f"algo.{item}" for item in args.algo), "budget.frames=1000000000",
+                           "budget.eval_every=2000", "budget.eval_episodes=200",
+                           "budget.checkpoint_every=1000000000", f"budget.max_seconds={args.train_seconds}",
+                           "budget.progress=false"])
             with tempfile.TemporaryDirectory() as run_dir:
                 summary = run_experiment(validate(cfg), run_dir).summary
                 metrics = read_metrics(Path(run_dir) / "metrics.csv")

@@ -14,10 +14,12 @@ its one-sentence message rather than a Hydra merge error.
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
+import hydra
 import torch
 from hydra.core.config_store import ConfigStore
 from omegaconf import DictConfig, OmegaConf
@@ -28,6 +30,9 @@ from envs import ENVS, env_config, env_info
 from envs.base import EnvInfo
 from runtime.loggers import LoggerConfig
 from runtime.training import TrainingLoop
+
+CONF = Path(__file__).resolve().parents[1] / "conf"
+"""The config groups (``conf/``) experiments/run.py composes from."""
 
 
 @dataclass
@@ -108,6 +113,13 @@ def validate(cfg: DictConfig | Mapping) -> Experiment:
     exp = Experiment(top, env, algo, budget, logger, info)
     exp.procedure.check(exp)
     return exp
+
+
+def compose(overrides: Sequence[str] = ()) -> DictConfig:
+    """The experiment config ``experiments/run.py`` would compose from ``conf/`` with these command-line overrides
+    (Hydra's compose API; for scripts and benchmarks that run experiments in-process)."""
+    with hydra.initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
+        return hydra.compose("config", overrides=list(overrides))
 
 
 def schema_defaults(schema: type, **values) -> dict[str, Any]:
