@@ -26,11 +26,12 @@ from typing import Any, ClassVar
 
 import torch
 from tensordict import TensorDictBase
+from torchrl.data import Categorical, Composite
 
 from algorithms.exploration import random_valid
 from dectl.context import Outcome, RunContext
 from dectl.schema import ConfigError
-from envs.base import EnvInfo
+from envs.base import GROUP, EnvInfo
 
 MAX_TABLE_ENTRIES = 100_000_000
 """Largest table (observations × actions, per agent and session) a tabular algorithm accepts."""
@@ -121,6 +122,14 @@ class Algorithm:
 
     def act(self, td: TensorDictBase, explore: bool) -> TensorDictBase:
         raise NotImplementedError
+
+    def output_spec(self, batch: int) -> Composite:
+        """What ``act`` writes, for ``batch`` episodes (the collector reads it instead of calling ``act`` once to
+        find out: a call that would draw random numbers and, for teaching algorithms, spend advice)."""
+        n = self.info.n_agents
+        return Composite({GROUP: Composite(action=Categorical(self.info.max_actions, shape=(batch, n),
+                                                              device=self.device), shape=(batch, n))},
+                         shape=(batch,))
 
     def learn(self, td: TensorDictBase) -> dict[str, float]:
         self.frames += td.batch_size[0]

@@ -29,7 +29,7 @@ import torch
 from tqdm.auto import tqdm
 
 from dectl import checkpoint
-from dectl.outputs import Table, atomic_write, versions, write_json
+from dectl.outputs import Table, atomic_write, versions, write_json, write_text
 from dectl.plots import Panel, plot_curves
 
 
@@ -81,6 +81,10 @@ class RunContext:
         return self.run_dir / self.CHECKPOINT
 
     # ------------------------------------------------------------------ time and progress
+    def begin(self) -> None:
+        """Start the run's clock (the runtime calls it when the procedure starts running: setup is not timed)."""
+        self._start = time.perf_counter()
+
     def wall(self) -> float:
         return self._offset + time.perf_counter() - self._start
 
@@ -136,7 +140,7 @@ class RunContext:
         full["versions"] = versions()
         write_json(self.run_dir / "summary.json", full)
         if report:
-            (self.run_dir / "report.md").write_text(report)
+            write_text(self.run_dir / "report.md", report)
         if panels:
             plot_curves(self.run_dir / "curve.png", panels, title, xlabel)
         return Outcome(full, report, headline)

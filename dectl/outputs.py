@@ -2,8 +2,9 @@
 
 * :class:`Table`: a CSV of one row per event (``metrics.csv``, ``meta_train.csv``), flushed row by row and
   truncatable to the row count a checkpoint recorded, so a resumed run never duplicates a row;
-* :func:`atomic_write`: write a file under a temporary name, fsync it, rename it over the target — a kill leaves
-  either the old or the new file, never half of one (checkpoints, ``summary.json``, ``advisers.pt``);
+* :func:`atomic_write` (and :func:`write_text`, :func:`write_json`): write a file under a temporary name, fsync it,
+  rename it over the target — a kill leaves either the old or the new file, never half of one (checkpoints,
+  ``summary.json``, ``report.md``, ``advisers.pt``, a table cut back on resume);
 * :func:`read_metrics`, :func:`versions`, :func:`resident_mb`.
 
 This module imports neither torch nor any algorithm: ``experiments/report.py`` reads runs through it.
@@ -12,6 +13,7 @@ This module imports neither torch nor any algorithm: ``experiments/report.py`` r
 from __future__ import annotations
 
 import csv
+import io
 import json
 import math
 import os
@@ -38,8 +40,12 @@ def atomic_write(path: Path, write: Callable[[IO[bytes]], Any]) -> None:
             tmp.unlink()
 
 
+def write_text(path: Path, text: str) -> None:
+    atomic_write(path, lambda f: f.write(text.encode()))
+
+
 def write_json(path: Path, obj: Any) -> None:
-    atomic_write(path, lambda f: f.write(json.dumps(obj, indent=2).encode()))
+    write_text(path, json.dumps(obj, indent=2))
 
 
 class Table:
@@ -69,9 +75,10 @@ class Table:
         if self.columns is None and lines:
             self.columns = lines[0]
         kept = lines[1 : rows + 1]
-        with open(self.path, "w", newline="") as f:
-            if self.columns is not None:
-                csv.writer(f).writerows([self.columns, *kept])
+        out = io.StringIO(newline="")
+        if self.columns is not None:
+            csv.writer(out).writerows([self.columns, *kept])
+        write_text(self.path, out.getvalue())  # a kill mid-way keeps the old file, never half of it
         self.rows = len(kept)
 
     def append(self, row: dict[str, Any]) -> None:

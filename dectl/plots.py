@@ -23,7 +23,8 @@ class Panel:
 
 
 def plot_curves(path: Path, panels: Sequence[Panel], title: str = "", xlabel: str = "frames",
-                legend: bool = True) -> None:
+                legend: bool | None = None, dpi: int = 110) -> None:
+    """``legend``: None draws one where a panel has several groups."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -43,10 +44,10 @@ def plot_curves(path: Path, panels: Sequence[Panel], title: str = "", xlabel: st
         ax.set_xlabel(xlabel)
         ax.set_ylabel(panel.ylabel)
         ax.grid(alpha=0.3)
-        if legend and len(panel.groups) > 1:
+        if legend or (legend is None and len(panel.groups) > 1):
             ax.legend(fontsize=7)
     if title:
         fig.suptitle(title)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    fig.savefig(path, dpi=dpi)
     plt.close(fig)

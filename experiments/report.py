@@ -15,7 +15,6 @@ not finish is counted under ``incomplete`` and left out of the statistics. Write
 from __future__ import annotations
 
 import argparse
-import csv
 import itertools
 import json
 import math
@@ -28,7 +27,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 import numpy as np  # noqa: E402
 import yaml  # noqa: E402
 
-from dectl.outputs import read_metrics  # noqa: E402
+from dectl.outputs import Table, read_metrics, write_text  # noqa: E402
 from dectl.plots import Panel, plot_curves  # noqa: E402
 from dectl.stats import bootstrap_ci, curve_auc, curve_final, welch_test  # noqa: E402
 
@@ -41,9 +40,9 @@ class Group:
     seeds: list[int] = field(default_factory=list)
     success: list[float] = field(default_factory=list)
     also: dict[str, list[float]] = field(default_factory=dict)
-    sessions: dict[str, list[float]] = field(default_factory=dict)
-    """LeCTR runs: per meta-test session AUC, final return and advice exchanged (summary.json ``per_session``)."""
     """Final value (mean of the last 10% of evaluations) of each ``--also`` column, per seed."""
+    sessions: dict[str, list[float]] = field(default_factory=dict)
+    """Runs of independent sessions: per session AUC, final return and advice exchanged (``per_session``)."""
     incomplete: int = 0
 
     @property
@@ -137,11 +136,10 @@ def markdown(rows: list[dict[str, str]]) -> str:
 
 
 def write_csv(path: Path, rows: list[dict[str, str]]) -> None:
-    with open(path, "w", newline="") as f:
-        if rows:
-            writer = csv.DictWriter(f, fieldnames=list(dict.fromkeys(k for r in rows for k in r)), restval="")
-            writer.writeheader()
-            writer.writerows(rows)
+    table = Table(path, list(dict.fromkeys(k for r in rows for k in r)))
+    table.create()
+    for row in rows:
+        table.append({k: row.get(k, "") for k in table.columns})
 
 
 def plot(groups: dict[str, Group], metric: str, path: Path) -> None:
@@ -150,7 +148,7 @@ def plot(groups: dict[str, Group], metric: str, path: Path) -> None:
         if g.curves:
             n = min(len(c) for c in g.curves)
             curves[f"{g.label} (n={len(g.curves)})"] = (g.frames[0][:n], np.stack([c[:n] for c in g.curves]))
-    plot_curves(path, [Panel(metric.replace("_", " "), curves)])
+    plot_curves(path, [Panel(metric.replace("_", " "), curves)], legend=True, dpi=120)
 
 
 def report(sweep: Path, metric: str = "eval_return", out: Path | None = None, also: tuple[str, ...] = ()) -> str:
@@ -163,7 +161,7 @@ def report(sweep: Path, metric: str = "eval_return", out: Path | None = None, al
     text = (f"# Report: {sweep}\n\nCommon to all runs: `{' '.join(common) or '(nothing)'}`\n\nMetric: `{metric}`; AUC = mean over the curve, final = mean of the last 10% of "
             "evaluations; mean [95% bootstrap CI] over seeds.\n\n" + markdown(table)
             + "\n## Pairwise Welch t-tests (two-sided)\n\n" + markdown(tests))
-    (out / "report.md").write_text(text)
+    write_text(out / "report.md", text)
     write_csv(out / "report.csv", table)
     write_csv(out / "tests.csv", tests)
     plot(groups, metric, out / "curves.png")

@@ -21,4 +21,6 @@ def run_experiment(exp: Experiment, run_dir: Path | str, name: str = "run", resu
     ctx = RunContext(run_dir, name, fields=fields, progress=exp.budget.progress, resume=resume)
     ctx.logger = make_logger(exp.logger, run_dir, name)
     with ctx:
-        return exp.procedure(exp, ctx).run()
+        procedure = exp.procedure(exp, ctx)
+        ctx.begin()
+        return procedure.run()

@@ -47,6 +47,17 @@ def summarize(rows: list[dict[str, float]]) -> dict[str, float]:
     return out
 
 
+class ExploringPolicy:
+    """``algo.act(td, explore=True)`` with the output spec a TorchRL collector reads (``spec``, ``out_keys``)."""
+
+    def __init__(self, algo, batch: int):
+        self.algo, self.spec = algo, algo.output_spec(batch)
+        self.out_keys = list(self.spec.keys(True, True))
+
+    def __call__(self, td):
+        return self.algo.act(td, explore=True)
+
+
 def make_collector(env, policy) -> Collector:
     """A collector that yields one joint step of all of ``env``'s batched episodes per batch ([B, 1])."""
     return Collector(env, policy, frames_per_batch=env.batch_size.numel(), total_frames=-1, track_traj_ids=False,
@@ -142,8 +153,7 @@ class TrainingLoop(Procedure):
     # ------------------------------------------------------------------ loop
     def run(self) -> Outcome:
         ctx, budget = self.ctx, self.exp.budget
-        # the collector runs the policy once when built: restore the algorithm (and its RNG) after that
-        collector = make_collector(self.env, lambda td: self.algo.act(td, explore=True))
+        collector = make_collector(self.env, ExploringPolicy(self.algo, self.algo.num_envs))
         if ctx.restore(self._load) and getattr(self.env, "restorable", False):
             collector.reset()  # the reset returns the checkpointed carried step (BatchedDecPOMDP.resume_episodes)
         B = self.algo.num_envs

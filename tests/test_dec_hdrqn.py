@@ -453,3 +453,29 @@ def test_both_backward_paths_train_dec_hdrqn_to_the_same_parameters():
     assert algos[1].updates == updates
     assert torch.allclose(algos[0].net.flat, algos[1].net.flat, atol=1e-5)
     assert not torch.allclose(algos[0].net.flat, algos[1].loss.target_value_network_params["flat"])  # it learned
+
+
+def test_backward_autograd_acts_and_learns_through_forward_autograd(monkeypatch):
+    """With backward=autograd the one function to edit serves every pass: acting (no gradient) and learning."""
+    import algorithms.recurrent.network as network
+
+    calls = []
+    real = network.forward_autograd
+
+    def spy(*args, **kwargs):
+        calls.append(torch.is_grad_enabled())
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(network, "forward_autograd", spy)
+    for backward in ("written", "autograd"):
+        calls.clear()
+        exp = validate(smoke_config({"name": "mast", "grid": 3}, {
+            "name": "dec_hdrqn", "num_envs": 4, "batch_size": 8, "buffer_episodes": 16, "warmup_episodes": 2,
+            "updates_per_frame": 0.5, "backward": backward}))
+        algo = exp.algorithm(exp.algo, exp.info, "cpu", 0)
+        env = make_env(exp.env, num_envs=4, seed=0)
+        td = env.reset()
+        while algo.updates == 0:
+            out, td = env.step_and_maybe_reset(algo.act(td, explore=True))
+            algo.learn(out)
+        assert (False in calls, True in calls) == ((True, True) if backward == "autograd" else (False, False))

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib
 import re
 
 import pytest
@@ -17,6 +18,36 @@ MD_PATH = re.compile(r"(?<![\w/.-])((?:[\w.-]+/)*[A-Z][\w.-]*\.md)\b")
 def cited(pattern: str) -> list[tuple[str, str]]:
     return [(str(path.relative_to(ROOT)), match) for path in SOURCES
             for match in re.findall(pattern, path.read_text())]
+
+
+PATH = re.compile(r"(?<![\w/.-])((?:algorithms|envs|dectl|runtime|experiments|tests|conf|docs)/[\w/.-]*\w\.(?:py|yaml|png))")
+DOTTED = re.compile(r"(?<![\w/.])((?:algorithms|envs|dectl|runtime)(?:\.[A-Za-z_]\w*)+)")
+
+
+def test_every_cited_file_exists():
+    missing = [(src, path) for src, path in cited(PATH.pattern) if not (ROOT / path).exists()]
+    assert missing == []
+
+
+def resolves(dotted: str) -> bool:
+    """Whether ``a.b.c`` names a module of the project, or an attribute of one."""
+    parts = dotted.split(".")
+    for cut in range(len(parts), 0, -1):
+        try:
+            obj = importlib.import_module(".".join(parts[:cut]))
+        except ImportError:
+            continue
+        for name in parts[cut:]:
+            if not hasattr(obj, name):
+                return False
+            obj = getattr(obj, name)
+        return True
+    return False
+
+
+def test_every_cited_module_and_name_exists():
+    names = {name.rstrip(".") for _, name in cited(DOTTED.pattern)}
+    assert names and [n for n in sorted(names) if not resolves(n)] == []
 
 
 def test_every_cited_document_exists():

@@ -177,3 +177,32 @@ def test_evaluate_replays_a_finished_run_on_more_episodes(tmp_path):
     result = json.loads((tmp_path / "run" / "final_eval.json").read_text())
     assert result["episodes"] == 64 and 0.0 <= result["eval_success"] <= 1.0 and "eval_specialization" in result
     assert "over 1 runs" in proc.stdout
+
+
+def test_a_crash_while_checkpointing_resumes_to_the_uninterrupted_run(tmp_path, monkeypatch):
+    """Killed inside its second checkpoint — its rows since the first already written — a Dec-HDRQN run resumes from
+    the first checkpoint, drops those rows, and reproduces the uninterrupted run; the wall-clock carries on."""
+    from dectl.context import RunContext
+
+    algo = {"name": "dec_hdrqn", "num_envs": 4, "batch_size": 8, "buffer_episodes": 16, "warmup_episodes": 2,
+            "updates_per_frame": 0.1, "target_update_every": 5}
+    exp = validate(smoke_config({"name": "mast", "grid": 3}, algo, frames=1200, eval_every=200, checkpoint_every=400))
+    run_experiment(exp, tmp_path / "whole")
+    save, calls = RunContext.save_checkpoint, {"n": 0}
+
+    def crash_on_second(self, state):
+        calls["n"] += 1
+        if calls["n"] == 2:
+            raise KeyboardInterrupt("killed")
+        save(self, state)
+
+    monkeypatch.setattr(RunContext, "save_checkpoint", crash_on_second)
+    with pytest.raises(KeyboardInterrupt):
+        run_experiment(exp, tmp_path / "split")
+    monkeypatch.setattr(RunContext, "save_checkpoint", save)
+    assert len(read_metrics(tmp_path / "split" / "metrics.csv")) == 5  # frames 0..800, 600 and 800 not covered
+    run_experiment(exp, tmp_path / "split", resume=True)
+    split = read_metrics(tmp_path / "split" / "metrics.csv")
+    assert _rows_without_time(tmp_path / "split" / "metrics.csv") == _rows_without_time(tmp_path / "whole" / "metrics.csv")
+    walls = [r["wall_time_s"] for r in split]
+    assert walls == sorted(walls), "the resumed run's clock continues from the checkpoint's"

@@ -78,3 +78,10 @@ def test_a_schema_default_reaches_the_composed_config_without_any_yaml_line():
         cfg = compose("config", overrides=["algo=dec_hdrqn", "env=mast", "algo.burn_in=2"])
     exp = validate(cfg)
     assert exp.algo.lr == 1e-3 and exp.algo.burn_in == 2 and exp.env.grid == 4 and exp.top.seed == 0
+
+
+@pytest.mark.parametrize("group,name", [(g, n) for g, n in OPTIONS if f"schema/{g}/{n}" in schemas()])
+def test_an_option_composes_the_algorithm_or_environment_it_is_named_after(group, name):
+    with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
+        cfg = compose("config", overrides=[f"{group}={name}"])
+    assert cfg[group]["name"] == name

@@ -258,7 +258,7 @@ def test_resume_mid_session_reproduces_the_uninterrupted_run(name, tmp_path):
 
 
     def cfg(frames):
-        return smoke_config({"name": "hallway", "length": 4}, {"name": name, "sessions": 4, "budget": 40},
+        return smoke_config({"name": "hallway", "length": 3}, {"name": name, "sessions": 4, "budget": 40},
                             frames=frames, eval_every=200, checkpoint_every=200)
 
     run_experiment(validate(cfg(600)), tmp_path / "split")
@@ -282,3 +282,18 @@ def test_a_run_of_several_sessions_reports_each_session(tmp_path):
     sessions = summary["per_session"]["sessions"]
     assert len(sessions["auc_return"]) == len(sessions["final_return"]) == 4
     assert sessions["advice_given"] == [10.0] * 4  # two teachers per session, each spending its budget of 5
+
+
+def test_building_the_collector_spends_no_advice_and_draws_no_random_number():
+    """The collector reads the policy's output spec instead of calling it once on a step that never happens."""
+    from runtime.training import ExploringPolicy, make_collector
+
+    exp = validate(smoke_config({"name": "hallway", "length": 3}, {"name": "early_advising", "sessions": 4,
+                                                                   "budget": 5}))
+    algo = exp.algorithm(exp.algo, exp.info, "cpu", 0)
+    rng = algo.rng.get_state()
+    collector = make_collector(make_env(exp.env, num_envs=4, seed=0), ExploringPolicy(algo, 4))
+    assert algo.protocol.counts["given"].sum() == 0 and torch.equal(algo.rng.get_state(), rng)
+    batch = next(iter(collector))
+    assert batch.get((GROUP, "advised")).shape == (4, 1, 2) and algo.protocol.counts["given"].sum() > 0
+    collector.shutdown()

@@ -17,6 +17,7 @@ from dataclasses import dataclass
 
 import torch
 from tensordict import TensorDict, TensorDictBase
+from torchrl.data import Unbounded
 from torchrl.objectives import HardUpdate
 
 from algorithms.base import Algorithm
@@ -114,6 +115,13 @@ class DecHDRQN(Algorithm):
         td.set((GROUP, "rnn_h"), h)
         td.set((GROUP, "rnn_c"), c)
         return td
+
+    def output_spec(self, batch: int):
+        spec = super().output_spec(batch)
+        shape = (batch, self.info.n_agents, self.net.hidden)
+        for key in ("rnn_h", "rnn_c"):
+            spec[GROUP, key] = Unbounded(shape=shape, device=self.device)
+        return spec
 
     def learn(self, td: TensorDictBase) -> dict[str, float]:
         super().learn(td)

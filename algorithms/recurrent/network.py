@@ -13,8 +13,8 @@ On CPU an update is many small operations, so by default (``backward="written"``
 ``autograd.Function`` with the backward pass written out (fewer, larger operations than autograd's graph of the
 unrolled LSTM; checked against finite differences), and one flat parameter makes the optimizer step and gradient
 clipping single-tensor operations. ``backward="autograd"`` runs the same function, :func:`forward_autograd`, as
-ordinary differentiable operations (``nn.LSTMCell``'s equations on the stacked parameters) and lets autograd derive
-the gradient: the path to edit when changing the network (the written-out backward must then be re-derived, or left
+ordinary differentiable operations (``nn.LSTMCell``'s equations on the stacked parameters) for every pass — acting,
+burn-in and learning — and lets autograd derive the gradient: the path to edit when changing the network (the written-out backward must then be re-derived, or left
 off); ``tests/test_dec_hdrqn.py`` keeps the two paths equal in values and gradients.
 """
 
@@ -124,7 +124,7 @@ class RecurrentQNetwork(nn.Module):
                 keep = keep.view(copies, n, T, B, 1).transpose(1, 2).reshape(copies, T, n * B, 1)
         x = x.contiguous()
         differentiable = torch.is_grad_enabled() and (flat.requires_grad or (h is not None and h.requires_grad))
-        if differentiable and self.backward == "autograd":
+        if self.backward == "autograd":  # every pass, acting included: the one function to edit
             both = flat if extra is None else torch.cat([flat, extra.detach()])
             q, h, c = forward_autograd(self, self._slice(both, detach=False), x, h, c, keep, n_grad=flat.shape[0])
         elif differentiable:

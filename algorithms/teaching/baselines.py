@@ -14,6 +14,7 @@ from typing import ClassVar
 
 import torch
 from tensordict import TensorDictBase
+from torchrl.data import Categorical
 
 from algorithms.base import Algorithm
 from algorithms.tabular.learners import (
@@ -121,6 +122,13 @@ class TeachingAlgorithm(Algorithm):
         td.set((GROUP, "intended_action"), step.intended)
         td.set((GROUP, "advised"), step.advised)
         return td
+
+    def output_spec(self, batch: int):
+        spec = super().output_spec(batch)
+        shape = (batch, self.info.n_agents)
+        spec[GROUP, "intended_action"] = Categorical(self.info.max_actions, shape=shape, device=self.device)
+        spec[GROUP, "advised"] = Categorical(2, shape=shape, dtype=torch.bool, device=self.device)
+        return spec
 
     def learn(self, td: TensorDictBase) -> dict[str, float]:
         super().learn(td)

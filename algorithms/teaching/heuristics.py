@@ -1,4 +1,4 @@
-"""The heuristic teaching baselines of docs/SPEC.md §3.4, as :class:`~algorithms.advising.Adviser` rules.
+"""The heuristic teaching baselines of docs/SPEC.md §3.4, as :class:`~algorithms.teaching.advising.Adviser` rules.
 
 k is each rule's ``threshold``; "advise" always means the teacher's greedy action at the student's observation,
 π_T(s) (for AdHoc: the action the teacher would itself take there). The protocol enforces budgets.

@@ -1,7 +1,8 @@
 """LeCTR's meta-rewards (docs/SPEC.md §3.5): how much one step's (possibly advised) experience taught the students.
 
 Each meta-reward is a pair of measurements around the task-level learners' update on the step's experience —
-``before(step)`` ahead of it, ``after(step, before)`` once it is done — and neither updates anything:
+``before(step)`` ahead of it, ``after(step, before)`` once it is done — and neither updates a learner (JVG keeps its
+last estimate of the team's return to difference against):
 
 * ``veg`` — value estimation gain, 1[V̂_S after − V̂_S before > τ] with V̂_S(o) = max_a Q_S(o, a) at the student's
   observation, summed over students;

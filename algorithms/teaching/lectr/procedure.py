@@ -51,12 +51,12 @@ def load_advisers(path: Path, policies: AdvisingPolicies) -> None:
     file = path / "advisers.pt" if path.is_dir() else path
     if not file.is_file():
         raise ConfigError(f"algo.advisors={path} holds no advisers.pt (a LeCTR run directory is expected).")
-    state = torch.load(file, map_location="cpu", weights_only=True)
     try:
+        state = torch.load(file, map_location="cpu", weights_only=True)
         policies.load_state_dict(state["policies"])
-    except (KeyError, RuntimeError) as err:
-        raise ConfigError(f"algo.advisors={path}: its advising policies do not fit this team and environment "
-                          f"({type(err).__name__}).") from None
+    except Exception as err:  # noqa: BLE001 - unreadable or unfitting: the same to the user
+        raise ConfigError(f"algo.advisors={path}: its advisers.pt is unreadable or its advising policies do not fit "
+                          f"this team and environment ({type(err).__name__}).") from None
 
 
 class LectrProcedure(Procedure):
@@ -75,6 +75,7 @@ class LectrProcedure(Procedure):
         self.metrics = ctx.table("metrics.csv", ["frames", *EVAL_KEYS, *ADVICE_KEYS, *(
             f"{m}_{k}" for m in self.cfg.compare for k in (*EVAL_KEYS, "advice_given"))])
         self.round = 0
+        self.meta_train_seconds = 0.0
 
     def _pretrain(self) -> dict:
         """Transfer: train a team without teaching on the related task; keep the chosen agent's learner."""
@@ -84,13 +85,16 @@ class LectrProcedure(Procedure):
         if (info.n_agents, info.n_actions) != (self.info.n_agents, self.info.n_actions):
             raise ConfigError("algo.pretrain_env must keep the team and its action spaces (it changes "
                               f"{(self.info.n_agents, self.info.n_actions)} to {(info.n_agents, info.n_actions)}).")
-        batch = SessionBatch(cfg, related, info, 1, TEST_SEED_OFFSET * 2 + self.seed, self.device)
+        batch = SessionBatch(cfg, related, info, 1, TEST_SEED_OFFSET * 2 + self.seed, self.device,
+                             measure=False)
         for _ in range(cfg.pretrain_frames):
             batch.step(NoTeaching(), learn_advisers=False)
         return batch.learners[cfg.pretrain_agent].state_dict()
 
-    def batch(self, sessions: int, seed: int) -> SessionBatch:
-        return SessionBatch(self.cfg, self.exp.env, self.info, sessions, seed, self.device, self.pretrained)
+    def batch(self, sessions: int, seed: int, measure: bool = False) -> SessionBatch:
+        """Fresh sessions; ``measure``: with the meta-reward (meta-training)."""
+        return SessionBatch(self.cfg, self.exp.env, self.info, sessions, seed, self.device, self.pretrained,
+                            measure)
 
     # ------------------------------------------------------------------ checkpoints
     def _advisers(self) -> dict:
@@ -99,12 +103,13 @@ class LectrProcedure(Procedure):
 
     def _state(self) -> dict:
         return {"round": self.round, "policies": self.policies.state_dict(), "optim": self.policies.optim_state(),
-                "torch_rng": torch.get_rng_state()}
+                "torch_rng": torch.get_rng_state(), "meta_train_seconds": self.meta_train_seconds}
 
     def _load(self, state: dict) -> None:
         self.policies.load_state_dict(state["policies"])
         self.policies.load_optim_state(state["optim"])
         self.round = int(state["round"])
+        self.meta_train_seconds = float(state["meta_train_seconds"])
         torch.set_rng_state(state["torch_rng"])
 
     # ------------------------------------------------------------------ the two phases
@@ -113,28 +118,28 @@ class LectrProcedure(Procedure):
         ctx.restore(self._load)
         total = (cfg.rounds - self.round) * cfg.session_frames + (1 + len(cfg.compare)) * cfg.test_frames
         bar = ctx.progress(total, f"lectr on {self.info.name}: meta-training", unit="step")
-        start = time.perf_counter()
         try:
             while self.round < cfg.rounds:
+                start = time.perf_counter()
                 row = self._meta_train_round(self.round, bar)
+                self.meta_train_seconds += time.perf_counter() - start
                 ctx.write(self.meta_train, {**row, "wall_time_s": ctx.wall()}, row["frames"], prefix="meta_train/")
                 ctx.save("advisers.pt", self._advisers())
                 self.round += 1
                 ctx.save_checkpoint(self._state())
                 bar.set_postfix(round=self.round, success=f"{row['end_success']:.2f}",
                                 advice=f"{row['advice_given']:.0f}")
-            meta_train_seconds = time.perf_counter() - start
             if cfg.rounds == 0:
                 ctx.save("advisers.pt", self._advisers())
             bar.set_description(f"lectr on {self.info.name}: meta-testing")
             curves = self._meta_test(bar)
         finally:
             bar.close()
-        return self._finish(curves, meta_train_seconds)
+        return self._finish(curves)
 
     def _meta_train_round(self, r: int, bar) -> dict:
         cfg = self.cfg
-        batch = self.batch(cfg.sessions, self.seed * 1000 + r)
+        batch = self.batch(cfg.sessions, self.seed * 1000 + r, measure=True)
         sums: dict[str, float] = {}
         counts: dict[str, int] = {}
         for _ in range(cfg.session_frames):
@@ -169,7 +174,7 @@ class LectrProcedure(Procedure):
                            "advice": advice, "given": batch.protocol.counts["given"].sum(1)}
         return out
 
-    def _finish(self, curves: dict, meta_train_seconds: float) -> Outcome:
+    def _finish(self, curves: dict) -> Outcome:
         le, cfg = curves["lectr"], self.cfg
         others = [m for m in curves if m != "lectr"]
         for e, frames in enumerate(le["frames"]):
@@ -196,11 +201,11 @@ class LectrProcedure(Procedure):
         summary["frames"] = le["frames"][-1]
         steps = cfg.rounds * cfg.session_frames  # batched steps (each advances every session once)
         summary["meta_training_steps"] = steps
-        summary["meta_training_seconds"] = meta_train_seconds
+        seconds = summary["meta_training_seconds"] = self.meta_train_seconds
         headline = "meta-test only (no meta-training rounds)"
-        if steps and meta_train_seconds > 0:
-            summary["meta_training_steps_per_s"] = steps / meta_train_seconds
-            summary["meta_training_session_steps_per_s"] = steps * cfg.sessions / meta_train_seconds
+        if steps and seconds > 0:
+            summary["meta_training_steps_per_s"] = steps / seconds
+            summary["meta_training_session_steps_per_s"] = steps * cfg.sessions / seconds
             headline = (f"meta-training: {summary['meta_training_steps_per_s']:.0f} batched steps/s "
                         f"({summary['meta_training_session_steps_per_s']:.0f} session-steps/s)")
         summary["wall_time_s"] = self.ctx.wall()

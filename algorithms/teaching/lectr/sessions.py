@@ -31,7 +31,7 @@ class SessionBatch:
     """B independent sessions: one environment slot, a team of fresh learners and advising accounting each."""
 
     def __init__(self, cfg: LectrConfig, env_cfg, info: EnvInfo, sessions: int, seed: int, device,
-                 pretrained: dict | None = None):
+                 pretrained: dict | None = None, measure: bool = True):
         self.cfg, self.info, self.B, self.device = cfg, info, sessions, device
         self.rng = torch.Generator(device=device)
         self.rng.manual_seed(seed)
@@ -47,7 +47,7 @@ class SessionBatch:
         self.seed = seed
         self.pending: list[tuple[torch.Tensor, ...]] = []  # meta-transitions since the last adviser update
         self.td = self.env.reset()
-        self.meta_reward = self._make_meta_reward(env_cfg)
+        self.meta_reward = self._make_meta_reward(env_cfg) if measure else None  # what step(learn_advisers) needs
 
     def _make_meta_reward(self, env_cfg):
         cfg = self.cfg
@@ -111,6 +111,8 @@ class SessionBatch:
         if not learn_advisers:
             self._update_learners(transitions)
             return {}
+        if self.meta_reward is None:
+            raise RuntimeError("this session batch was built without a meta-reward (measure=False)")
         experience = StepExperience(self.learners, obs, intended, step, transitions)
         before = self.meta_reward.before(experience)
         self._update_learners(transitions)
