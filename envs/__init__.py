@@ -13,8 +13,9 @@ from typing import Any
 from dectl.schema import ConfigError, build
 from envs.base import GROUP, BatchedDecPOMDP, EnvInfo
 from envs.capture import CaptureEnv, MamtConfig, MastConfig
+from envs.external import PettingZooConfig, external_info, make_external
 from envs.goal_games import GoalGameEnv, HallwayConfig, RoomConfig
-from envs.pettingzoo_view import DecPOMDPParallelEnv, PettingZooConfig, external_info, make_external
+from envs.pettingzoo_view import DecPOMDPParallelEnv
 from envs.repeated_game import RepeatedGameConfig, RepeatedGameEnv
 
 #: name -> (config schema, constructor(config, num_envs, device, seed))

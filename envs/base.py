@@ -81,6 +81,7 @@ class BatchedDecPOMDP(EnvBase):
         self.t = torch.zeros(num_envs, dtype=torch.long, device=self.device)
         self._carried: TensorDictBase | None = None
         self._resume: TensorDictBase | None = None
+        self._constants = {k: v.to(self.device) for k, v in self.agent_constants().items()}
         self._make_specs()
         self._init_state(None)
 
@@ -88,11 +89,16 @@ class BatchedDecPOMDP(EnvBase):
     def _make_specs(self) -> None:
         B, n, info = self.batch_size[0], self.n_agents, self.info
         dev = self.device
+        constants = {key: (Categorical(2, shape=(B, n, *v.shape[1:]), dtype=torch.bool, device=dev)
+                           if v.dtype == torch.bool else Unbounded(shape=(B, n, *v.shape[1:]), dtype=v.dtype,
+                                                                     device=dev))
+                     for key, v in self._constants.items()}
         self.observation_spec = Composite(
             {
                 GROUP: Composite(
                     observation=Unbounded(shape=(B, n, info.obs_dim), dtype=torch.float32, device=dev),
                     observation_index=Unbounded(shape=(B, n), dtype=torch.int64, device=dev),
+                    **constants,
                     shape=(B, n),
                 ),
                 "success": Categorical(2, shape=(B, 1), dtype=torch.bool, device=dev),
@@ -123,7 +129,12 @@ class BatchedDecPOMDP(EnvBase):
 
     # ------------------------------------------------------------- subclass API
     eval_metric_keys: tuple[str, ...] = ()
-    """Extra per-evaluation metrics this domain reports (see ``dectl.evaluation``)."""
+    """Extra per-evaluation metrics this domain reports (see ``envs.evaluation``)."""
+
+    def agent_constants(self) -> dict[str, torch.Tensor]:
+        """Per-agent entries that are the same at every step, [n, ...] each, added under ``"agents"`` of every step
+        (e.g. an external team's ``observation_mask``)."""
+        return {}
 
     def _init_state(self, idx: torch.Tensor | None) -> None:
         raise NotImplementedError
@@ -187,6 +198,8 @@ class BatchedDecPOMDP(EnvBase):
         }
         if reward is not None:
             agents["reward"] = reward.view(B, 1, 1).expand(B, n, 1).clone()
+        for key, value in self._constants.items():
+            agents[key] = value.expand(B, *value.shape).clone()
         # ``_new_unsafe`` skips per-entry validation: every entry here is built with the spec's shape and dtype
         return TensorDict._new_unsafe(
             {

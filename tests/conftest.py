@@ -18,11 +18,13 @@ DEVICES = ["cpu"] + (["cuda"] if torch.cuda.is_available() else [])
 
 
 def run_cli(*args: str, cwd: Path, timeout: float = 240) -> subprocess.CompletedProcess:
-    """Run ``experiments/<script>`` with the test interpreter; returns the completed process."""
+    """Run ``experiments/<script>`` with the test interpreter (the tests' helper modules importable, as in the
+    tests); returns the completed process."""
     script, *rest = args
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(filter(None, [str(ROOT / "tests"), os.environ.get("PYTHONPATH")]))}
     return subprocess.run(
         [sys.executable, str(ROOT / "experiments" / script), *rest],
-        cwd=cwd, capture_output=True, text=True, timeout=timeout,
+        cwd=cwd, capture_output=True, text=True, timeout=timeout, env=env,
     )
 
 

@@ -1,0 +1,357 @@
+"""External PettingZoo environments as DecTL environments (docs/SPEC.md §2.6, docs/ARCHITECTURE.md "Principles":
+ecosystem both ways): ``env=pettingzoo``.
+
+:func:`make_external` batches B copies of any PettingZoo ``ParallelEnv`` into DecTL's canonical layout — by default
+with :class:`PettingZooBatch`, a thin adapter on :class:`~envs.base.BatchedDecPOMDP`, or with ``adapter=torchrl``
+through TorchRL's ``PettingZooWrapper`` batched by ``SerialEnv``/``ParallelEnv`` (homogeneous teams only). TorchRL's
+generic per-step machinery costs several times the raw env step (``bench.py external``), which is why the thin
+adapter exists.
+
+The thin adapter runs teams whose agents differ:
+
+* **The team.** ``team`` names the agents DecTL controls (names or name prefixes; [] = all). The others act by a
+  fixed policy, ``others``: ``random`` (a uniform sample of the agent's action space, seeded per copy) or a
+  ``module:callable`` called as ``policy(agent, observation, action_space) -> action``. The team reward is the mean
+  of the controlled agents' rewards; an episode ends when any agent's does; ``success`` is any agent's
+  ``info["success"]``.
+* **Observations** of every space that gymnasium flattens (Box, Discrete — one-hot —, MultiDiscrete, MultiBinary,
+  Dict, Tuple) are flattened and zero-padded to the team's largest size; ``("agents", "observation_mask")``
+  [B, n, obs_dim] (bool) marks each agent's real features, so the padding is visible in the data. When every
+  controlled agent's observation space is Discrete, ``("agents", "observation_index")`` is its own index (0 … n_i − 1,
+  ranges may differ) and tabular learners can run.
+* **Actions**: every controlled agent needs a Discrete action space; agents may have different counts, which the
+  learners' per-agent action masks respect (an action outside an agent's space is an error, not a silent clamp).
+
+What cannot run is refused at start-up in one sentence naming the agent and the space: a continuous or composite
+action space of a controlled agent, an observation space that does not flatten, and — seen in a short random
+probe play (``probe_steps``) — an agent that is not in ``possible_agents``, or one that leaves an episode that goes on.
+The probe also measures whether the agents' rewards move against each other: a run that controls every agent of
+such a mixed cooperative–competitive environment logs that its team reward averages agents with different goals.
+"""
+
+from __future__ import annotations
+
+import copy
+import logging
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import torch
+from gymnasium import spaces
+from pettingzoo import ParallelEnv
+from torchrl.envs import ParallelEnv as TorchRLParallelEnv
+from torchrl.envs import PettingZooWrapper, SerialEnv
+from torchrl.envs.utils import MarlGroupMapType
+
+from dectl.loading import load_object
+from dectl.schema import ConfigError, param
+from envs.base import BatchedDecPOMDP, EnvInfo
+
+log = logging.getLogger("dectl")
+MIXED_CORRELATION = -0.5
+"""Rewards of two agents correlated below this over the probe mark a mixed environment (DecTL's rule: MPE's
+adversary, push and tag tasks give −0.66 to −0.88 under random actions, its cooperative tasks +1; independent
+rewards over 100 probe steps stay above −0.4)."""
+
+
+@dataclass
+class PettingZooConfig:
+    """Any external PettingZoo ``ParallelEnv`` (``factory`` builds one)."""
+
+    name: str = param("pettingzoo", "environment name")
+    factory: str = param("", "import path 'module:callable' returning a PettingZoo ParallelEnv")
+    kwargs: dict[str, Any] = param(help="keyword arguments for the factory", factory=dict)
+    horizon: int = param(100, "longest episode the evaluation waits for (steps)", ge=1)
+    gamma: float = param(0.99, "discount factor", gt=0.0, le=1.0)
+    team: list[str] = param(help="agents DecTL controls: names or name prefixes ([] = every agent)", factory=list)
+    others: str = param("random", "policy of the agents outside team: random, or module:callable "
+                                  "(agent, observation, action_space) -> action")
+    probe_steps: int = param(100, "steps of random play probed at start-up (0 = none)", ge=0)
+    adapter: str = param("dectl", "dectl: thin batched adapter; torchrl: TorchRL's PettingZooWrapper",
+                         choices=("dectl", "torchrl"))
+    parallel: bool = param(False, "adapter=torchrl: copies in worker processes (TorchRL ParallelEnv)")
+
+    def check(self, prefix: str) -> None:
+        if not self.factory or self.factory == "???":
+            raise ConfigError(f"{prefix}.factory must be set to an import path 'module:callable' "
+                              f"(e.g. {prefix}.factory=envs:pettingzoo_env).")
+        if ":" not in self.factory:
+            raise ConfigError(f"{prefix}.factory must be an import path 'module:callable' (got {self.factory!r}).")
+        if self.adapter == "torchrl" and self.team:
+            raise ConfigError(f"{prefix}.team needs {prefix}.adapter=dectl (TorchRL's wrapper controls every agent).")
+
+
+def build_raw(config: PettingZooConfig) -> ParallelEnv:
+    raw = load_object(config.factory, "env.factory")(**config.kwargs)
+    if not isinstance(raw, ParallelEnv):
+        raise ConfigError(f"env.factory {config.factory!r} did not return a PettingZoo ParallelEnv.")
+    return raw
+
+
+def own_action_spaces(raw: ParallelEnv, agents: list[str]) -> dict[str, spaces.Space]:
+    """Copies of the agents' action spaces (an environment may share one space object between agents or copies),
+    so that each can be seeded on its own."""
+    return {a: copy.deepcopy(raw.action_space(a)) for a in agents}
+
+
+def space_seed(seed: int, copy_index: int, agent: int) -> int:
+    """The seed of one agent's action space in one copy: distinct streams even where agents share a space."""
+    return int(np.random.SeedSequence([seed, copy_index, agent]).generate_state(1)[0])
+
+
+def _describe(space: spaces.Space) -> str:
+    return type(space).__name__ + (f"{tuple(space.shape)}" if getattr(space, "shape", None) else "")
+
+
+class ExternalTeam:
+    """The controlled team of an external environment: who DecTL controls and what each agent observes and does."""
+
+    def __init__(self, raw: ParallelEnv, config: PettingZooConfig):
+        self.config = config
+        self.agents = list(raw.possible_agents)
+        self.controlled = self._select(config.team)
+        self.others = [a for a in self.agents if a not in self.controlled]
+        where = f"env.factory {config.factory!r}"
+        for agent in self.controlled:
+            space = raw.action_space(agent)
+            if not isinstance(space, spaces.Discrete):
+                kind = "continuous" if isinstance(space, spaces.Box) else "composite"
+                raise ConfigError(
+                    f"{where}: agent {agent} has a {kind} {_describe(space)} action space; DecTL's algorithms need a "
+                    f"Discrete action space for every controlled agent (leave {agent} out of env.team to let it act "
+                    "by env.others).")
+        self.obs_spaces = {a: raw.observation_space(a) for a in self.controlled}
+        self.obs_sizes = []
+        for agent, space in self.obs_spaces.items():
+            try:
+                self.obs_sizes.append(int(spaces.flatdim(space)))
+            except (NotImplementedError, TypeError, ValueError):
+                raise ConfigError(f"{where}: agent {agent} has a {_describe(space)} observation space, which does "
+                                  "not flatten to a vector.") from None
+        self.obs_dim = max(self.obs_sizes)
+        discrete = all(isinstance(s, spaces.Discrete) for s in self.obs_spaces.values())
+        self.cardinality = max(int(s.n) for s in self.obs_spaces.values()) if discrete else None
+        self.action_spaces = own_action_spaces(raw, self.agents)
+        self.n_actions = tuple(int(self.action_spaces[a].n) for a in self.controlled)
+        self.fixed_policy = None if config.others == "random" else load_object(config.others, "env.others")
+        mask = torch.zeros(len(self.controlled), self.obs_dim, dtype=torch.bool)
+        for i, size in enumerate(self.obs_sizes):
+            mask[i, :size] = True
+        self.observation_mask = mask
+
+    def _select(self, names: list[str]) -> list[str]:
+        if not names:
+            return list(self.agents)
+        for name in names:
+            if not any(a == name or a.startswith(name) for a in self.agents):
+                raise ConfigError(f"env.team names {name!r}, which matches none of the environment's agents "
+                                  f"({', '.join(self.agents)}).")
+        return [a for a in self.agents if any(a == n or a.startswith(n) for n in names)]
+
+    @property
+    def info(self) -> EnvInfo:
+        c = self.config
+        return EnvInfo("pettingzoo", len(self.controlled), self.n_actions, self.obs_dim, self.cardinality, c.horizon,
+                       c.gamma)
+
+    def flatten(self, agent: str, observation) -> np.ndarray:
+        return spaces.flatten(self.obs_spaces[agent], observation).astype(np.float32, copy=False)
+
+    def index(self, agent: str, observation) -> int:
+        space = self.obs_spaces[agent]
+        return int(observation) - int(space.start)
+
+    def other_action(self, agent: str, observation, space: spaces.Space):
+        """The fixed policy's action for ``agent`` outside the team (``space``: that copy's own action space)."""
+        if self.fixed_policy is None:
+            return space.sample()
+        return self.fixed_policy(agent, observation, space)
+
+    def probe(self, raw: ParallelEnv) -> None:
+        """Random play for ``probe_steps`` steps: refuse agents the adapter cannot follow; log a mixed environment."""
+        steps = self.config.probe_steps
+        if not steps:
+            return
+        where = f"env.factory {self.config.factory!r}"
+        for j, agent in enumerate(self.agents):
+            self.action_spaces[agent].seed(space_seed(0, 0, j))
+        observations, _ = raw.reset(seed=0)
+        rewards_seen: list[list[float]] = []
+        for t in range(steps):
+            strangers = set(observations) - set(self.agents)
+            if strangers:
+                raise ConfigError(f"{where}: agent {sorted(strangers)[0]} appeared at step {t} but is not one of the "
+                                  f"environment's possible_agents ({', '.join(self.agents)}).")
+            for agent in self.controlled:
+                if agent in observations and self.flatten(agent, observations[agent]).size != self.obs_sizes[
+                        self.controlled.index(agent)]:
+                    raise ConfigError(f"{where}: agent {agent}'s observation at step {t} does not fit its declared "
+                                      f"{_describe(self.obs_spaces[agent])} observation space.")
+            live = list(raw.agents)
+            actions = {a: self.action_spaces[a].sample() if a in self.controlled
+                       else self.other_action(a, observations[a], self.action_spaces[a]) for a in live}
+            observations, rewards, terms, truncs, _ = raw.step(actions)
+            if any(terms.values()) or any(truncs.values()) or not raw.agents:
+                observations, _ = raw.reset()
+                continue
+            gone = [a for a in live if a not in raw.agents]
+            if gone:
+                raise ConfigError(f"{where}: agent {gone[0]} left the episode at step {t + 1} while the others went "
+                                  "on; the adapter needs every agent until the episode ends.")
+            rewards_seen.append([float(rewards.get(a, 0.0)) for a in self.controlled])
+        if not self.others and len(self.controlled) > 1 and len(rewards_seen) > 2:
+            self._warn_if_mixed(np.asarray(rewards_seen))
+
+    def _warn_if_mixed(self, rewards: np.ndarray) -> None:
+        varying = rewards.std(0) > 1e-9
+        if varying.sum() < 2:
+            return
+        corr = np.corrcoef(rewards[:, varying].T)
+        names = [a for a, v in zip(self.controlled, varying, strict=True) if v]
+        i, j = np.unravel_index(np.argmin(corr), corr.shape)
+        if corr[i, j] < MIXED_CORRELATION:
+            log.warning("env=pettingzoo: the rewards of %s and %s move against each other (correlation %.2f over "
+                        "random probe play): the team reward averages agents with different goals; env.team can "
+                        "choose a cooperative team.", names[i], names[j], corr[i, j])
+
+
+def external_team(config: PettingZooConfig, probe: bool = False) -> ExternalTeam:
+    """The team of the external environment, read from one instance (and probed, at start-up)."""
+    raw = build_raw(config)
+    try:
+        team = ExternalTeam(raw, config)
+        if probe:
+            team.probe(raw)
+    finally:
+        raw.close()
+    return team
+
+
+def external_info(config: PettingZooConfig) -> EnvInfo:
+    """The start-up check of ``env=pettingzoo``: spaces, team and probe episode; the environment's ``EnvInfo``."""
+    team = external_team(config, probe=True)
+    if config.adapter == "torchrl" and (len(set(team.obs_sizes)) > 1 or len(set(team.n_actions)) > 1):
+        raise ConfigError("env.adapter=torchrl needs agents with one observation size and one action count; "
+                          "use env.adapter=dectl (the default) for this team.")
+    return team.info
+
+
+class PettingZooBatch(BatchedDecPOMDP):
+    """B copies of an external PettingZoo ``ParallelEnv`` stepped in one loop, in DecTL's layout (module docstring).
+
+    Copy b and its agents' action spaces are seeded with ``seed + b`` at its first reset. In-flight episodes of an
+    external simulator cannot be checkpointed (``restorable = False``).
+    """
+
+    restorable = False
+
+    def __init__(self, config: PettingZooConfig, num_envs: int = 1, device="cpu", seed: int | None = None):
+        self.config = config
+        self.name = "pettingzoo"
+        self.raw = [build_raw(config) for _ in range(num_envs)]
+        self.team = ExternalTeam(self.raw[0], config)
+        info = self.team.info
+        self._obs = np.zeros((num_envs, info.n_agents, info.obs_dim), dtype=np.float32)
+        self._index = np.zeros((num_envs, info.n_agents), dtype=np.int64)
+        self._other_obs: list[dict[str, Any]] = [{} for _ in range(num_envs)]
+        self._other_spaces = [own_action_spaces(env, self.team.others) for env in self.raw]
+        self._first_seed = seed
+        self._started = [False] * num_envs
+        super().__init__(
+            n_agents=info.n_agents, n_actions=info.n_actions, obs_dim=info.obs_dim,
+            obs_cardinality=info.obs_cardinality, horizon=config.horizon, gamma=config.gamma,
+            num_envs=num_envs, device=device, seed=seed,
+        )
+
+    def agent_constants(self) -> dict[str, torch.Tensor]:
+        return {"observation_mask": self.team.observation_mask}
+
+    def _store(self, b: int, observations: dict) -> None:
+        team = self.team
+        for i, agent in enumerate(team.controlled):
+            o = observations.get(agent)
+            if o is None:
+                continue
+            flat = team.flatten(agent, o)
+            self._obs[b, i, : flat.size] = flat
+            if team.cardinality is not None:
+                self._index[b, i] = team.index(agent, o)
+        for agent in team.others:
+            if agent in observations:
+                self._other_obs[b][agent] = observations[agent]
+
+    def _init_state(self, idx):
+        for b in range(len(self.raw)) if idx is None else idx.tolist():
+            seed = None
+            if not self._started[b] and self._first_seed is not None:
+                seed = self._first_seed + b
+                for j, agent in enumerate(self.team.others):
+                    self._other_spaces[b][agent].seed(space_seed(self._first_seed, b, j))
+            self._started[b] = True
+            observations, _ = self.raw[b].reset(seed=seed)
+            self._store(b, observations)
+
+    def _transition(self, action):
+        team, B = self.team, len(self.raw)
+        actions = action.tolist()
+        reward = np.zeros(B, dtype=np.float32)
+        flags = np.zeros((3, B), dtype=bool)  # terminated, truncated, success
+        for b, env in enumerate(self.raw):
+            live = set(env.agents)
+            step = {}
+            for i, agent in enumerate(team.controlled):
+                if agent in live:
+                    if not 0 <= actions[b][i] < team.n_actions[i]:
+                        raise ValueError(f"agent {agent} was sent action {actions[b][i]}, outside its "
+                                         f"Discrete({team.n_actions[i]}) action space")
+                    step[agent] = actions[b][i]
+            for agent in team.others:
+                if agent in live:
+                    step[agent] = team.other_action(agent, self._other_obs[b].get(agent), self._other_spaces[b][agent])
+            observations, rewards, terms, truncs, infos = env.step(step)
+            self._store(b, observations)
+            own = [rewards[a] for a in team.controlled if a in rewards]
+            reward[b] = sum(own) / max(1, len(own))
+            flags[0, b] = any(terms.values())
+            flags[1, b] = any(truncs.values()) or not env.agents
+            flags[2, b] = any(bool(i.get("success", False)) for i in infos.values())
+        flags_t = torch.from_numpy(flags).to(self.device)
+        return torch.from_numpy(reward).to(self.device), flags_t[0], flags_t[2], flags_t[1]
+
+    def _observe(self, idx=None):
+        rows = slice(None) if idx is None else idx.cpu().numpy()
+        return (torch.tensor(self._obs[rows], device=self.device),
+                torch.tensor(self._index[rows], device=self.device))
+
+    def close(self, *args, **kwargs):
+        for env in self.raw:
+            env.close()
+        super().close(*args, **kwargs)
+
+
+class _WrappedCopy:
+    """Picklable constructor of one wrapped copy (SerialEnv/ParallelEnv need a callable)."""
+
+    def __init__(self, config: PettingZooConfig, seed: int | None):
+        self.config, self.seed = config, seed
+
+    def __call__(self):
+        return PettingZooWrapper(env=build_raw(self.config), group_map=MarlGroupMapType.ALL_IN_ONE_GROUP,
+                                 categorical_actions=True, done_on_any=True, seed=self.seed)
+
+
+def make_external(config: PettingZooConfig, num_envs: int = 1, device="cpu", seed: int | None = None):
+    """A batched [num_envs] TorchRL env over copies of the external PettingZoo env, with ``.info`` set."""
+    if config.adapter == "dectl":
+        return PettingZooBatch(config, num_envs=num_envs, device=device, seed=seed)
+    info = external_team(config).info
+    batched_cls = TorchRLParallelEnv if config.parallel else SerialEnv
+    env = batched_cls(num_envs, _WrappedCopy(config, seed), device=device)
+    if seed is not None:
+        env.set_seed(seed)
+    env.info = info
+    env.n_agents = info.n_agents
+    env.horizon = config.horizon
+    env.name = "pettingzoo"
+    return env
