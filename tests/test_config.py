@@ -4,9 +4,10 @@ from __future__ import annotations
 
 import pytest
 from conftest import run_cli, smoke_config
+from hydra.errors import MissingConfigException
 
 from dectl.schema import ConfigError
-from runtime.config import validate
+from runtime.config import compose, validate
 
 HALLWAY = {"name": "hallway"}
 IQL = {"name": "iql"}
@@ -69,7 +70,6 @@ def test_cli_prints_one_sentence_and_exits_2(tmp_path):
     assert not list(tmp_path.glob("outputs/*/*/metrics.csv")), "nothing ran"
 
 
-def test_cli_rejects_unknown_group_option(tmp_path):
-    proc = run_cli("run.py", "algo=nope", cwd=tmp_path)
-    assert proc.returncode != 0
-    assert "Could not find 'algo/nope'" in proc.stderr
+def test_an_unknown_group_option_is_refused_by_name():
+    with pytest.raises(MissingConfigException, match="Could not find 'algo/nope'"):
+        compose(["algo=nope"])

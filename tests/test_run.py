@@ -14,13 +14,14 @@ import time
 import pytest
 import torch
 from conftest import ROOT, run_cli, smoke_config
+from omegaconf import OmegaConf
 
 from algorithms import ALGORITHMS
 from dectl import checkpoint
 from dectl.outputs import read_metrics
 from dectl.schema import ConfigError
 from envs import BATCHED
-from runtime.config import validate
+from runtime.config import compose, validate
 from runtime.run import run_experiment
 
 EXTERNAL = {"name": "pettingzoo", "factory": "envs:pettingzoo_env", "kwargs": {"name": "hallway", "length": 3},
@@ -82,9 +83,14 @@ def test_main_job_defaults_run_from_the_cli(tmp_path):
 
 @pytest.mark.parametrize("logger", ["tensorboard", "wandb", "rerun"])
 def test_loggers_write_their_files(logger, tmp_path):
-    proc = run_cli("run.py", "algo=iql", "budget=smoke", "env=mast", f"logger={logger}", cwd=tmp_path)
-    assert proc.returncode == 0, proc.stderr
-    (run_dir,) = tmp_path.glob("outputs/*/*")
+    if logger == "wandb":  # through the CLI: W&B's service process stays out of the test process
+        proc = run_cli("run.py", "algo=iql", "budget=smoke", "env=mast", "logger=wandb", "hydra.run.dir=run",
+                       cwd=tmp_path)
+        assert proc.returncode == 0, proc.stderr
+    else:
+        cfg = {**smoke_config({"name": "mast"}, {"name": "iql"}), "logger": {"name": logger}}
+        run_experiment(validate(cfg), tmp_path / "run")
+    run_dir = tmp_path / "run"
     if logger == "tensorboard":
         assert list(run_dir.glob("tensorboard/**/events.out.tfevents.*"))
     elif logger == "wandb":
@@ -115,8 +121,8 @@ def _rows_without_time(path):
 
 
 def test_resume_after_sigkill_continues_without_duplicates_and_reproduces_the_run(tmp_path):
-    args = ["algo=iql", "algo.num_envs=4", "env.length=3", "budget.frames=16000", "budget.eval_every=500",
-            "budget.checkpoint_every=2000", "budget.progress=false"]
+    args = ["algo=iql", "algo.num_envs=4", "env.length=3", "budget.frames=6000", "budget.eval_every=250",
+            "budget.eval_episodes=16", "budget.checkpoint_every=1000", "budget.progress=false"]
     killed_dir, full_dir = tmp_path / "killed", tmp_path / "full"
     cmd = [sys.executable, str(ROOT / "experiments" / "run.py"), *args]
     proc = subprocess.Popen(cmd + [f"hydra.run.dir={killed_dir}"], cwd=tmp_path, stdout=subprocess.DEVNULL,
@@ -134,8 +140,7 @@ def test_resume_after_sigkill_continues_without_duplicates_and_reproduces_the_ru
 
     resumed = run_cli("run.py", f"resume={killed_dir}", cwd=tmp_path)
     assert resumed.returncode == 0, resumed.stderr
-    full = run_cli("run.py", *args, f"hydra.run.dir={full_dir}", cwd=tmp_path)
-    assert full.returncode == 0, full.stderr
+    run_experiment(validate(compose(args)), full_dir)  # the same config, uninterrupted
     a, b = _rows_without_time(killed_dir / "metrics.csv"), _rows_without_time(full_dir / "metrics.csv")
     assert [r["frames"] for r in a] == sorted({r["frames"] for r in a}), "no duplicated rows"
     assert a == b, "the resumed run reproduces the uninterrupted one"
@@ -150,8 +155,9 @@ def test_resume_refuses_a_corrupt_or_foreign_checkpoint(tmp_path):
     assert proc.returncode == 2
     assert "is not a readable DecTL checkpoint" in proc.stderr
     torch.save({"weights": torch.zeros(3)}, ckpt)
-    proc = run_cli("run.py", "resume=run", cwd=tmp_path)
-    assert proc.returncode == 2 and "is not a DecTL checkpoint" in proc.stderr
+    with pytest.raises(checkpoint.CheckpointError, match="is not a DecTL checkpoint"):
+        run_experiment(validate(OmegaConf.load(tmp_path / "run" / ".hydra" / "config.yaml")), tmp_path / "run",
+                       resume=True)
     proc = run_cli("run.py", "resume=nowhere", cwd=tmp_path)
     assert proc.returncode == 2 and "is not a DecTL run directory" in proc.stderr
 

@@ -61,7 +61,7 @@ class TabularQ(Algorithm):
         super().__init__(config, info, device, seed)
         self.learners = [
             TabularQLearner(config.learner(), info.obs_cardinality, info.n_actions[i], info.gamma, config.sessions,
-                            self.device, self.rng, beta=config.beta)
+                            self.device, self.rng, beta=config.beta, confidence=False)
             for i in range(info.n_agents)
         ]
 

@@ -79,23 +79,30 @@ class TaskLearner:
     kind = ""
 
     def __init__(self, config: LearnerConfig, n_obs: int, n_actions: int, gamma: float, sessions: int = 1,
-                 device="cpu", generator: torch.Generator | None = None):
+                 device="cpu", generator: torch.Generator | None = None, confidence: bool = True):
         self.config, self.n_obs, self.n_actions, self.gamma = config, n_obs, n_actions, gamma
         self.sessions, self.device = sessions, torch.device(device)
         self.rng = generator or torch.Generator(device=self.device)
+        self.tracks_confidence = confidence  # visit counts and |δ| averages (what advisers read)
         self.visits = torch.zeros(sessions, n_obs, device=self.device)
         self.td_avg = torch.zeros(sessions, n_obs, device=self.device)
         self.frames = 0
         self._all_valid = torch.ones(n_actions, dtype=torch.bool, device=self.device)
+        self._offsets: dict[int, torch.Tensor] = {}  # batch size -> first table row of each episode's session
 
     def _rows(self, obs_index: torch.Tensor) -> torch.Tensor:
-        return session_rows(obs_index.shape[0], self.sessions, self.device) * self.n_obs + obs_index
+        batch = obs_index.shape[0]
+        if batch not in self._offsets:
+            self._offsets[batch] = session_rows(batch, self.sessions, self.device) * self.n_obs
+        return self._offsets[batch] + obs_index
 
     def _count(self, obs_index: torch.Tensor) -> None:
         self.frames += obs_index.shape[0] // self.sessions
 
     def _record(self, rows: torch.Tensor, delta: torch.Tensor) -> None:
         """Visit counts and the moving average of |δ| (set to |δ| on the first visit)."""
+        if not self.tracks_confidence:
+            return
         visits, avg = self.visits.view(-1), self.td_avg.view(-1)
         visits.index_add_(0, rows, torch.ones_like(delta))
         rate = torch.where(visits[rows] <= 1, 1.0, self.config.td_ema)
@@ -171,15 +178,18 @@ class TabularQLearner(TaskLearner):
         return epsilon_greedy(self.q_values(obs_index), self._all_valid, self.epsilon if explore else 0.0, self.rng)
 
     def td_error(self, obs, action, reward, next_obs, terminated):
+        return self._td_error(self._rows(obs) * self.n_actions + action, reward, next_obs, terminated)
+
+    def _td_error(self, flat, reward, next_obs, terminated):
         table = self.q.view(-1, self.n_actions)
         target = reward + self.gamma * table[self._rows(next_obs)].max(-1).values * (~terminated).float()
-        return target - self.q.view(-1)[self._rows(obs) * self.n_actions + action]
+        return target - self.q.view(-1)[flat]
 
     def update(self, obs, action, reward, next_obs, terminated):
         self._count(obs)
         rows = self._rows(obs)
         flat = rows * self.n_actions + action
-        delta = self.td_error(obs, action, reward, next_obs, terminated)
+        delta = self._td_error(flat, reward, next_obs, terminated)
         rate = torch.where(delta < 0, self.config.lr * self.beta, self.config.lr)
         apply_tabular_update(self.q, flat, delta, rate)
         self._record(rows, delta)
