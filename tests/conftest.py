@@ -10,6 +10,9 @@ from pathlib import Path
 import pytest
 import torch
 
+from dectl.context import RunContext
+from runtime.run import run_experiment
+
 ROOT = Path(__file__).resolve().parents[1]
 os.environ.setdefault("WANDB_MODE", "offline")
 os.environ.setdefault("WANDB_SILENT", "true")
@@ -40,6 +43,23 @@ def smoke_config(env: dict, algo: dict, **budget) -> dict:
                    "progress": False, **budget},
         "logger": {"name": "csv"},
     }
+
+
+def run_killed_in_checkpoint(exp, run_dir: Path, monkeypatch, which: int = 2) -> None:
+    """Run ``exp`` in ``run_dir`` until a KeyboardInterrupt raised inside its ``which``-th checkpoint save (the save
+    not made), as a kill mid-checkpoint would leave it."""
+    save, calls = RunContext.save_checkpoint, {"n": 0}
+
+    def crash(self, state):
+        calls["n"] += 1
+        if calls["n"] == which:
+            raise KeyboardInterrupt("killed")
+        save(self, state)
+
+    with monkeypatch.context() as patch:
+        patch.setattr(RunContext, "save_checkpoint", crash)
+        with pytest.raises(KeyboardInterrupt):
+            run_experiment(exp, run_dir)
 
 
 @pytest.fixture

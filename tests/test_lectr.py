@@ -7,7 +7,7 @@ import json
 
 import pytest
 import torch
-from conftest import smoke_config
+from conftest import run_killed_in_checkpoint, smoke_config
 
 from algorithms.tabular.learners import LearnerConfig, TabularQLearner
 from algorithms.teaching.lectr.meta_rewards import qtr_reward, tdg_reward, veg_reward
@@ -178,19 +178,7 @@ def test_resume_after_a_crash_reproduces_the_uninterrupted_run_exactly(tmp_path,
     from the first round's checkpoint, drops that row, and ends with the uninterrupted run's every output."""
     exp = experiment(rounds=3, session_frames=40, meta_reward="tdg")
     run_experiment(exp, tmp_path / "whole")
-    calls = {"n": 0}
-    save = RunContext.save_checkpoint
-
-    def crash_on_second(self, state):
-        calls["n"] += 1
-        if calls["n"] == 2:
-            raise KeyboardInterrupt("killed")
-        save(self, state)
-
-    monkeypatch.setattr(RunContext, "save_checkpoint", crash_on_second)
-    with pytest.raises(KeyboardInterrupt):
-        run_experiment(exp, tmp_path / "split")
-    monkeypatch.setattr(RunContext, "save_checkpoint", save)
+    run_killed_in_checkpoint(exp, tmp_path / "split", monkeypatch)
     assert len(_rows(tmp_path / "split" / "meta_train.csv")) == 2  # the row checkpointing did not cover
     run_experiment(exp, tmp_path / "split", resume=True)
     for name in ("meta_train.csv", "metrics.csv"):

@@ -13,7 +13,7 @@ import time
 
 import pytest
 import torch
-from conftest import ROOT, run_cli, smoke_config
+from conftest import ROOT, run_cli, run_killed_in_checkpoint, smoke_config
 from omegaconf import OmegaConf
 
 from algorithms import ALGORITHMS
@@ -188,24 +188,11 @@ def test_evaluate_replays_a_finished_run_on_more_episodes(tmp_path):
 def test_a_crash_while_checkpointing_resumes_to_the_uninterrupted_run(tmp_path, monkeypatch):
     """Killed inside its second checkpoint — its rows since the first already written — a Dec-HDRQN run resumes from
     the first checkpoint, drops those rows, and reproduces the uninterrupted run; the wall-clock carries on."""
-    from dectl.context import RunContext
-
     algo = {"name": "dec_hdrqn", "num_envs": 4, "batch_size": 8, "buffer_episodes": 16, "warmup_episodes": 2,
             "updates_per_frame": 0.1, "target_update_every": 5}
     exp = validate(smoke_config({"name": "mast", "grid": 3}, algo, frames=1200, eval_every=200, checkpoint_every=400))
     run_experiment(exp, tmp_path / "whole")
-    save, calls = RunContext.save_checkpoint, {"n": 0}
-
-    def crash_on_second(self, state):
-        calls["n"] += 1
-        if calls["n"] == 2:
-            raise KeyboardInterrupt("killed")
-        save(self, state)
-
-    monkeypatch.setattr(RunContext, "save_checkpoint", crash_on_second)
-    with pytest.raises(KeyboardInterrupt):
-        run_experiment(exp, tmp_path / "split")
-    monkeypatch.setattr(RunContext, "save_checkpoint", save)
+    run_killed_in_checkpoint(exp, tmp_path / "split", monkeypatch)
     assert len(read_metrics(tmp_path / "split" / "metrics.csv")) == 5  # frames 0..800, 600 and 800 not covered
     run_experiment(exp, tmp_path / "split", resume=True)
     split = read_metrics(tmp_path / "split" / "metrics.csv")
