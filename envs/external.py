@@ -44,6 +44,7 @@ from torchrl.envs import ParallelEnv as TorchRLParallelEnv
 from torchrl.envs import PettingZooWrapper, SerialEnv
 from torchrl.envs.utils import MarlGroupMapType
 
+from dectl.cluster import init_ray
 from dectl.loading import load_object
 from dectl.schema import ConfigError, param
 from envs.base import BatchedDecPOMDP, EnvInfo
@@ -71,6 +72,10 @@ class PettingZooConfig:
     adapter: str = param("dectl", "dectl: thin batched adapter; torchrl: TorchRL's PettingZooWrapper",
                          choices=("dectl", "torchrl"))
     parallel: bool = param(False, "adapter=torchrl: copies in worker processes (TorchRL ParallelEnv)")
+    workers: int = param(0, "adapter=dectl: Ray actors that hold and step the copies (0: this process), for slow "
+                            "simulators; on a cluster with env.ray.address", ge=0)
+    ray: dict[str, Any] = param(help="ray.init arguments for env.workers (address null: a local instance; auto or "
+                                     "host:port: a running cluster)", factory=dict)
 
     def check(self, prefix: str) -> None:
         if not self.factory or self.factory == "???":
@@ -78,6 +83,9 @@ class PettingZooConfig:
                               f"(e.g. {prefix}.factory=envs:pettingzoo_env).")
         if ":" not in self.factory:
             raise ConfigError(f"{prefix}.factory must be an import path 'module:callable' (got {self.factory!r}).")
+        if self.adapter == "torchrl" and self.workers:
+            raise ConfigError(f"{prefix}.workers needs {prefix}.adapter=dectl ({prefix}.parallel=true runs TorchRL's "
+                              "wrapper in worker processes).")
         if self.adapter == "torchrl" and self.team:
             raise ConfigError(f"{prefix}.team needs {prefix}.adapter=dectl (TorchRL's wrapper controls every agent).")
 
@@ -237,11 +245,89 @@ def external_info(config: PettingZooConfig) -> EnvInfo:
     return team.info
 
 
-class PettingZooBatch(BatchedDecPOMDP):
-    """B copies of an external PettingZoo ``ParallelEnv`` stepped in one loop, in DecTL's layout (module docstring).
+class CopyGroup:
+    """Copies ``ids`` of the external environment (global copy numbers), reset and stepped together: what the
+    adapter holds in its own process, or what one Ray worker holds with ``env.workers`` > 0.
 
-    Copy b and its agents' action spaces are seeded with ``seed + b`` at its first reset. In-flight episodes of an
-    external simulator cannot be checkpointed (``restorable = False``).
+    Copy b and its other agents' action spaces are seeded from ``seed + b`` at its first reset, so a copy plays the
+    same episodes in whichever process it lives.
+    """
+
+    def __init__(self, config: PettingZooConfig, ids: list[int], seed: int | None):
+        self.ids, self.first_seed = list(ids), seed
+        self.raw = [build_raw(config) for _ in self.ids]
+        self.team = ExternalTeam(self.raw[0], config)
+        n, dim = len(self.team.controlled), self.team.obs_dim
+        self.obs = np.zeros((len(self.ids), n, dim), dtype=np.float32)
+        self.index = np.zeros((len(self.ids), n), dtype=np.int64)
+        self.other_obs: list[dict[str, Any]] = [{} for _ in self.ids]
+        self.other_spaces = [own_action_spaces(env, self.team.others) for env in self.raw]
+        self.started = [False] * len(self.ids)
+
+    def _store(self, k: int, observations: dict) -> None:
+        team = self.team
+        for i, agent in enumerate(team.controlled):
+            o = observations.get(agent)
+            if o is None:
+                continue
+            flat = team.flatten(agent, o)
+            self.obs[k, i, : flat.size] = flat
+            if team.cardinality is not None:
+                self.index[k, i] = team.index(agent, o)
+        for agent in team.others:
+            if agent in observations:
+                self.other_obs[k][agent] = observations[agent]
+
+    def reset(self, rows: list[int]) -> tuple[np.ndarray, np.ndarray]:
+        """Reset the group's copies at ``rows`` (positions in ``ids``); all copies' observations and indices."""
+        for k in rows:
+            seed = None
+            if not self.started[k] and self.first_seed is not None:
+                seed = self.first_seed + self.ids[k]
+                for j, agent in enumerate(self.team.others):
+                    self.other_spaces[k][agent].seed(space_seed(self.first_seed, self.ids[k], j))
+            self.started[k] = True
+            observations, _ = self.raw[k].reset(seed=seed)
+            self._store(k, observations)
+        return self.obs, self.index
+
+    def step(self, actions: list[list[int]]) -> tuple[np.ndarray, ...]:
+        """One step of every copy: observations, indices, team rewards [k] and flags [3, k] (terminated,
+        truncated, success)."""
+        team, k_all = self.team, len(self.raw)
+        reward = np.zeros(k_all, dtype=np.float32)
+        flags = np.zeros((3, k_all), dtype=bool)
+        for k, env in enumerate(self.raw):
+            live = set(env.agents)
+            step = {}
+            for i, agent in enumerate(team.controlled):
+                if agent in live:
+                    if not 0 <= actions[k][i] < team.n_actions[i]:
+                        raise ValueError(f"agent {agent} was sent action {actions[k][i]}, outside its "
+                                         f"Discrete({team.n_actions[i]}) action space")
+                    step[agent] = actions[k][i]
+            for agent in team.others:
+                if agent in live:
+                    step[agent] = team.other_action(agent, self.other_obs[k].get(agent), self.other_spaces[k][agent])
+            observations, rewards, terms, truncs, infos = env.step(step)
+            self._store(k, observations)
+            own = [rewards[a] for a in team.controlled if a in rewards]
+            reward[k] = sum(own) / max(1, len(own))
+            flags[0, k] = any(terms.values())
+            flags[1, k] = any(truncs.values()) or not env.agents
+            flags[2, k] = any(bool(i.get("success", False)) for i in infos.values())
+        return self.obs, self.index, reward, flags
+
+    def close(self) -> None:
+        for env in self.raw:
+            env.close()
+
+
+class PettingZooBatch(BatchedDecPOMDP):
+    """B copies of an external PettingZoo ``ParallelEnv`` in DecTL's layout (module docstring): one
+    :class:`CopyGroup` stepped in this process, or with ``workers`` = W > 0, W Ray actors holding B / W copies each
+    and stepped concurrently (for slow simulators; a copy's episodes are the same either way). In-flight episodes
+    of an external simulator cannot be checkpointed (``restorable = False``).
     """
 
     restorable = False
@@ -249,75 +335,52 @@ class PettingZooBatch(BatchedDecPOMDP):
     def __init__(self, config: PettingZooConfig, num_envs: int = 1, device="cpu", seed: int | None = None):
         self.config = config
         self.name = "pettingzoo"
-        self.raw = [build_raw(config) for _ in range(num_envs)]
-        self.team = ExternalTeam(self.raw[0], config)
+        shares = np.array_split(np.arange(num_envs), max(1, min(config.workers, num_envs)))
+        self.slices = [slice(int(ids[0]), int(ids[-1]) + 1) for ids in shares]
+        if config.workers:
+            ray = init_ray("env.workers", "env.ray", **dict(config.ray))
+            actor = ray.remote(num_cpus=0)(CopyGroup)  # a simulator worker holds no CPU reservation
+            self.groups = [actor.remote(config, ids.tolist(), seed) for ids in shares]
+            self._gather, self._ray = ray.get, ray
+            self.team = external_team(config)
+        else:
+            self.groups = [CopyGroup(config, shares[0].tolist(), seed)]
+            self._gather = self._ray = None
+            self.team = self.groups[0].team
         info = self.team.info
         self._obs = np.zeros((num_envs, info.n_agents, info.obs_dim), dtype=np.float32)
         self._index = np.zeros((num_envs, info.n_agents), dtype=np.int64)
-        self._other_obs: list[dict[str, Any]] = [{} for _ in range(num_envs)]
-        self._other_spaces = [own_action_spaces(env, self.team.others) for env in self.raw]
-        self._first_seed = seed
-        self._started = [False] * num_envs
         super().__init__(
             n_agents=info.n_agents, n_actions=info.n_actions, obs_dim=info.obs_dim,
             obs_cardinality=info.obs_cardinality, horizon=config.horizon, gamma=config.gamma,
             num_envs=num_envs, device=device, seed=seed,
         )
 
+    def _call(self, method: str, args: list) -> list:
+        """``method`` of every group with its own argument, in parallel on the workers; the groups' results."""
+        if self._gather is None:
+            return [getattr(self.groups[0], method)(*args[0])]
+        return self._gather([getattr(g, method).remote(*a) for g, a in zip(self.groups, args, strict=True)])
+
+    def _collect(self, results: list) -> list:
+        for part, out in zip(self.slices, results, strict=True):
+            self._obs[part], self._index[part] = out[0], out[1]
+        return results
+
     def agent_constants(self) -> dict[str, torch.Tensor]:
         return {"observation_mask": self.team.observation_mask}
 
-    def _store(self, b: int, observations: dict) -> None:
-        team = self.team
-        for i, agent in enumerate(team.controlled):
-            o = observations.get(agent)
-            if o is None:
-                continue
-            flat = team.flatten(agent, o)
-            self._obs[b, i, : flat.size] = flat
-            if team.cardinality is not None:
-                self._index[b, i] = team.index(agent, o)
-        for agent in team.others:
-            if agent in observations:
-                self._other_obs[b][agent] = observations[agent]
-
     def _init_state(self, idx):
-        for b in range(len(self.raw)) if idx is None else idx.tolist():
-            seed = None
-            if not self._started[b] and self._first_seed is not None:
-                seed = self._first_seed + b
-                for j, agent in enumerate(self.team.others):
-                    self._other_spaces[b][agent].seed(space_seed(self._first_seed, b, j))
-            self._started[b] = True
-            observations, _ = self.raw[b].reset(seed=seed)
-            self._store(b, observations)
+        rows = set(range(self.batch_size[0]) if idx is None else idx.tolist())
+        args = [[[b - part.start for b in range(part.start, part.stop) if b in rows]] for part in self.slices]
+        self._collect(self._call("reset", args))
 
     def _transition(self, action):
-        team, B = self.team, len(self.raw)
         actions = action.tolist()
-        reward = np.zeros(B, dtype=np.float32)
-        flags = np.zeros((3, B), dtype=bool)  # terminated, truncated, success
-        for b, env in enumerate(self.raw):
-            live = set(env.agents)
-            step = {}
-            for i, agent in enumerate(team.controlled):
-                if agent in live:
-                    if not 0 <= actions[b][i] < team.n_actions[i]:
-                        raise ValueError(f"agent {agent} was sent action {actions[b][i]}, outside its "
-                                         f"Discrete({team.n_actions[i]}) action space")
-                    step[agent] = actions[b][i]
-            for agent in team.others:
-                if agent in live:
-                    step[agent] = team.other_action(agent, self._other_obs[b].get(agent), self._other_spaces[b][agent])
-            observations, rewards, terms, truncs, infos = env.step(step)
-            self._store(b, observations)
-            own = [rewards[a] for a in team.controlled if a in rewards]
-            reward[b] = sum(own) / max(1, len(own))
-            flags[0, b] = any(terms.values())
-            flags[1, b] = any(truncs.values()) or not env.agents
-            flags[2, b] = any(bool(i.get("success", False)) for i in infos.values())
-        flags_t = torch.from_numpy(flags).to(self.device)
-        return torch.from_numpy(reward).to(self.device), flags_t[0], flags_t[2], flags_t[1]
+        results = self._collect(self._call("step", [[actions[part]] for part in self.slices]))
+        reward = torch.from_numpy(np.concatenate([r[2] for r in results])).to(self.device)
+        flags = torch.from_numpy(np.concatenate([r[3] for r in results], axis=1)).to(self.device)
+        return reward, flags[0], flags[2], flags[1]
 
     def _observe(self, idx=None):
         rows = slice(None) if idx is None else idx.cpu().numpy()
@@ -325,8 +388,10 @@ class PettingZooBatch(BatchedDecPOMDP):
                 torch.tensor(self._index[rows], device=self.device))
 
     def close(self, *args, **kwargs):
-        for env in self.raw:
-            env.close()
+        self._call("close", [[] for _ in self.groups])
+        if self._ray is not None:
+            for actor in self.groups:
+                self._ray.kill(actor)
         super().close(*args, **kwargs)
 
 

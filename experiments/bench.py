@@ -5,6 +5,7 @@
     python experiments/bench.py memory     # MAST state size at B=65536 and resident memory over 10^4 steps
     python experiments/bench.py train      # dec_hdrqn on mast_reference 4x4 and 6x6: speed and time to target
     python experiments/bench.py advising   # a training step (act, step, learn) of every teaching baseline vs none
+    python experiments/bench.py launchers  # wall-clock of one small sweep with the basic, joblib and Ray launchers
 
 An env-step is one joint step of one episode, measured through ``step_and_maybe_reset`` (the collectors' path,
 auto-reset included) with pre-drawn random actions. Each figure is the median of ``--repeats`` timings.
@@ -16,6 +17,7 @@ import argparse
 import json
 import math
 import statistics
+import subprocess
 import sys
 import tempfile
 import time
@@ -218,6 +220,32 @@ def bench_advising(args) -> list[dict]:
     return rows
 
 
+LAUNCHERS = {"basic": [], "joblib": ["hydra/launcher=joblib"],
+             "ray": ["hydra/launcher=ray", "hydra.launcher.ray.init.num_cpus=2"]}
+
+
+def bench_launchers(args) -> list[dict]:
+    """Wall-clock of an ``--jobs``-job sweep (iql, budget=smoke, MAST, seeds 0..jobs-1) through each launcher, as a
+    researcher runs it (a fresh ``run.py -m`` process, start-up included); overhead per job against the basic one."""
+    rows, base = [], None
+    for name, overrides in LAUNCHERS.items():
+        with tempfile.TemporaryDirectory() as tmp:
+            cmd = [sys.executable, str(Path(__file__).with_name("run.py")), "-m", "algo=iql", "budget=smoke",
+                   "env=mast", f"seed=range({args.jobs})", f"hydra.sweep.dir={tmp}/sweep", *overrides]
+            start = time.perf_counter()
+            proc = subprocess.run(cmd, capture_output=True, text=True)
+            wall = time.perf_counter() - start
+            done = len(list(Path(tmp, "sweep").glob("*/summary.json")))
+        if proc.returncode:
+            print(f"{name}: failed ({proc.stderr.strip().splitlines()[-1] if proc.stderr.strip() else proc.returncode})")
+            continue
+        base = base or wall
+        rows.append({"launcher": name, "jobs": args.jobs, "completed": done, "wall_s": wall,
+                     "s_per_job": wall / args.jobs, "overhead_per_job_s": (wall - base) / args.jobs})
+    print_table(rows, list(rows[0]))
+    return rows
+
+
 def print_table(rows: list[dict], keys: list[str]) -> None:
     def cell(v):
         if isinstance(v, float) and not math.isfinite(v):
@@ -235,7 +263,7 @@ def print_table(rows: list[dict], keys: list[str]) -> None:
 
 def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("what", choices=("envs", "external", "memory", "train", "advising"))
+    parser.add_argument("what", choices=("envs", "external", "memory", "train", "advising", "launchers"))
     parser.add_argument("--json", type=Path, default=None, help="also write the rows as JSON to this path")
     parser.add_argument("--device", default="cpu")
     parser.add_argument("--batches", type=int, nargs="+", default=None,
@@ -249,13 +277,14 @@ def main(argv=None) -> None:
     parser.add_argument("--train-seconds", type=float, default=120.0, help="train: wall-clock per run")
     parser.add_argument("--algo", nargs="+", default=[], metavar="KEY=VALUE",
                         help="train: dec_hdrqn settings other than the defaults, e.g. batch_size=128 lr=0.002")
+    parser.add_argument("--jobs", type=int, default=8, help="launchers: jobs of the sweep")
     args = parser.parse_args(argv)
     args.batches = args.batches or ([1024] if args.what == "advising" else list(BATCHES))
     if args.threads:
         torch.set_num_threads(args.threads)
     print(f"# bench {args.what}: torch {torch.__version__}, {torch.get_num_threads()} threads, device {args.device}")
     benches = {"envs": bench_envs, "external": bench_external, "memory": bench_memory, "train": bench_train,
-               "advising": bench_advising}
+               "advising": bench_advising, "launchers": bench_launchers}
     rows = benches[args.what](args)
     if args.json:
         args.json.write_text(json.dumps(rows, indent=2))

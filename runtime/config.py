@@ -115,11 +115,12 @@ def validate(cfg: DictConfig | Mapping) -> Experiment:
     return exp
 
 
-def compose(overrides: Sequence[str] = ()) -> DictConfig:
+def compose(overrides: Sequence[str] = (), with_hydra: bool = False) -> DictConfig:
     """The experiment config ``experiments/run.py`` would compose from ``conf/`` with these command-line overrides
-    (Hydra's compose API; for scripts and benchmarks that run experiments in-process)."""
+    (Hydra's compose API; for scripts and benchmarks that run experiments in-process); ``with_hydra`` keeps the
+    ``hydra`` node (launcher, sweep directory)."""
     with hydra.initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
-        return hydra.compose("config", overrides=list(overrides))
+        return hydra.compose("config", overrides=list(overrides), return_hydra_config=with_hydra)
 
 
 def schema_defaults(schema: type, **values) -> dict[str, Any]:

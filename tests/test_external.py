@@ -56,7 +56,7 @@ def test_the_controlled_team_acts_the_others_follow_the_fixed_policy_and_only_th
         td.set((GROUP, "action"), torch.tensor([[1, 2]]))
         out, td = env.step_and_maybe_reset(td)
         assert out.get(("next", GROUP, "reward"))[0, 0, 0].item() == pytest.approx(1.5)  # base's 10 + 4 left out
-    received = env.raw[0].received
+    received = env.groups[0].raw[0].received
     assert [r["base"] for r in received] == [4, 4, 4] and [r["scout_1"] for r in received] == [2, 2, 2]
 
 
@@ -67,7 +67,7 @@ def test_random_others_are_seeded_per_copy():
         for _ in range(4):
             td.set((GROUP, "action"), torch.zeros(2, 2, dtype=torch.long))
             _, td = env.step_and_maybe_reset(td)
-        return [[r["base"] for r in raw.received] for raw in env.raw]
+        return [[r["base"] for r in raw.received] for raw in env.groups[0].raw]
 
     first = base_actions(3)
     assert first == base_actions(3) and first[0] != first[1]
