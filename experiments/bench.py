@@ -5,6 +5,7 @@
     python experiments/bench.py memory     # MAST state size at B=65536 and resident memory over 10^4 steps
     python experiments/bench.py train      # dec_hdrqn on mast_reference 4x4 and 6x6: speed and time to target
     python experiments/bench.py advising   # a training step (act, step, learn) of every teaching baseline vs none
+    python experiments/bench.py workers    # env=pettingzoo with its copies on 0, 1 and 2 Ray actors
     python experiments/bench.py launchers  # wall-clock of one small sweep with the basic, joblib and Ray launchers
 
 An env-step is one joint step of one episode, measured through ``step_and_maybe_reset`` (the collectors' path,
@@ -16,6 +17,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import statistics
 import subprocess
 import sys
@@ -128,6 +130,53 @@ def bench_external(args) -> list[dict]:
             rows.append({"env": label, "adapter": adapter, "batch": batch, "raw_steps_per_s": raw,
                          "wrapped_steps_per_s": wrapped, "overhead": raw / wrapped})
     print_table(rows, ["env", "adapter", "batch", "raw_steps_per_s", "wrapped_steps_per_s", "overhead"])
+    return rows
+
+
+def slowed_view(ms: float = 5.0, **kwargs):
+    """A DecTL domain's PettingZoo view that also burns ``ms`` of CPU per step: a stand-in for a slow simulator."""
+    view = pettingzoo_env(**kwargs)
+    step = view.step
+
+    def busy_step(actions):
+        end = time.perf_counter() + ms / 1000
+        while time.perf_counter() < end:
+            pass
+        return step(actions)
+
+    view.step = busy_step
+    return view
+
+
+def bench_workers(args) -> list[dict]:
+    """env=pettingzoo env-steps/s with the copies in this process (workers=0) or on 1 and 2 Ray actors (a local Ray
+    instance), at batch 16: what simulator workers buy on this machine once the Ray round trip is paid."""
+    os.environ["PYTHONPATH"] = os.pathsep.join(filter(None, [str(Path(__file__).parent), os.environ.get("PYTHONPATH")]))
+    rows = []
+    cases = {**EXTERNAL, "dectl mast view + 5 ms CPU per step": ("bench:slowed_view", {"ms": 5.0, "name": "mast"})}
+    for label, (factory, kwargs) in cases.items():
+        base = None
+        for workers in (0, 1, 2):
+            try:
+                env = make_env({"name": "pettingzoo", "factory": factory, "kwargs": kwargs, "workers": workers},
+                               num_envs=16, seed=0)
+            except Exception as err:  # noqa: BLE001 - an optional package missing: skip its row
+                print(f"skipping {label} with {workers} workers: {err}")
+                break
+            n_actions = torch.tensor(env.info.n_actions)
+            state = {"td": env.reset()}
+
+            def step(env=env, n_actions=n_actions, state=state):
+                td = state["td"]
+                td.set((GROUP, "action"), (torch.rand(td.batch_size[0], len(n_actions)) * n_actions).long())
+                _, state["td"] = env.step_and_maybe_reset(td)
+
+            rate = 16 * _timed(step, args.seconds, 50, args.repeats)
+            env.close()
+            base = base or rate
+            rows.append({"env": label, "batch": 16, "workers": workers, "steps_per_s": rate,
+                         "speedup": rate / base})
+    print_table(rows, ["env", "batch", "workers", "steps_per_s", "speedup"])
     return rows
 
 
@@ -263,7 +312,7 @@ def print_table(rows: list[dict], keys: list[str]) -> None:
 
 def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("what", choices=("envs", "external", "memory", "train", "advising", "launchers"))
+    parser.add_argument("what", choices=("envs", "external", "memory", "train", "advising", "launchers", "workers"))
     parser.add_argument("--json", type=Path, default=None, help="also write the rows as JSON to this path")
     parser.add_argument("--device", default="cpu")
     parser.add_argument("--batches", type=int, nargs="+", default=None,
@@ -284,7 +333,7 @@ def main(argv=None) -> None:
         torch.set_num_threads(args.threads)
     print(f"# bench {args.what}: torch {torch.__version__}, {torch.get_num_threads()} threads, device {args.device}")
     benches = {"envs": bench_envs, "external": bench_external, "memory": bench_memory, "train": bench_train,
-               "advising": bench_advising, "launchers": bench_launchers}
+               "advising": bench_advising, "launchers": bench_launchers, "workers": bench_workers}
     rows = benches[args.what](args)
     if args.json:
         args.json.write_text(json.dumps(rows, indent=2))
