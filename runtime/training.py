@@ -187,7 +187,11 @@ class TrainingLoop(Procedure):
         finally:
             collector.shutdown(close_env=False)
             bar.close()
-        return self._finish()
+        try:
+            return self._finish()
+        finally:  # an env may hold processes or Ray actors (env=pettingzoo env.workers)
+            self.env.close()
+            self.eval_env.close()
 
     def _count_episodes(self, out) -> None:
         nxt = out.get("next")
