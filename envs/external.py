@@ -72,9 +72,9 @@ class PettingZooConfig:
     adapter: str = param("dectl", "dectl: thin batched adapter; torchrl: TorchRL's PettingZooWrapper",
                          choices=("dectl", "torchrl"))
     parallel: bool = param(False, "adapter=torchrl: copies in worker processes (TorchRL ParallelEnv)")
-    workers: int = param(0, "adapter=dectl: Ray actors that hold and step the copies (0: this process), for slow "
-                            "simulators; on a cluster with env.ray.address", ge=0)
-    ray: dict[str, Any] = param(help="ray.init arguments for env.workers (address null: a local instance; auto or "
+    num_workers: int = param(0, "adapter=dectl: Ray actors that hold and step the copies (0: this process), for "
+                                "slow simulators; spread over a cluster's nodes with env.ray.address", ge=0)
+    ray: dict[str, Any] = param(help="ray.init arguments for env.num_workers (address null: a local instance; auto or "
                                      "host:port: a running cluster)", factory=dict)
 
     def check(self, prefix: str) -> None:
@@ -83,8 +83,8 @@ class PettingZooConfig:
                               f"(e.g. {prefix}.factory=envs:pettingzoo_env).")
         if ":" not in self.factory:
             raise ConfigError(f"{prefix}.factory must be an import path 'module:callable' (got {self.factory!r}).")
-        if self.adapter == "torchrl" and self.workers:
-            raise ConfigError(f"{prefix}.workers needs {prefix}.adapter=dectl ({prefix}.parallel=true runs TorchRL's "
+        if self.adapter == "torchrl" and self.num_workers:
+            raise ConfigError(f"{prefix}.num_workers needs {prefix}.adapter=dectl ({prefix}.parallel=true runs TorchRL's "
                               "wrapper in worker processes).")
         if self.adapter == "torchrl" and self.team:
             raise ConfigError(f"{prefix}.team needs {prefix}.adapter=dectl (TorchRL's wrapper controls every agent).")
@@ -247,7 +247,7 @@ def external_info(config: PettingZooConfig) -> EnvInfo:
 
 class CopyGroup:
     """Copies ``ids`` of the external environment (global copy numbers), reset and stepped together: what the
-    adapter holds in its own process, or what one Ray worker holds with ``env.workers`` > 0.
+    adapter holds in its own process, or what one Ray worker holds with ``env.num_workers`` > 0.
 
     Copy b and its other agents' action spaces are seeded from ``seed + b`` at its first reset, so a copy plays the
     same episodes in whichever process it lives.
@@ -325,7 +325,7 @@ class CopyGroup:
 
 class PettingZooBatch(BatchedDecPOMDP):
     """B copies of an external PettingZoo ``ParallelEnv`` in DecTL's layout (module docstring): one
-    :class:`CopyGroup` stepped in this process, or with ``workers`` = W > 0, W Ray actors holding B / W copies each
+    :class:`CopyGroup` stepped in this process, or with ``num_workers`` = W > 0, W Ray actors holding B / W copies each
     and stepped concurrently (for slow simulators; a copy's episodes are the same either way). In-flight episodes
     of an external simulator cannot be checkpointed (``restorable = False``).
     """
@@ -335,14 +335,15 @@ class PettingZooBatch(BatchedDecPOMDP):
     def __init__(self, config: PettingZooConfig, num_envs: int = 1, device="cpu", seed: int | None = None):
         self.config = config
         self.name = "pettingzoo"
-        shares = np.array_split(np.arange(num_envs), max(1, min(config.workers, num_envs)))
+        shares = np.array_split(np.arange(num_envs), max(1, min(config.num_workers, num_envs)))
         self.slices = [slice(int(ids[0]), int(ids[-1]) + 1) for ids in shares]
-        if config.workers:
-            ray = init_ray("env.workers", "env.ray", **dict(config.ray))
-            actor = ray.remote(num_cpus=0)(CopyGroup)  # a simulator worker holds no CPU reservation
+        if config.num_workers:
+            self.team = external_team(config)
+            ray = init_ray("env.num_workers", "env.ray", **dict(config.ray))
+            # no CPU reservation (the learner's process waits while they step); spread over the cluster's nodes
+            actor = ray.remote(num_cpus=0, scheduling_strategy="SPREAD")(CopyGroup)
             self.groups = [actor.remote(config, ids.tolist(), seed) for ids in shares]
             self._gather, self._ray = ray.get, ray
-            self.team = external_team(config)
         else:
             self.groups = [CopyGroup(config, shares[0].tolist(), seed)]
             self._gather = self._ray = None
@@ -388,11 +389,13 @@ class PettingZooBatch(BatchedDecPOMDP):
                 torch.tensor(self._index[rows], device=self.device))
 
     def close(self, *args, **kwargs):
-        self._call("close", [[] for _ in self.groups])
-        if self._ray is not None:
-            for actor in self.groups:
-                self._ray.kill(actor)
-        super().close(*args, **kwargs)
+        try:
+            self._call("close", [[] for _ in self.groups])
+        finally:
+            if self._ray is not None:  # even when an actor died: none outlives the environment
+                for actor in self.groups:
+                    self._ray.kill(actor)
+            super().close(*args, **kwargs)
 
 
 class _WrappedCopy:

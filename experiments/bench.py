@@ -158,7 +158,7 @@ def bench_workers(args) -> list[dict]:
         base = None
         for workers in (0, 1, 2):
             try:
-                env = make_env({"name": "pettingzoo", "factory": factory, "kwargs": kwargs, "workers": workers},
+                env = make_env({"name": "pettingzoo", "factory": factory, "kwargs": kwargs, "num_workers": workers},
                                num_envs=16, seed=0)
             except Exception as err:  # noqa: BLE001 - an optional package missing: skip its row
                 print(f"skipping {label} with {workers} workers: {err}")

@@ -20,6 +20,7 @@ from hydra.types import RunMode  # noqa: E402
 from omegaconf import DictConfig, OmegaConf  # noqa: E402
 
 from dectl.checkpoint import CheckpointError  # noqa: E402
+from dectl.cluster import ClusterError  # noqa: E402
 from dectl.schema import ConfigError  # noqa: E402
 from runtime.config import validate  # noqa: E402
 from runtime.run import run_experiment  # noqa: E402
@@ -61,7 +62,7 @@ def run(cfg: DictConfig) -> dict:
 def main(cfg: DictConfig) -> float:
     try:
         return run(cfg)["final_return"]
-    except (ConfigError, CheckpointError) as err:
+    except (ConfigError, CheckpointError, ClusterError) as err:
         if HydraConfig.get().mode == RunMode.MULTIRUN:
             raise  # the sweep records this job as failed and carries on with the others
         print(f"error: {err}", file=sys.stderr)

@@ -1,11 +1,13 @@
 """Render the sbatch script a SLURM sweep would submit, without a cluster: a dry run of ``hydra/launcher=submitit_slurm``.
 
     python experiments/sbatch.py hydra.launcher.partition=gpu hydra.launcher.gpus_per_node=1 \
-        hydra.launcher.timeout_min=240 algo=dec_hdrqn env=mast seed='range(10)'
+        hydra.launcher.timeout_min=240 algo=dec_hdrqn env=mast
 
 Composes the experiment config with the submitit SLURM launcher (``pip install -e '.[slurm]'``) and the given
-overrides, checks the launcher parameters the way submitit does when it submits, and prints the job-array script;
-``python experiments/run.py -m hydra/launcher=submitit_slurm <the same overrides>`` on a login node submits it.
+overrides (one job's: no sweep values), checks the launcher parameters the way submitit does when it submits, and
+prints the sbatch script of a job (submitit adds ``--array`` when it submits a sweep as a job array);
+``python experiments/run.py -m hydra/launcher=submitit_slurm <the same overrides> seed='range(10)'`` on a login
+node submits the sweep.
 """
 
 from __future__ import annotations

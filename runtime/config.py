@@ -111,6 +111,9 @@ def validate(cfg: DictConfig | Mapping) -> Experiment:
     ALGORITHMS[algo.name].check_env(info)
     ALGORITHMS[algo.name].check_config(algo, info)
     exp = Experiment(top, env, algo, budget, logger, info)
+    if getattr(env, "num_workers", 0) and exp.algorithm.procedure is not None:
+        raise ConfigError(f"env.num_workers serves the standard training loop; algo={algo.name} builds many short "
+                          "session environments of its own: use env.num_workers=0.")
     exp.procedure.check(exp)
     return exp
 

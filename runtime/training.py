@@ -156,8 +156,15 @@ class TrainingLoop(Procedure):
         collector = make_collector(self.env, ExploringPolicy(self.algo, self.algo.num_envs))
         if ctx.restore(self._load) and getattr(self.env, "restorable", False):
             collector.reset()  # the reset returns the checkpointed carried step (BatchedDecPOMDP.resume_episodes)
-        B = self.algo.num_envs
         bar = ctx.progress(budget.frames, f"{self.exp.algo.name} on {self.exp.info.name}", self.c["frames"])
+        try:
+            return self._loop(collector, bar)
+        finally:  # an env may hold processes or Ray actors (env=pettingzoo env.num_workers), even after a crash
+            self.env.close()
+            self.eval_env.close()
+
+    def _loop(self, collector, bar) -> Outcome:
+        ctx, budget, B = self.ctx, self.exp.budget, self.algo.num_envs
         try:
             if self.metrics.rows == 0:
                 self._evaluate()
@@ -187,11 +194,7 @@ class TrainingLoop(Procedure):
         finally:
             collector.shutdown(close_env=False)
             bar.close()
-        try:
-            return self._finish()
-        finally:  # an env may hold processes or Ray actors (env=pettingzoo env.workers)
-            self.env.close()
-            self.eval_env.close()
+        return self._finish()
 
     def _count_episodes(self, out) -> None:
         nxt = out.get("next")

@@ -13,7 +13,7 @@ from conftest import smoke_config
 from gymnasium import spaces
 
 from dectl.schema import ConfigError
-from envs import GROUP, make_env
+from envs import GROUP, make_env, pettingzoo_env
 from runtime.config import validate
 from runtime.run import run_experiment
 
@@ -152,3 +152,45 @@ def test_speaker_listener_trains_with_dec_hdrqn(tmp_path):
             "updates_per_frame": 0.1}
     summary = run_experiment(validate(smoke_config(config, algo, frames=400)), tmp_path).summary
     assert summary["status"] == "completed"
+
+
+def assert_copies_follow_their_own_env(num_workers: int = 0, batch: int = 5, steps: int = 120) -> None:
+    """Each copy of a batch (episodes ending at different times) sees exactly what one env stepped alone with the
+    same seed and actions sees: a reset touches only the copies whose episodes ended."""
+    config = {"name": "pettingzoo", "factory": "envs:pettingzoo_env", "kwargs": {"name": "mast", "grid": 3},
+              "horizon": 50, "probe_steps": 0, "num_workers": num_workers}
+    env = make_env(config, num_envs=batch, seed=7)
+    alone = [pettingzoo_env("mast", grid=3) for _ in range(batch)]
+    agents = alone[0].possible_agents
+    for b in range(batch):  # the batch resets each copy once when it is built (seeded), then at env.reset()
+        alone[b].reset(seed=7 + b)
+    expected = [alone[b].reset()[0] for b in range(batch)]
+
+    def flat(observations):
+        return np.stack([np.asarray(observations[a], dtype=np.float32).reshape(-1) for a in agents])
+
+    td = env.reset()
+    rng = np.random.default_rng(0)
+    resets = 0
+    try:
+        for _ in range(steps):
+            for b in range(batch):
+                assert np.array_equal(td.get((GROUP, "observation"))[b].numpy(), flat(expected[b]))
+            action = rng.integers(0, 5, size=(batch, len(agents)))
+            td.set((GROUP, "action"), torch.from_numpy(action))
+            out, td = env.step_and_maybe_reset(td)
+            done = out.get(("next", "done")).view(-1)
+            for b in range(batch):
+                obs, _, terms, truncs, _ = alone[b].step(dict(zip(agents, action[b].tolist(), strict=True)))
+                assert np.array_equal(out.get(("next", GROUP, "observation"))[b].numpy(), flat(obs))
+                if any(terms.values()):
+                    assert done[b]
+                expected[b] = alone[b].reset()[0] if done[b] else obs
+            resets += int(done.sum()) * (int(done.sum()) < batch)
+    finally:
+        env.close()
+    assert resets > 0, "some copies reset while others went on"
+
+
+def test_each_copy_of_a_batch_follows_its_own_episodes_through_resets():
+    assert_copies_follow_their_own_env()

@@ -6,10 +6,12 @@ from __future__ import annotations
 import json
 import math
 import sys
+import tempfile
 from pathlib import Path
 
 import pytest
 from conftest import ROOT, run_cli, smoke_config
+from test_external import assert_copies_follow_their_own_env
 
 from dectl.cluster import ClusterError, check_resources, init_ray
 from dectl.outputs import read_metrics
@@ -22,15 +24,14 @@ SWEEP = ["-m", "algo=iql", "budget=smoke", "env=mast", "env.grid=1,3,4", "seed=0
 TIMING = {"wall_time_s", "frames_per_s", "rss_mb", "peak_rss_mb"}
 
 
-def ray_processes() -> int:
-    """Ray's daemons (GCS server, raylet) running on this machine."""
+def processes_mentioning(text: str) -> int:
+    """Processes whose command line mentions ``text`` (a Ray session's temporary directory)."""
     count = 0
     for cmdline in Path("/proc").glob("[0-9]*/cmdline"):
         try:
-            text = cmdline.read_bytes()
+            count += text.encode() in cmdline.read_bytes()
         except OSError:
             continue
-        count += b"gcs_server" in text or b"raylet" in text
     return count
 
 
@@ -51,11 +52,12 @@ def results(sweep: Path) -> dict[str, tuple]:
     return out
 
 
+@pytest.mark.timeout(900)
 def test_a_ray_sweep_reproduces_the_basic_launcher_and_isolates_a_failing_job(tmp_path):
     pytest.importorskip("ray", reason="needs the ray extra: pip install -e '.[ray]'")
-    before = ray_processes()
+    session = tempfile.mkdtemp(prefix="ray", dir="/tmp")  # short: Ray's socket paths live below it
     on_ray = run_cli("run.py", *SWEEP, "hydra/launcher=ray", "hydra.launcher.ray.init.num_cpus=2",
-                     "hydra.sweep.dir=ray", cwd=tmp_path, timeout=600)
+                     f"+hydra.launcher.ray.init._temp_dir={session}", "hydra.sweep.dir=ray", cwd=tmp_path, timeout=600)
     log = on_ray.stdout + on_ray.stderr
     assert "a local Ray instance" in log, log[-3000:]
     assert "job #0 (algo=iql budget=smoke env=mast env.grid=1 seed=0) failed: env.grid must be ≥ 2" in log
@@ -66,16 +68,29 @@ def test_a_ray_sweep_reproduces_the_basic_launcher_and_isolates_a_failing_job(tm
     assert results(tmp_path / "ray") == expected, "the same jobs, the same numbers, wherever they ran"
     assert sorted(p.name for p in (tmp_path / "ray").iterdir() if p.is_dir()) == [str(i) for i in range(6)]
     assert basic.returncode != 0
-    assert ray_processes() <= before, "the local Ray instance ends with the sweep"
+    assert any(Path(session).iterdir()), "the sweep ran its own Ray instance"
+    assert processes_mentioning(session) == 0, "the local Ray instance ends with the sweep"
+
+
+@pytest.mark.timeout(600)
+def test_a_job_asking_for_more_than_any_node_has_is_refused_before_it_waits_forever(tmp_path):
+    pytest.importorskip("ray", reason="needs the ray extra: pip install -e '.[ray]'")
+    proc = run_cli("run.py", "-m", "algo=random", "budget=smoke", "seed=0,1", "hydra/launcher=ray",
+                   "hydra.launcher.ray.init.num_cpus=1", "hydra.launcher.ray.remote.num_gpus=1", cwd=tmp_path)
+    assert proc.returncode == 2
+    assert proc.stderr.strip().splitlines()[-1] == (
+        "error: hydra.launcher.ray.remote.num_gpus=1 asks each job for more GPUs than any node of the Ray cluster "
+        "has (at most 0); lower it or add nodes with more GPUs.")
 
 
 def test_ray_refuses_what_cannot_run_in_one_sentence(monkeypatch):
     key = "hydra.launcher.ray.remote"
-    with pytest.raises(ClusterError, match=r"remote.num_gpus=1 asks each job for more GPUs than the Ray cluster has \(0\)"):
-        check_resources({"num_cpus": 1, "num_gpus": 1}, {"CPU": 2.0}, key)
-    with pytest.raises(ClusterError, match=r"remote.num_cpus=4 asks each job for more CPUs than the Ray cluster has \(2\)"):
-        check_resources({"num_cpus": 4}, {"CPU": 2.0}, key)
-    check_resources({"num_cpus": 2, "num_gpus": 0}, {"CPU": 2.0}, key)
+    two_nodes = [{"CPU": 2.0}, {"CPU": 2.0, "GPU": 1.0}]
+    with pytest.raises(ClusterError, match=r"remote.num_gpus=2 asks each job for more GPUs than any node .*at most 1"):
+        check_resources({"num_cpus": 1, "num_gpus": 2}, two_nodes, key)
+    with pytest.raises(ClusterError, match=r"remote.num_cpus=3 asks each job for more CPUs than any node .*at most 2"):
+        check_resources({"num_cpus": 3}, two_nodes, key)  # 4 CPUs in all, but no job spans nodes
+    check_resources({"num_cpus": 2, "num_gpus": 1}, two_nodes, key)
 
     class NeverStarted:
         @staticmethod
@@ -90,8 +105,8 @@ def test_ray_refuses_what_cannot_run_in_one_sentence(monkeypatch):
     with pytest.raises(ClusterError, match=r"init.address=127.0.0.1:9: no Ray cluster answers there .*ray start --head"):
         init_ray("hydra/launcher=ray", "hydra.launcher.ray.init", address="127.0.0.1:9")
     monkeypatch.setitem(sys.modules, "ray", None)  # the extra not installed
-    with pytest.raises(ClusterError, match=r"env.workers needs Ray, which is not installed: pip install -e '.\[ray\]'"):
-        init_ray("env.workers", "env.ray")
+    with pytest.raises(ClusterError, match=r"env.num_workers needs Ray, which is not installed: pip install -e '.\[ray\]'"):
+        init_ray("env.num_workers", "env.ray")
 
 
 def test_the_slurm_dry_run_renders_the_sbatch_script(capsys):
@@ -109,6 +124,7 @@ def test_the_slurm_dry_run_renders_the_sbatch_script(capsys):
         "error: Could not override 'hydra.launcher.partitio'. (Key 'partitio' not in 'SlurmQueueConf')")
 
 
+@pytest.mark.timeout(600)
 def test_simulator_copies_on_ray_workers_train_exactly_as_in_process(tmp_path):
     ray = pytest.importorskip("ray", reason="needs the ray extra: pip install -e '.[ray]'")
     external = {"name": "pettingzoo", "factory": "envs:pettingzoo_env", "kwargs": {"name": "mast", "grid": 3},
@@ -118,10 +134,11 @@ def test_simulator_copies_on_ray_workers_train_exactly_as_in_process(tmp_path):
     rows = {}
     try:
         for workers in (0, 2):
-            cfg = smoke_config({**external, "workers": workers, "ray": {"num_cpus": 2}}, algo)
+            cfg = smoke_config({**external, "num_workers": workers, "ray": {"num_cpus": 2}}, algo)
             run_experiment(validate(cfg), tmp_path / str(workers))
             rows[workers] = untimed(tmp_path / str(workers) / "metrics.csv")
         assert ray.is_initialized(), "the copies ran on Ray workers"
+        assert_copies_follow_their_own_env(num_workers=2, batch=5)  # 3 + 2 copies, episodes ending apart
     finally:
         ray.shutdown()
     assert rows[2] == rows[0] and rows[0][-1]["updates"] > 0

@@ -10,6 +10,7 @@ others run to the end and keep their results (Hydra then reports the first failu
 """
 
 import logging
+import sys
 from collections.abc import Sequence  # annotations are evaluated: Hydra execs this module outside sys.modules
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -23,7 +24,7 @@ from hydra.plugins.launcher import Launcher
 from hydra.types import HydraContext, TaskFunction
 from omegaconf import DictConfig, OmegaConf, open_dict
 
-from dectl.cluster import check_resources, init_ray
+from dectl.cluster import ClusterError, check_resources, init_ray, node_resources
 
 log = logging.getLogger(__name__)
 
@@ -34,7 +35,8 @@ class RayConf:
     # joins a running cluster (`ray start --head` prints its address)
     init: dict[str, Any] = field(default_factory=lambda: {"address": None, "num_cpus": None, "num_gpus": None})
     # ray.remote options of every job: the resources one job holds while it runs
-    remote: dict[str, Any] = field(default_factory=lambda: {"num_cpus": 1, "num_gpus": 0})
+    # (max_retries 0: a job whose worker dies is reported, not re-run into the same directory)
+    remote: dict[str, Any] = field(default_factory=lambda: {"num_cpus": 1, "num_gpus": 0, "max_retries": 0})
 
 
 @dataclass
@@ -72,9 +74,13 @@ class RayLauncher(Launcher):
         configure_log(self.config.hydra.hydra_logging, self.config.hydra.verbose)
         init = OmegaConf.to_container(self.ray_cfg.init, resolve=True)
         remote = OmegaConf.to_container(self.ray_cfg.remote, resolve=True)
-        ray = init_ray("hydra/launcher=ray", "hydra.launcher.ray.init", **init)
-        check_resources(remote, ray.cluster_resources(), "hydra.launcher.ray.remote")
-        sweep_dir = Path(str(self.config.hydra.sweep.dir))
+        try:
+            ray = init_ray("hydra/launcher=ray", "hydra.launcher.ray.init", **init)
+            check_resources(remote, node_resources(ray), "hydra.launcher.ray.remote")
+        except ClusterError as err:  # one sentence, as for a bad config (experiments/run.py)
+            print(f"error: {err}", file=sys.stderr)
+            sys.exit(2)
+        sweep_dir = Path(str(self.config.hydra.sweep.dir)).resolve()  # jobs run in the workers' own directories
         sweep_dir.mkdir(parents=True, exist_ok=True)
         log.info("Ray launcher: %d jobs on %s, %s each; sweep output dir: %s", len(job_overrides),
                  init.get("address") or "a local Ray instance", remote, sweep_dir)
@@ -86,6 +92,7 @@ class RayLauncher(Launcher):
             with open_dict(sweep_config):
                 sweep_config.hydra.job.id = f"job_id_for_{idx}"
                 sweep_config.hydra.job.num = idx
+                sweep_config.hydra.sweep.dir = str(sweep_dir)
             ref = task.remote(hydra_context=self.hydra_context, sweep_config=sweep_config,
                               task_function=self.task_function, singleton_state=Singleton.get_state())
             pending.append((idx, list(overrides), ref))
