@@ -70,6 +70,9 @@ class Algorithm:
     """Columns this algorithm adds to metrics.csv (means of ``learn`` outputs and ``diagnostics``)."""
     procedure: ClassVar[type[Procedure] | None] = None
     """An outer loop of its own (see the module docstring); None: the runtime's standard training loop."""
+    smoke: ClassVar[dict[str, Any]] = {}
+    """Settings that ``budget=smoke`` imposes on an algorithm whose lengths are its own options (a procedure's
+    rounds and sessions), so that every algorithm runs for seconds under the smoke budget."""
 
     def __init__(self, config: Any, info: EnvInfo, device: torch.device, seed: int):
         self.config = config

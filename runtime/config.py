@@ -104,8 +104,11 @@ def validate(cfg: DictConfig | Mapping) -> Experiment:
     groups = ("env", "algo", "budget", "logger")
     top = build(TopConfig, {k: v for k, v in cfg.items() if k not in groups}, "")
     env = env_config(_group(cfg, "env"))
-    algo = algo_config(_group(cfg, "algo"))
     budget = build(BudgetConfig, _group(cfg, "budget"), "budget")
+    algo_node = _group(cfg, "algo")
+    if budget.name == "smoke":  # seconds, also for an algorithm whose lengths are its own options
+        algo_node = {**algo_node, **getattr(ALGORITHMS.get(algo_node.get("name")), "smoke", {})}
+    algo = algo_config(algo_node)
     logger = build(LoggerConfig, _group(cfg, "logger"), "logger")
     info = env_info(env)
     ALGORITHMS[algo.name].check_env(info)

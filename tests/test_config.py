@@ -6,6 +6,7 @@ import pytest
 from conftest import run_cli, smoke_config
 from hydra.errors import MissingConfigException
 
+from algorithms.teaching.lectr.procedure import Lectr
 from dectl.schema import ConfigError
 from runtime.config import compose, validate
 
@@ -73,3 +74,10 @@ def test_cli_prints_one_sentence_and_exits_2(tmp_path):
 def test_an_unknown_group_option_is_refused_by_name():
     with pytest.raises(MissingConfigException, match="Could not find 'algo/nope'"):
         compose(["algo=nope"])
+
+
+def test_the_smoke_budget_makes_every_algorithm_run_for_seconds():
+    main = validate(compose(["budget=smoke"]))  # the main job, algo=lectr, whose lengths are its own options
+    assert {k: getattr(main.algo, k) for k in Lectr.smoke} == Lectr.smoke
+    assert validate(compose([])).algo.rounds == 8, "only the smoke budget shortens it"
+    assert validate(compose(["budget=smoke", "algo=iql"])).budget.frames == 400

@@ -15,8 +15,9 @@
    test sessions, Welch tests) in ``report.md`` and ``curve.png``.
 
 ``advisors=<run dir>`` loads a previous run's ``advisers.pt`` before meta-training (``rounds=0``: meta-test only).
-The budget group is not used except for its ``progress`` flag: LeCTR's lengths are its own options. Everything is
-written through the runtime's :class:`~dectl.context.RunContext`.
+The budget group is not used except for its ``progress`` flag and ``budget=smoke``, which sets the lengths to
+``Lectr.smoke`` (seconds): LeCTR's lengths are its own options. Everything is written through the runtime's
+:class:`~dectl.context.RunContext`.
 """
 
 from __future__ import annotations
@@ -245,6 +246,8 @@ class Lectr(Algorithm):
     needs_discrete_observations = True
     min_agents = 2
     procedure = LectrProcedure
+    smoke = {"sessions": 4, "rounds": 1, "session_frames": 60, "test_sessions": 2, "test_frames": 60,
+             "eval_every": 20, "eval_episodes": 2}
 
     @classmethod
     def check_config(cls, cfg: LectrConfig, info: EnvInfo) -> None:
