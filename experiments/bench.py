@@ -17,7 +17,6 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import os
 import statistics
 import subprocess
 import sys
@@ -104,6 +103,21 @@ EXTERNAL = {  # label -> (factory, kwargs)
 }
 
 
+def random_play_rate(env, args) -> float:
+    """Env-steps/s of a batched env under uniformly random actions (auto-reset included); closes the env."""
+    n_actions = torch.tensor(env.info.n_actions)
+    state = {"td": env.reset()}
+
+    def step():
+        td = state["td"]
+        td.set((GROUP, "action"), (torch.rand(td.batch_size[0], len(n_actions)) * n_actions).long())
+        _, state["td"] = env.step_and_maybe_reset(td)
+
+    rate = env.batch_size[0] * _timed(step, args.seconds, 50, args.repeats)
+    env.close()
+    return rate
+
+
 def bench_external(args) -> list[dict]:
     """Raw PettingZoo loop vs the same env through env=pettingzoo (TorchRL's PettingZooWrapper)."""
     rows = []
@@ -117,16 +131,7 @@ def bench_external(args) -> list[dict]:
         for adapter, batch in (("dectl", 1), ("dectl", 8), ("torchrl", 1), ("torchrl", 8)):
             env = make_env({"name": "pettingzoo", "factory": factory, "kwargs": kwargs, "adapter": adapter},
                            num_envs=batch, seed=0)
-            n_actions = torch.tensor(env.info.n_actions)
-            state = {"td": env.reset()}
-
-            def step(env=env, n_actions=n_actions, state=state):
-                td = state["td"]
-                td.set((GROUP, "action"), (torch.rand(td.batch_size[0], len(n_actions)) * n_actions).long())
-                _, state["td"] = env.step_and_maybe_reset(td)
-
-            wrapped = batch * _timed(step, args.seconds, 50, args.repeats)
-            env.close()
+            wrapped = random_play_rate(env, args)
             rows.append({"env": label, "adapter": adapter, "batch": batch, "raw_steps_per_s": raw,
                          "wrapped_steps_per_s": wrapped, "overhead": raw / wrapped})
     print_table(rows, ["env", "adapter", "batch", "raw_steps_per_s", "wrapped_steps_per_s", "overhead"])
@@ -151,7 +156,6 @@ def slowed_view(ms: float = 5.0, **kwargs):
 def bench_workers(args) -> list[dict]:
     """env=pettingzoo env-steps/s with the copies in this process (workers=0) or on 1 and 2 Ray actors (a local Ray
     instance), at batch 16: what simulator workers buy on this machine once the Ray round trip is paid."""
-    os.environ["PYTHONPATH"] = os.pathsep.join(filter(None, [str(Path(__file__).parent), os.environ.get("PYTHONPATH")]))
     rows = []
     cases = {**EXTERNAL, "dectl mast view + 5 ms CPU per step": ("bench:slowed_view", {"ms": 5.0, "name": "mast"})}
     for label, (factory, kwargs) in cases.items():
@@ -163,16 +167,7 @@ def bench_workers(args) -> list[dict]:
             except Exception as err:  # noqa: BLE001 - an optional package missing: skip its row
                 print(f"skipping {label} with {workers} workers: {err}")
                 break
-            n_actions = torch.tensor(env.info.n_actions)
-            state = {"td": env.reset()}
-
-            def step(env=env, n_actions=n_actions, state=state):
-                td = state["td"]
-                td.set((GROUP, "action"), (torch.rand(td.batch_size[0], len(n_actions)) * n_actions).long())
-                _, state["td"] = env.step_and_maybe_reset(td)
-
-            rate = 16 * _timed(step, args.seconds, 50, args.repeats)
-            env.close()
+            rate = random_play_rate(env, args)
             base = base or rate
             rows.append({"env": label, "batch": 16, "workers": workers, "steps_per_s": rate,
                          "speedup": rate / base})
