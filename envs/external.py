@@ -343,14 +343,15 @@ class PettingZooBatch(BatchedDecPOMDP):
             # no CPU reservation (the learner's process waits while they step); spread over the cluster's nodes
             actor = ray.remote(num_cpus=0, scheduling_strategy="SPREAD")(CopyGroup)
             self.groups = [actor.remote(config, ids.tolist(), seed) for ids in shares]
-            self._gather, self._ray = ray.get, ray
-        else:
-            self.groups = [CopyGroup(config, shares[0].tolist(), seed)]
-            self._gather = self._ray = None
-            self.team = self.groups[0].team
-        info = self.team.info
-        self._obs = np.zeros((num_envs, info.n_agents, info.obs_dim), dtype=np.float32)
-        self._index = np.zeros((num_envs, info.n_agents), dtype=np.int64)
+            self._ray = ray
+            info = self.team.info
+            self._obs = np.zeros((num_envs, info.n_agents, info.obs_dim), dtype=np.float32)
+            self._index = np.zeros((num_envs, info.n_agents), dtype=np.int64)
+        else:  # one group in this process: its arrays are the batch's
+            group = CopyGroup(config, shares[0].tolist(), seed)
+            self.groups, self._ray, self.team = [group], None, group.team
+            self._obs, self._index = group.obs, group.index
+            info = self.team.info
         super().__init__(
             n_agents=info.n_agents, n_actions=info.n_actions, obs_dim=info.obs_dim,
             obs_cardinality=info.obs_cardinality, horizon=config.horizon, gamma=config.gamma,
@@ -359,13 +360,15 @@ class PettingZooBatch(BatchedDecPOMDP):
 
     def _call(self, method: str, args: list) -> list:
         """``method`` of every group with its own argument, in parallel on the workers; the groups' results."""
-        if self._gather is None:
+        if self._ray is None:
             return [getattr(self.groups[0], method)(*args[0])]
-        return self._gather([getattr(g, method).remote(*a) for g, a in zip(self.groups, args, strict=True)])
+        return self._ray.get([getattr(g, method).remote(*a) for g, a in zip(self.groups, args, strict=True)])
 
     def _collect(self, results: list) -> list:
-        for part, out in zip(self.slices, results, strict=True):
-            self._obs[part], self._index[part] = out[0], out[1]
+        """The workers' observations into the batch's arrays (in process they are the same arrays)."""
+        if self._ray is not None:
+            for part, out in zip(self.slices, results, strict=True):
+                self._obs[part], self._index[part] = out[0], out[1]
         return results
 
     def agent_constants(self) -> dict[str, torch.Tensor]:
