@@ -16,6 +16,7 @@ from envs.capture import CaptureEnv, MamtConfig, MastConfig
 from envs.external import PettingZooConfig, external_info, make_external
 from envs.goal_games import GoalGameEnv, HallwayConfig, RoomConfig
 from envs.pettingzoo_view import DecPOMDPParallelEnv
+from envs.quadrotor import QuadrotorConfig, QuadrotorEnv
 from envs.repeated_game import RepeatedGameConfig, RepeatedGameEnv
 
 #: name -> (config schema, constructor(config, num_envs, device, seed))
@@ -25,10 +26,11 @@ ENVS: dict[str, tuple[type, Any]] = {
     "repeated_game": (RepeatedGameConfig, RepeatedGameEnv),
     "hallway": (HallwayConfig, GoalGameEnv),
     "room": (RoomConfig, GoalGameEnv),
+    "quadrotor": (QuadrotorConfig, QuadrotorEnv),
     "pettingzoo": (PettingZooConfig, make_external),
 }
 
-BATCHED = ("mast", "mamt", "repeated_game", "hallway", "room")
+BATCHED = ("mast", "mamt", "repeated_game", "hallway", "room", "quadrotor")
 
 
 def env_config(values: Mapping | Any) -> Any:

@@ -87,14 +87,18 @@ class BatchedDecPOMDP(EnvBase):
 
     # ------------------------------------------------------------------ specs
     def _make_specs(self) -> None:
-        B, n, info = self.batch_size[0], self.n_agents, self.info
+        B, n = self.batch_size[0], self.n_agents
         dev = self.device
         constants = {key: (Categorical(2, shape=(B, n, *v.shape[1:]), dtype=torch.bool, device=dev)
                            if v.dtype == torch.bool else Unbounded(shape=(B, n, *v.shape[1:]), dtype=v.dtype,
                                                                      device=dev))
                      for key, v in self._constants.items()}
+        info = self.info
+        extra = {key: (Categorical(2, shape=(B, 1), dtype=dtype, device=dev) if dtype == torch.bool
+                       else Unbounded(shape=(B, 1), dtype=dtype, device=dev)) for key, dtype in self.step_info.items()}
         self.observation_spec = Composite(
             {
+                **extra,
                 GROUP: Composite(
                     observation=Unbounded(shape=(B, n, info.obs_dim), dtype=torch.float32, device=dev),
                     observation_index=Unbounded(shape=(B, n), dtype=torch.int64, device=dev),
@@ -130,6 +134,14 @@ class BatchedDecPOMDP(EnvBase):
     # ------------------------------------------------------------- subclass API
     eval_metric_keys: tuple[str, ...] = ()
     """Extra per-evaluation metrics this domain reports (see ``envs.evaluation``)."""
+
+    step_info: dict[str, torch.dtype] = {}
+    """Per-episode entries [B, 1] at the root of every step besides the standard ones (e.g. a semi-Markov domain's
+    decision-epoch ``duration``), given by :meth:`step_values`."""
+
+    def step_values(self, reset: bool) -> dict[str, torch.Tensor]:
+        """The ``step_info`` entries [B] of the last transition (``reset``: of a fresh start)."""
+        return {}
 
     def agent_constants(self) -> dict[str, torch.Tensor]:
         """Per-agent entries that are the same at every step, [n, ...] each, added under ``"agents"`` of every step
@@ -200,9 +212,11 @@ class BatchedDecPOMDP(EnvBase):
             agents["reward"] = reward.view(B, 1, 1).expand(B, n, 1).clone()
         for key, value in self._constants.items():
             agents[key] = value.expand(B, *value.shape).clone()
+        extra = {key: value.view(B, 1) for key, value in self.step_values(reward is None).items()}
         # ``_new_unsafe`` skips per-entry validation: every entry here is built with the spec's shape and dtype
         return TensorDict._new_unsafe(
             {
+                **extra,
                 GROUP: TensorDict._new_unsafe(agents, batch_size=torch.Size((B, n)), device=self.device),
                 "done": done.view(B, 1),
                 "terminated": terminated.view(B, 1),

@@ -26,6 +26,8 @@ class EpisodeStats:
     covered: torch.Tensor | None = None
     """[M, n] target each agent stood on when its episode succeeded (−1: none, or no success); multi-target only."""
     n_targets: int = 0
+    info: dict[str, torch.Tensor] | None = None
+    """Per-episode totals [M] of the environment's ``step_info`` entries: flags count once (any step), values sum."""
 
     def means(self) -> dict[str, float]:
         out = {
@@ -36,6 +38,9 @@ class EpisodeStats:
         }
         if self.covered is not None:
             out["eval_specialization"] = specialization_index(self.covered[self.success], self.n_targets)
+        for key, total in (self.info or {}).items():  # flags: fraction of episodes; values: mean per step
+            out[f"eval_{key}"] = float(total.float().mean() if total.dtype == torch.bool
+                                       else total.sum() / self.length.sum().clamp(min=1))
         return out
 
 
@@ -66,7 +71,8 @@ def specialization_index(covered: torch.Tensor, n_targets: int) -> float:
 def evaluate(policy: Callable, env, gamma: float, seed: int, on_step: Callable | None = None) -> EpisodeStats:
     """Run the first episode of every batch slot of ``env`` to its end with ``policy(td) -> td`` (greedy).
 
-    ``on_step(env, t)``, if given, sees the environment before each step t (replays for loggers).
+    ``on_step(env, t)``, if given, sees the environment before each step t and once after the last (replays for
+    loggers).
     Episodes are cut at ``env.horizon`` steps (environments truncate there themselves).
     """
     M = env.batch_size[0]
@@ -80,6 +86,7 @@ def evaluate(policy: Callable, env, gamma: float, seed: int, on_step: Callable |
     running = torch.ones(M, dtype=torch.bool, device=dev)
     tracks_targets = "eval_specialization" in getattr(env, "eval_metric_keys", ())
     covered = torch.full((M, env.n_agents), -1, dtype=torch.long, device=dev) if tracks_targets else None
+    info = {key: torch.zeros(M, dtype=dtype, device=dev) for key, dtype in getattr(env, "step_info", {}).items()}
     t = 0
     while bool(running.any()) and t < env.horizon:
         if on_step is not None:
@@ -95,7 +102,15 @@ def evaluate(policy: Callable, env, gamma: float, seed: int, on_step: Callable |
             success |= succeeded
             if covered is not None:
                 covered = torch.where(succeeded.unsqueeze(-1), env.covered_targets(), covered)
+        for key, total in info.items():
+            value = nxt.get(key).view(M)
+            if total.dtype == torch.bool:
+                total |= value & running
+            else:
+                total += value * running
         length += running.long()
         running &= ~nxt.get("done").view(M)
         t += 1
-    return EpisodeStats(ret, disc, success, length, covered, getattr(env, "k", 0))
+    if on_step is not None:
+        on_step(env, t)
+    return EpisodeStats(ret, disc, success, length, covered, getattr(env, "k", 0), info)

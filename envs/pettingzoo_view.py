@@ -64,7 +64,8 @@ class DecPOMDPParallelEnv(ParallelEnv):
         rewards = dict.fromkeys(agents, reward)
         terms = dict.fromkeys(agents, terminated)
         truncs = dict.fromkeys(agents, truncated)
-        infos = {a: {"success": success} for a in agents}
+        extra = {key: out.get(key)[0, 0].item() for key in self.env.step_info}
+        infos = {a: {"success": success, **extra} for a in agents}
         self._td = out.exclude((GROUP, "reward"), "done", "terminated", "truncated")
         if terminated or truncated:
             self.agents = []

@@ -124,7 +124,7 @@ def test_episodes_in_a_batch_are_independent():
     assert abs(corr[0, 1]) < 0.08 and abs(corr[2, 3]) < 0.08
 
 
-@pytest.mark.parametrize("name", ["mast", "hallway"])
+@pytest.mark.parametrize("name", ["mast", "hallway", "quadrotor"])
 def test_episode_state_round_trips(name):
     env = make_env({"name": name}, num_envs=8, seed=0)
     rollout(env, 7)
@@ -139,7 +139,7 @@ def test_episode_state_round_trips(name):
 
 
 @pytest.mark.skipif(len(DEVICES) < 2, reason="needs CUDA")
-@pytest.mark.parametrize("name", BATCHED)
+@pytest.mark.parametrize("name", [n for n in BATCHED if n != "quadrotor"])  # MuJoCo physics runs on the CPU
 def test_cpu_and_gpu_agree_on_deterministic_dynamics(name):
     config = {"name": name}
     if name in ("mast", "mamt"):

@@ -26,8 +26,12 @@ from runtime.run import run_experiment
 
 EXTERNAL = {"name": "pettingzoo", "factory": "envs:pettingzoo_env", "kwargs": {"name": "hallway", "length": 3},
             "horizon": 6}
-ENVS = [{"name": n} for n in BATCHED] + [EXTERNAL]
-PAIRS = [(a, e) for a in ALGORITHMS for e in ENVS]
+# the physics domain with a coarser step and shorter macro-actions, and only the algorithms that differ in how they
+# drive an environment (the teaching heuristics share one code path, exercised on every grid domain)
+QUADROTOR = {"name": "quadrotor", "timestep": 0.02, "hover_time": 0.4, "spacing": 1.0, "horizon": 8}
+QUADROTOR_ALGOS = ("random", "iql", "dec_drqn", "dec_hdrqn", "importance_advising", "lectr")
+ENVS = [{"name": n} for n in BATCHED if n != "quadrotor"] + [EXTERNAL]
+PAIRS = [(a, e) for a in ALGORITHMS for e in ENVS] + [(a, QUADROTOR) for a in QUADROTOR_ALGOS]
 # small learner settings so that a smoke budget exercises learning, not only collection
 SMOKE_ALGO = {name: {"num_envs": 4, "batch_size": 8, "buffer_episodes": 16, "warmup_episodes": 2,
                      "updates_per_frame": 0.05} for name in ("dec_drqn", "dec_hdrqn")}

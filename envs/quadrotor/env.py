@@ -1,0 +1,242 @@
+"""Quadrotor target capture with macro-actions: a Dec-POSMDP on MuJoCo physics (docs/SPEC.md §2.7).
+
+n quadrotors fly over a rows×cols lattice of waypoints (vehicle i at its own altitude layer) above a ground target
+that moves on the lattice. Every decision epoch each vehicle picks a macro-action — fly to the neighbouring waypoint
+north (row+1), south, west (col−1), east, or hover (a move off the lattice is a hover) — which ends at its milestone
+(waypoint reached within ``tolerance``, or ``hover_time`` held) or at ``ma_timeout``; epochs are synchronous: the
+epoch ends when every vehicle's macro-action has, early finishers hovering meanwhile. Each epoch's duration in
+simulated seconds is the step's ``"duration"`` entry (a semi-Markov process; learners discount per epoch).
+
+The target is captured when, at the end of an epoch, every vehicle hovers over its cell (within ``tolerance`` of that
+cell's waypoint): reward 1, episode over. Otherwise the target moves to a uniformly drawn neighbour or stays, as in
+MAST (walls). A crash — tilt beyond ``crash_tilt``, or contact with the ground or another vehicle — ends the episode
+with reward −``crash_penalty`` (``"crashed"`` entry). Each vehicle observes its own cell and a detector's report of
+the target's cell (``envs.quadrotor.detector``): missed with probability ``flicker``, a wrong cell with probability
+``confusion``; observations are normalised (x, y) pairs with (−1, −1) for a miss, and their discrete index, in the
+layout of MAST.
+
+Physics, control and the many-worlds batch are in ``envs.quadrotor.physics``; the vehicle and scene MJCF in
+``envs.quadrotor.model``.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from dataclasses import astuple, dataclass
+
+import numpy as np
+import torch
+
+from dectl.schema import ConfigError, param, prob
+from envs.base import BatchedDecPOMDP
+from envs.quadrotor.control import Gains
+from envs.quadrotor.detector import NoisyDetector
+from envs.quadrotor.physics import Layout, Worlds
+
+NORTH, SOUTH, WEST, EAST, HOVER = range(5)
+MOVES = ((1, 0), (-1, 0), (0, -1), (0, 1), (0, 0))  # (row, col) steps
+MIN_ALTITUDE, MAX_ALTITUDE, MIN_LAYER_GAP = 0.5, 30.0, 0.5
+
+
+@dataclass
+class QuadrotorConfig:
+    """Quadrotor team capturing a moving ground target with macro-actions (docs/SPEC.md §2.7)."""
+
+    name: str = param("quadrotor", "environment name")
+    n_agents: int = param(2, "number of quadrotors", ge=1)
+    rows: int = param(3, "lattice rows (north–south)")
+    cols: int = param(3, "lattice columns (west–east)")
+    spacing: float = param(1.5, "distance between neighbouring waypoints (m)", gt=0.0)
+    altitude: float = param(1.5, "altitude of the lowest vehicle's waypoints (m)")
+    layer_gap: float = param(0.8, "altitude between vehicles' layers (m): vehicle i flies at altitude + i·layer_gap")
+    timestep: float = param(0.01, "physics timestep (s); the controller runs at this rate", gt=0.0, le=0.1)
+    tolerance: float = param(0.15, "ε: a waypoint is reached within this distance (m)", gt=0.0)
+    hover_time: float = param(1.0, "duration of the hover macro-action (s)", gt=0.0)
+    ma_timeout: float = param(6.0, "a macro-action ends unfinished after this long (s)", gt=0.0)
+    crash_tilt: float = param(1.2, "tilt beyond which a vehicle has crashed (rad)", gt=0.0, le=math.pi)
+    crash_penalty: float = param(1.0, "reward −crash_penalty when a vehicle crashes", ge=0.0)
+    flicker: float = prob(0.3, "probability that a vehicle's detector misses the target")
+    confusion: float = prob(0.05, "probability that the detector reports a wrong cell when it sees the target")
+    wind: float = param(0.0, "std of a constant horizontal wind force per vehicle and episode (N); 0 = calm", ge=0.0)
+    position_gain: float = param(1.8, "controller: velocity command per metre of position error (1/s)", gt=0.0)
+    velocity_gain: float = param(4.0, "controller: acceleration per m/s of velocity error (1/s)", gt=0.0)
+    attitude_gain: float = param(250.0, "controller: angular acceleration per rad of attitude error (1/s²)", gt=0.0)
+    rate_gain: float = param(28.0, "controller: angular acceleration per rad/s of body rate (1/s)", gt=0.0)
+    max_speed: float = param(2.0, "controller: horizontal speed limit (m/s)", gt=0.0)
+    max_climb: float = param(1.5, "controller: vertical speed limit (m/s)", gt=0.0)
+    max_tilt: float = param(0.45, "controller: commanded tilt limit (rad)", gt=0.0, lt=1.2)
+    one_hot: bool = param(False, "one-hot cell encodings instead of normalised (x, y)")
+    horizon: int = param(25, "episode length before truncation (decision epochs)", ge=1)
+    gamma: float = param(0.95, "discount factor per decision epoch", gt=0.0, le=1.0)
+
+    def check(self, prefix: str) -> None:
+        if self.rows < 2 or self.cols < 2:
+            raise ConfigError(f"{prefix}.rows × {prefix}.cols = {self.rows} × {self.cols}: the waypoint lattice "
+                              "must be at least 2 × 2.")
+        top = self.altitude + (self.n_agents - 1) * self.layer_gap
+        if self.altitude < MIN_ALTITUDE or top > MAX_ALTITUDE:
+            raise ConfigError(f"{prefix}.altitude={self.altitude} m with {prefix}.layer_gap={self.layer_gap} m puts "
+                              f"the vehicles between {self.altitude:g} and {top:g} m, outside the {MIN_ALTITUDE:g}–"
+                              f"{MAX_ALTITUDE:g} m they can fly at.")
+        if self.n_agents > 1 and self.layer_gap < MIN_LAYER_GAP:
+            raise ConfigError(f"{prefix}.layer_gap={self.layer_gap} m is below the {MIN_LAYER_GAP} m that keeps "
+                              "vehicles hovering over one cell apart.")
+        if self.spacing <= 2 * self.tolerance:
+            raise ConfigError(f"{prefix}.spacing={self.spacing} m must exceed twice {prefix}.tolerance "
+                              f"({self.tolerance} m), or neighbouring waypoints cannot be told apart.")
+        if self.hover_time >= self.ma_timeout:
+            raise ConfigError(f"{prefix}.hover_time={self.hover_time} s must be shorter than {prefix}.ma_timeout "
+                              f"({self.ma_timeout} s).")
+        hover_error, reach_time = flight_check(self)
+        if not hover_error < self.tolerance:
+            raise ConfigError(f"{prefix}.timestep={self.timestep} s: the controller cannot stabilise hover at this "
+                              f"physics rate with these gains (altitude error {hover_error:.3g} m after a 1 m/s, "
+                              "2 rad/s kick; try a smaller timestep).")
+        if not reach_time < self.ma_timeout:
+            raise ConfigError(f"{prefix}.spacing={self.spacing} m: a vehicle cannot reach the neighbouring waypoint "
+                              f"within {prefix}.ma_timeout={self.ma_timeout} s at {prefix}.max_speed="
+                              f"{self.max_speed} m/s.")
+
+    def layout(self) -> Layout:
+        return Layout(self.rows, self.cols, self.spacing,
+                      tuple(self.altitude + i * self.layer_gap for i in range(self.n_agents)))
+
+    def gains(self) -> Gains:
+        return Gains(self.position_gain, self.velocity_gain, self.attitude_gain, self.rate_gain, self.max_speed,
+                     self.max_climb, self.max_tilt)
+
+    def worlds(self, count: int, **kwargs) -> Worlds:
+        return Worlds(count, self.layout(), timestep=self.timestep, gains=self.gains(), tolerance=self.tolerance,
+                      hover_time=self.hover_time, crash_tilt=self.crash_tilt, **kwargs)
+
+
+def flight_check(config: QuadrotorConfig) -> tuple[float, float]:
+    """Start-up check of the physics rate, gains and lattice: the worst altitude error (m) over the last second of
+    3 s of hover after a kick (1 m/s up, 2 rad/s roll), and the time (s) one vehicle takes to reach the neighbouring waypoint
+    east (inf: not within the timeout, or it crashed)."""
+    fields = astuple(config)
+    return _flight_check(fields)
+
+
+@functools.lru_cache(maxsize=32)
+def _flight_check(fields: tuple) -> tuple[float, float]:
+    config = QuadrotorConfig(*fields)
+    single = QuadrotorConfig(*fields)
+    single.n_agents = 1
+    worlds = single.worlds(1)
+    with np.errstate(all="ignore"):
+        hover_error = worlds.hover_check(3.0, kick=1.0, settle=2.0)
+        worlds.place(np.zeros(1, dtype=int), np.zeros((1, 1), dtype=int))
+        epoch = worlds.fly(worlds.waypoints(np.zeros(1, dtype=int), np.ones((1, 1), dtype=int)),
+                           np.zeros((1, 1), bool), config.ma_timeout)
+    reached = bool(epoch.reached.all()) and not bool(epoch.crashed.any())
+    return hover_error, float(epoch.duration[0]) if reached else math.inf
+
+
+class QuadrotorEnv(BatchedDecPOMDP):
+    """Batched quadrotor capture: B worlds in one MuJoCo scene. State: vehicle cells [B, n] (the waypoint each
+    vehicle holds or flies to; cell = row·cols + col), target cells [B], and the physics state of every world."""
+
+    step_info = {"duration": torch.float32, "crashed": torch.bool}
+    eval_metric_keys = ("eval_crashed", "eval_duration")
+
+    def __init__(self, config: QuadrotorConfig, num_envs: int = 1, device="cpu", seed: int | None = None):
+        self.config = config
+        self.name = config.name
+        self.layout = config.layout()
+        cells = self.cells = self.layout.cells
+        self.physics = config.worlds(num_envs)
+        self.detector = NoisyDetector(cells, config.flicker, config.confusion)
+        rc = torch.stack(torch.meshgrid(torch.arange(config.rows), torch.arange(config.cols), indexing="ij"), -1)
+        rc = rc.reshape(cells, 2)
+        dest = rc.view(cells, 1, 2) + torch.tensor(MOVES)
+        inside = ((dest >= 0) & (dest < torch.tensor([config.rows, config.cols]))).all(-1)
+        self._next_cell = torch.where(inside, dest[..., 0] * config.cols + dest[..., 1],
+                                      torch.arange(cells).view(cells, 1)).reshape(-1).to(device)
+        if config.one_hot:
+            own, target = torch.eye(cells), torch.eye(cells + 1)[:, :cells]
+        else:
+            own = torch.stack([rc[:, 1] / (config.cols - 1), rc[:, 0] / (config.rows - 1)], -1).float()
+            target = torch.cat([own, torch.full((1, 2), -1.0)])
+        self._own_features, self._target_features = own.to(device), target.to(device)
+        self.cell = torch.zeros(num_envs, config.n_agents, dtype=torch.long, device=device)
+        self.target = torch.zeros(num_envs, dtype=torch.long, device=device)
+        self._duration = torch.zeros(num_envs, device=device)
+        self._crashed = torch.zeros(num_envs, dtype=torch.bool, device=device)
+        self.last_epoch = None
+        super().__init__(
+            n_agents=config.n_agents, n_actions=(5,) * config.n_agents,
+            obs_dim=2 * cells if config.one_hot else 4,
+            obs_cardinality=cells * (cells + 1), horizon=config.horizon, gamma=config.gamma,
+            num_envs=num_envs, device=device, seed=seed,
+        )
+
+    # ------------------------------------------------------------- episodes
+    def _init_state(self, idx):
+        n, cells = self.n_agents, self.cells
+        if idx is None:
+            idx = torch.arange(self.batch_size[0], device=self.device)
+        todo = idx
+        while todo.numel():  # redraw starts that are already a capture
+            self.cell[todo] = self.randint(cells, todo.numel(), n)
+            self.target[todo] = self.randint(cells, todo.numel())
+            todo = todo[(self.cell[todo] == self.target[todo].unsqueeze(-1)).all(-1)]
+        worlds = idx.cpu().numpy()
+        self.physics.place(worlds, self.cell[idx].cpu().numpy())
+        v = (worlds[:, None] * n + np.arange(n)).reshape(-1)
+        if self.config.wind:
+            angle = self.rand(len(v)).double().numpy() * 2 * math.pi
+            strength = self.config.wind * torch.randn(len(v), generator=self.rng, device=self.device).abs()
+            self.physics.wind[v, 0] = strength.double().cpu().numpy() * np.cos(angle)
+            self.physics.wind[v, 1] = strength.double().cpu().numpy() * np.sin(angle)
+        self.physics.set_targets(self.target.cpu().numpy())
+
+    def _transition(self, action):
+        cfg, B, n = self.config, self.batch_size[0], self.n_agents
+        new = self._next_cell[self.cell * 5 + action]
+        hover = (new == self.cell).cpu().numpy()
+        worlds = np.arange(B)
+        waypoint = self.physics.waypoints(worlds, new.cpu().numpy())
+        epoch = self.last_epoch = self.physics.fly(waypoint, hover, cfg.ma_timeout)
+        self.cell = new
+        positions = self.physics.qpos[:, :3].reshape(B, n, 3)
+        over = torch.as_tensor(((positions - waypoint) ** 2).sum(-1) < cfg.tolerance**2, device=self.device)
+        crashed = torch.as_tensor(epoch.crashed.any(1), device=self.device)
+        captured = (new == self.target.unsqueeze(-1)).all(-1) & over.all(-1) & ~crashed
+        move = self.randint(5, B)
+        self.target = torch.where(captured, self.target, self._next_cell[self.target * 5 + move])
+        self.physics.set_targets(self.target.cpu().numpy())
+        self._duration = torch.as_tensor(epoch.duration, dtype=torch.float32, device=self.device)
+        self._crashed = crashed
+        reward = captured.float() - cfg.crash_penalty * crashed.float()
+        return reward, captured | crashed, captured
+
+    def step_values(self, reset: bool) -> dict[str, torch.Tensor]:
+        if reset:
+            return {"duration": torch.zeros_like(self._duration), "crashed": torch.zeros_like(self._crashed)}
+        return {"duration": self._duration, "crashed": self._crashed}
+
+    def _observe(self, idx=None):
+        cell, target = (self.cell, self.target) if idx is None else (self.cell[idx], self.target[idx])
+        k, n = cell.shape
+        reported = self.detector.observe(target.unsqueeze(-1).expand(k, n), self.rand)
+        obs = torch.cat([self._own_features[cell], self._target_features[reported]], -1)
+        return obs, cell + self.cells * reported
+
+    # ------------------------------------------------------------ state, views
+    def state_tensors(self):
+        return {"t": self.t, "cell": self.cell, "target": self.target}
+
+    def episode_state(self) -> dict:
+        return {**super().episode_state(), "physics": self.physics.state()}
+
+    def load_episode_state(self, state: dict) -> None:
+        super().load_episode_state(state)
+        self.physics.load_state(state["physics"])
+
+    def positions(self) -> dict[str, torch.Tensor]:
+        """Vehicle and target lattice (col, row) coordinates, [B, n, 2] and [B, 1, 2] (the grid replay's view)."""
+        cols = self.config.cols
+        return {"agents": torch.stack([self.cell % cols, self.cell // cols], -1),
+                "targets": torch.stack([self.target % cols, self.target // cols], -1).unsqueeze(1)}

@@ -1,0 +1,195 @@
+"""The MuJoCo quadrotor domain: flight, macro-actions, crashes, the detector, determinism, bad input."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from dectl.schema import ConfigError
+from envs import GROUP, make_env
+from envs.quadrotor.detector import NoisyDetector
+from envs.quadrotor.env import EAST, HOVER, NORTH, SOUTH, WEST, QuadrotorConfig
+
+CENTRE = 4  # of the 3 × 3 lattice
+
+
+def quadrotor(num_envs=1, seed=0, **options):
+    return make_env({"name": "quadrotor", **options}, num_envs=num_envs, seed=seed)
+
+
+def start_at(env, cells, target):
+    """Put every world's vehicles over ``cells`` and the target on ``target``."""
+    B = env.batch_size[0]
+    env.cell[:] = torch.tensor(cells)
+    env.target[:] = target
+    env.physics.place(np.arange(B), env.cell.numpy())
+    env.physics.set_targets(env.target.numpy())
+
+
+def test_hover_holds_altitude_for_five_seconds():
+    worlds = QuadrotorConfig().worlds(2)
+    assert worlds.hover_check(5.0, kick=0.0) < 1e-6
+    assert worlds.hover_check(5.0, kick=0.5) < 0.1  # a 0.5 m/s, 1 rad/s kick is absorbed within 10 cm
+    assert worlds.hover_check(5.0, kick=0.5, settle=2.0) < 0.005
+
+
+@pytest.mark.parametrize("n_agents", [1, 2])
+def test_every_macro_action_reaches_its_waypoint_before_the_timeout(n_agents):
+    env = quadrotor(n_agents=n_agents, flicker=0.0)
+    cfg = env.config
+    expected = {NORTH: (0.0, 1.0), SOUTH: (0.0, -1.0), WEST: (-1.0, 0.0), EAST: (1.0, 0.0), HOVER: (0.0, 0.0)}
+    for action, (dx, dy) in expected.items():
+        start_at(env, [[CENTRE] * n_agents], target=0)
+        before = env.physics.poses()[0][0].copy()
+        env._transition(torch.full((1, n_agents), action))
+        epoch = env.last_epoch
+        after = env.physics.poses()[0][0]
+        assert epoch.reached.all() and not epoch.crashed.any()
+        assert 0 < epoch.duration[0] < cfg.ma_timeout
+        np.testing.assert_allclose(after[:, :2] - before[:, :2], np.tile([dx, dy], (n_agents, 1)) * cfg.spacing,
+                                   atol=cfg.tolerance)
+        if action == HOVER:
+            assert epoch.duration[0] == pytest.approx(cfg.hover_time, abs=cfg.timestep)
+        else:
+            assert epoch.duration[0] > cfg.spacing / cfg.max_speed
+
+
+def test_early_finishers_hover_and_the_epoch_ends_with_the_slowest():
+    env = quadrotor(flicker=0.0)
+    start_at(env, [[CENTRE, CENTRE]], target=0)
+    env._transition(torch.tensor([[HOVER, EAST]]))
+    hover_only = quadrotor(flicker=0.0)
+    start_at(hover_only, [[CENTRE, CENTRE]], target=0)
+    hover_only._transition(torch.tensor([[HOVER, HOVER]]))
+    assert env.last_epoch.duration[0] > hover_only.last_epoch.duration[0]
+    position = env.physics.poses()[0][0, 0]
+    np.testing.assert_allclose(position, [1.5, 1.5, env.config.altitude], atol=0.02)  # still over the centre
+
+
+def test_a_move_off_the_lattice_is_a_hover():
+    env = quadrotor(flicker=0.0)
+    start_at(env, [[0, 0]], target=8)
+    env._transition(torch.tensor([[SOUTH, WEST]]))
+    assert env.cell.tolist() == [[0, 0]]
+    assert env.last_epoch.duration[0] == pytest.approx(env.config.hover_time, abs=env.config.timestep)
+
+
+def test_capture_needs_every_vehicle_over_the_target_and_ends_the_episode():
+    env = quadrotor(flicker=0.0)
+    start_at(env, [[CENTRE, 5]], target=5)
+    reward, terminated, success = env._transition(torch.tensor([[EAST, HOVER]]))
+    assert reward.tolist() == [1.0] and terminated.all() and success.all()
+    start_at(env, [[CENTRE, 5]], target=5)
+    reward, terminated, success = env._transition(torch.tensor([[NORTH, HOVER]]))
+    assert reward.tolist() == [0.0] and not terminated.any()
+
+
+def test_forced_flip_is_a_crash_that_ends_the_episode_with_the_penalty():
+    env = quadrotor(num_envs=2, flicker=0.0, crash_penalty=2.0)
+    start_at(env, [[0, 1]], target=8)
+    flipped = env.physics.qpos[0]  # world 0, vehicle 0: rolled 100°
+    flipped[3:] = [math.cos(math.radians(50)), math.sin(math.radians(50)), 0.0, 0.0]
+    reward, terminated, success = env._transition(torch.full((2, 2), HOVER))
+    assert env.last_epoch.crashed.tolist() == [[True, False], [False, False]]
+    assert reward.tolist() == [-2.0, 0.0] and terminated.tolist() == [True, False] and not success.any()
+    assert env.step_values(False)["crashed"].tolist() == [True, False]
+
+
+def test_ground_contact_is_a_crash():
+    env = quadrotor(flicker=0.0)
+    start_at(env, [[0, 1]], target=8)
+    env.physics.qpos[1, 2] = 0.03  # vehicle 1 on the ground
+    env._transition(torch.full((1, 2), HOVER))
+    assert env.last_epoch.crashed.tolist() == [[False, True]]
+
+
+def test_detector_miss_and_confusion_rates_match_their_parameters():
+    cells, flicker, confusion, N = 9, 0.3, 0.2, 400_000
+    g = torch.Generator().manual_seed(0)
+    true = torch.randint(0, cells, (N, 1), generator=g)
+    reported = NoisyDetector(cells, flicker, confusion).observe(true, lambda *s: torch.rand(s, generator=g))
+    missed = reported == cells
+    seen = ~missed
+    wrong = (reported != true) & seen
+    assert abs(missed.float().mean() - flicker) < 4 * math.sqrt(flicker * (1 - flicker) / N)
+    p_wrong = wrong.sum() / seen.sum()
+    assert abs(p_wrong - confusion) < 4 * math.sqrt(confusion * (1 - confusion) / seen.sum())
+    offset = ((reported - true) % cells)[wrong]  # wrong reports are uniform over the other cells
+    counts = torch.bincount(offset, minlength=cells)[1:].float()
+    assert counts.min() > 0 and (counts.max() - counts.min()) / counts.mean() < 0.05
+
+
+def test_environment_observations_go_through_the_detector():
+    env = quadrotor(num_envs=256, flicker=0.5, confusion=0.0)
+    obs = env.reset().get((GROUP, "observation"))
+    missed = (obs[..., 2:] == -1).all(-1)
+    assert abs(missed.float().mean() - 0.5) < 0.05
+    index = env.reset().get((GROUP, "observation_index"))  # own cell + 9 · reported cell (9: missed)
+    assert ((index % 9) == env.cell).all() and (index // 9).max() <= 9
+
+
+def run(env, actions):
+    td = env.reset()
+    frames = []
+    for action in actions:
+        td.set((GROUP, "action"), action)
+        out, td = env.step_and_maybe_reset(td)
+        frames.append(out["next"].clone())
+    return frames, env.physics.qpos.copy()
+
+
+def test_determinism_under_a_seed():
+    g = torch.Generator().manual_seed(1)
+    actions = [torch.randint(0, 5, (3, 2), generator=g) for _ in range(6)]
+    (a, qa), (b, qb) = run(quadrotor(3, seed=7, wind=0.3), actions), run(quadrotor(3, seed=7, wind=0.3), actions)
+    (c, _) = run(quadrotor(3, seed=8, wind=0.3), actions)
+    assert all((x == y).all() for x, y in zip(a, b, strict=True)) and np.array_equal(qa, qb)
+    assert not all((x == y).all() for x, y in zip(a, c, strict=True))
+
+
+def test_a_world_flies_the_same_whatever_the_others_do():
+    single, batch = quadrotor(1, flicker=0.0), quadrotor(3, flicker=0.0)
+    start_at(single, [[CENTRE, 0]], target=8)
+    start_at(batch, [[CENTRE, 0]] * 3, target=8)
+    single._transition(torch.tensor([[EAST, NORTH]]))
+    batch._transition(torch.tensor([[EAST, NORTH], [HOVER, HOVER], [WEST, EAST]]))
+    np.testing.assert_allclose(single.physics.poses()[0][0], batch.physics.poses()[0][0], atol=1e-9)
+    assert single.last_epoch.duration[0] == batch.last_epoch.duration[0]
+
+
+def test_wrench_actuation_flies_like_the_mjcf_thrust_motors():
+    cfg = QuadrotorConfig()
+    paths = []
+    for actuation in ("forces", "motors"):
+        worlds = cfg.worlds(1, actuation=actuation)
+        worlds.place(np.zeros(1, int), np.array([[0, 0]]))
+        epoch = worlds.fly(worlds.waypoints(np.zeros(1, int), np.array([[4, 1]])), np.zeros((1, 2), bool), 6.0)
+        paths.append((worlds.qpos.copy(), epoch.duration[0]))
+    assert worlds.model.nu == 8  # the MJCF's four motors per vehicle
+    np.testing.assert_allclose(paths[0][0], paths[1][0], atol=1e-4)  # summation order only
+    assert paths[0][1] == paths[1][1]
+
+
+def test_wind_is_drawn_per_vehicle_only_when_asked():
+    calm, windy = quadrotor(flicker=0.0), quadrotor(flicker=0.0, wind=3.0, seed=3)
+    assert np.abs(windy.physics.wind).max() > 0 and not np.abs(calm.physics.wind).any()
+
+
+@pytest.mark.parametrize("options,match", [
+    ({"n_agents": 0}, "n_agents must be ≥ 1"),
+    ({"rows": 1}, "at least 2 × 2"),
+    ({"cols": 1, "rows": 4}, "at least 2 × 2"),
+    ({"spacing": 20.0}, "cannot reach the neighbouring waypoint"),
+    ({"altitude": 0.2}, "outside the 0.5–30 m"),
+    ({"n_agents": 3, "altitude": 29.0}, "outside the 0.5–30 m"),
+    ({"timestep": 0.08}, "cannot stabilise hover"),
+    ({"layer_gap": 0.1}, "layer_gap"),
+    ({"spacing": 0.2}, "twice"),
+])
+def test_bad_configs_are_refused_in_one_sentence(options, match):
+    with pytest.raises(ConfigError, match=match) as err:
+        quadrotor(**options)
+    assert str(err.value).count(". ") == 0
