@@ -7,6 +7,9 @@ defaults:
   - override /env: quadrotor
   - override /algo: dec_hdrqn
 
+algo:
+  num_envs: 32  # every arm steps 32 worlds at once (the learners' default; random's own default is 8)
+
 env:
   n_agents: 2
   rows: 3
