@@ -1,6 +1,7 @@
 """DecTL benchmarks: print tables (and ``--json PATH`` rows) of throughput and memory.
 
-    python experiments/bench.py envs       # batched domains at B in {1, 64, 1024, 16384} vs their PettingZoo views
+    python experiments/bench.py envs       # batched domains at B in {1, 64, 1024, 16384} vs their PettingZoo views;
+                                           # quadrotor physics (vehicle-steps/s) and decision epochs/s at W worlds
     python experiments/bench.py external   # env=pettingzoo (both adapters) vs the raw PettingZoo env
     python experiments/bench.py memory     # MAST state size at B=65536 and resident memory over 10^4 steps
     python experiments/bench.py train      # dec_hdrqn on mast_reference 4x4 and 6x6: speed and time to target
@@ -26,6 +27,8 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+import mujoco  # noqa: E402
+import numpy as np  # noqa: E402
 import torch  # noqa: E402
 
 from algorithms.teaching.baselines import TEACHING_ALGORITHMS  # noqa: E402
@@ -33,6 +36,7 @@ from dectl.loading import load_object  # noqa: E402
 from dectl.outputs import read_metrics, resident_mb  # noqa: E402
 from envs import BATCHED, make_env, pettingzoo_env  # noqa: E402
 from envs.base import GROUP  # noqa: E402
+from envs.quadrotor.env import QuadrotorConfig  # noqa: E402
 from runtime.config import compose, validate  # noqa: E402
 from runtime.run import run_experiment  # noqa: E402
 
@@ -87,12 +91,49 @@ def pettingzoo_rate(env, repeats: int, seconds: float) -> float:
 def bench_envs(args) -> list[dict]:
     rows = []
     for name in BATCHED:
+        if name == "quadrotor":  # physics: its own table, at its own batch sizes
+            continue
         pz = pettingzoo_rate(pettingzoo_env(name), args.repeats, args.seconds)
         for batch in args.batches:
             rate = batched_rate(name, batch, args.device, args.repeats, args.seconds)
             rows.append({"env": name, "batch": batch, "steps_per_s": rate, "pettingzoo_steps_per_s": pz,
                          "ratio": rate / pz})
     print_table(rows, ["env", "batch", "steps_per_s", "pettingzoo_steps_per_s", "ratio"])
+    print()
+    return rows + bench_quadrotor(args)
+
+
+def quadrotor_physics_rate(worlds: int, per_world: bool, repeats: int, seconds: float) -> float:
+    """Vehicle-steps/s of hover-and-fly physics with the controller at every step: ``worlds`` worlds of 2 vehicles
+    in one scene, or (``per_world``) one MjData per world (with the MJCF's thrust motors) stepped in a Python loop."""
+    cfg = QuadrotorConfig()
+    scenes = ([cfg.worlds(1, actuation="motors") for _ in range(worlds)] if per_world else [cfg.worlds(worlds)])
+    goals = []
+    for scene in scenes:
+        scene.place(np.arange(scene.W), np.zeros((scene.W, 2), dtype=int))
+        goals.append(scene.waypoints(np.arange(scene.W), np.full((scene.W, 2), 4)).reshape(-1, 3))
+
+    def step():
+        for scene, goal in zip(scenes, goals, strict=True):
+            scene.control(goal)
+            mujoco.mj_step(scene.model, scene.data)
+
+    return 2 * worlds * _timed(step, seconds, 20, repeats)
+
+
+def bench_quadrotor(args) -> list[dict]:
+    """Quadrotor rows: physics vehicle-steps/s (one scene of W worlds vs one MjData per world in a Python loop)
+    and decision epochs/s of the macro-action environment (random macro-actions, resets included)."""
+    rows = []
+    for worlds in args.quadrotor_worlds:
+        scene = quadrotor_physics_rate(worlds, False, args.repeats, args.seconds)
+        loop = quadrotor_physics_rate(worlds, True, args.repeats, args.seconds)
+        epochs = batched_rate("quadrotor", worlds, "cpu", 1, args.seconds)
+        rows.append({"env": "quadrotor", "batch": worlds, "vehicle_steps_per_s": scene,
+                     "per_world_mjdata_vehicle_steps_per_s": loop, "ratio": scene / loop,
+                     "decision_epochs_per_s": epochs})
+    print_table(rows, ["env", "batch", "vehicle_steps_per_s", "per_world_mjdata_vehicle_steps_per_s", "ratio",
+                       "decision_epochs_per_s"])
     return rows
 
 
@@ -312,6 +353,8 @@ def main(argv=None) -> None:
     parser.add_argument("--device", default="cpu")
     parser.add_argument("--batches", type=int, nargs="+", default=None,
                         help=f"batch sizes (default {list(BATCHES)}; advising: 1024)")
+    parser.add_argument("--quadrotor-worlds", type=int, nargs="+", default=[1, 16, 64, 256],
+                        help="envs: worlds of 2 quadrotors per batch")
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--seconds", type=float, default=0.5, help="minimum seconds per timing")
     parser.add_argument("--memory-steps", type=int, default=10_000)

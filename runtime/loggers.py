@@ -2,8 +2,10 @@
 
 ``metrics.csv`` in the run directory is always written (it is what ``report.py`` reads); a logger adds a second sink
 (the :class:`~dectl.context.Logger` interface). TensorBoard and W&B go through TorchRL's loggers. The rerun logger writes ``<run dir>/run.rrd`` with
-the training scalars on the ``frames`` timeline and, for each evaluation, a replay of the first evaluation episodes
-(agents' and targets' grid cells per step on the ``eval_step`` timeline).
+the training scalars on the ``frames`` timeline and, for each evaluation, a replay of the first evaluation episodes:
+agents' and targets' grid cells per step on the ``eval_step`` timeline, or for a physics domain (one with
+``replay()``, the quadrotors) 3-D vehicle poses per physics step, waypoints, target and, where offscreen rendering
+works, camera frames on the ``physics_step`` timeline.
 """
 
 from __future__ import annotations
@@ -57,6 +59,8 @@ class RerunLogger(Logger):
         self._eval = frames
 
     def eval_step(self, env, t):
+        if hasattr(env, "replay"):
+            return self._physics_replay(env, t)
         positions = getattr(env, "positions", None)
         if positions is None or self.replay_episodes == 0:
             return
@@ -70,6 +74,41 @@ class RerunLogger(Logger):
                     f"eval/frames_{self._eval}/episode_{j}/{group}",
                     rr.Points2D(xy[j].float().cpu().numpy() + 0.5, radii=0.3, colors=colors.get(group)),
                 )
+
+    def _physics_replay(self, env, t):
+        """3-D replay of a physics domain: vehicle poses per physics step, waypoints, target, camera frames."""
+        rr, k = self.rr, min(self.replay_episodes, env.batch_size[0])
+        if k == 0:
+            return
+        root = f"eval/frames_{self._eval}"
+        if t == 0:
+            env.start_replay(k)
+            self._physics_step = 0
+            for j in range(k):
+                rr.log(f"{root}/episode_{j}/lattice", rr.Points3D(env.lattice(), radii=0.06, colors=[150, 150, 150]),
+                       static=True)
+                for i in range(env.n_agents):
+                    rr.log(f"{root}/episode_{j}/quadrotor_{i}/body",
+                           rr.Boxes3D(half_sizes=[[0.2, 0.2, 0.05]], colors=[[40, 120, 255]]), static=True)
+        for epoch in env.replay():
+            for step in range(epoch["position"].shape[0]):
+                rr.set_time("physics_step", sequence=self._physics_step)
+                self._physics_step += 1
+                for j in range(k):
+                    for i in range(env.n_agents):
+                        w, x, y, z = epoch["quaternion"][step, j, i]
+                        rr.log(f"{root}/episode_{j}/quadrotor_{i}",
+                               rr.Transform3D(translation=epoch["position"][step, j, i],
+                                              quaternion=rr.Quaternion(xyzw=[x, y, z, w])))  # MuJoCo: w first
+                    if step == 0:
+                        rr.log(f"{root}/episode_{j}/waypoints", rr.Points3D(epoch["waypoint"][j], radii=0.08,
+                                                                             colors=[60, 180, 80]))
+                        rr.log(f"{root}/episode_{j}/target", rr.Points3D(epoch["target"][j:j + 1], radii=0.25,
+                                                                          colors=[230, 60, 40]))
+        frame = env.render_frame(0)
+        if frame is not None:
+            rr.set_time("physics_step", sequence=self._physics_step)
+            rr.log(f"{root}/episode_0/camera", rr.Image(frame))
 
     def close(self):
         self.rr.disconnect()  # flushes and closes run.rrd

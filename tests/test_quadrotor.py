@@ -3,15 +3,23 @@
 from __future__ import annotations
 
 import math
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
 import torch
+from conftest import smoke_config
 
 from dectl.schema import ConfigError
-from envs import GROUP, make_env
+from envs import GROUP, make_env, pettingzoo_env
 from envs.quadrotor.detector import NoisyDetector
 from envs.quadrotor.env import EAST, HOVER, NORTH, SOUTH, WEST, QuadrotorConfig
+from runtime.config import validate
+from runtime.run import run_experiment
 
 CENTRE = 4  # of the 3 × 3 lattice
 
@@ -193,3 +201,41 @@ def test_bad_configs_are_refused_in_one_sentence(options, match):
     with pytest.raises(ConfigError, match=match) as err:
         quadrotor(**options)
     assert str(err.value).count(". ") == 0
+
+
+def test_rerun_logs_vehicle_poses_per_physics_step(tmp_path):
+    cfg = {**smoke_config({"name": "quadrotor", "horizon": 3}, {"name": "random"}, frames=8, eval_every=8,
+                          eval_episodes=2), "logger": {"name": "rerun"}}
+    run_experiment(validate(cfg), tmp_path)
+    rerun = shutil.which("rerun", path=os.path.dirname(sys.executable)) or shutil.which("rerun")
+    printed = subprocess.run([rerun, "rrd", "print", "-v", str(tmp_path / "run.rrd")], capture_output=True,
+                             text=True, timeout=60).stdout
+    for entity in ("quadrotor_0", "quadrotor_1/body", "lattice", "waypoints", "target"):
+        assert f"eval/frames_0/episode_0/{entity}" in printed
+    rows = [int(line.split(" with ")[1].split()[0]) for line in printed.splitlines()
+            if line.endswith("quadrotor_0@Transform3D:translation]")]
+    assert sum(rows) > 50  # poses at every physics step, not once per decision epoch
+
+
+def test_camera_frames_only_where_a_gl_backend_is_set():
+    env = quadrotor()
+    if "MUJOCO_GL" not in os.environ:
+        assert env.render_frame() is None
+    code = ("from envs import make_env; f = make_env({'name': 'quadrotor'}).render_frame(); "
+            "print('none' if f is None else f'{f.shape[0]} {f.shape[1]} {f.std():.1f}')")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120,
+                          env={**os.environ, "MUJOCO_GL": "egl"}, cwd=Path(__file__).parents[1])
+    out = proc.stdout.strip().splitlines()[-1] if proc.stdout.strip() else "none"
+    if out == "none":
+        pytest.skip("no EGL backend on this machine")
+    height, width, std = out.split()
+    assert (int(height), int(width)) == (240, 320) and float(std) > 1.0
+
+
+def test_pettingzoo_view_reports_epoch_duration_and_crashes():
+    env = pettingzoo_env("quadrotor", flicker=0.0)
+    env.reset(seed=0)
+    _, rewards, _, _, infos = env.step({a: HOVER for a in env.agents})
+    info = infos["agent_0"]
+    assert info["duration"] == pytest.approx(1.0, abs=0.011) and info["crashed"] is False
+    assert set(rewards) == {"agent_0", "agent_1"}

@@ -69,6 +69,8 @@ def test_smoke_matrix(algo, env, tmp_path):
     assert checkpoint.load(tmp_path / "checkpoints" / "last.pt")["procedure"]["counters"]["frames"] == summary["frames"]
     if algo in ("dec_drqn", "dec_hdrqn"):
         assert rows[-1]["updates"] > 0, "the smoke budget reached the learning phase"
+    if env["name"] == "quadrotor":  # the semi-Markov domain's own columns
+        assert rows[-1]["eval_duration"] > 0 and 0 <= rows[-1]["eval_crashed"] <= 1
 
 
 def test_main_job_defaults_run_from_the_cli(tmp_path):

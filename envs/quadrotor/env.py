@@ -23,8 +23,10 @@ from __future__ import annotations
 
 import functools
 import math
+import os
 from dataclasses import astuple, dataclass
 
+import mujoco
 import numpy as np
 import torch
 
@@ -165,6 +167,8 @@ class QuadrotorEnv(BatchedDecPOMDP):
         self._duration = torch.zeros(num_envs, device=device)
         self._crashed = torch.zeros(num_envs, dtype=torch.bool, device=device)
         self.last_epoch = None
+        self._replay: list[dict[str, np.ndarray]] = []
+        self._renderer = None
         super().__init__(
             n_agents=config.n_agents, n_actions=(5,) * config.n_agents,
             obs_dim=2 * cells if config.one_hot else 4,
@@ -199,6 +203,8 @@ class QuadrotorEnv(BatchedDecPOMDP):
         worlds = np.arange(B)
         waypoint = self.physics.waypoints(worlds, new.cpu().numpy())
         epoch = self.last_epoch = self.physics.fly(waypoint, hover, cfg.ma_timeout)
+        if self.physics.trace_worlds:
+            self._record(waypoint)
         self.cell = new
         positions = self.physics.qpos[:, :3].reshape(B, n, 3)
         over = torch.as_tensor(((positions - waypoint) ** 2).sum(-1) < cfg.tolerance**2, device=self.device)
@@ -234,6 +240,52 @@ class QuadrotorEnv(BatchedDecPOMDP):
     def load_episode_state(self, state: dict) -> None:
         super().load_episode_state(state)
         self.physics.load_state(state["physics"])
+
+    def start_replay(self, worlds: int) -> None:
+        """Record the first ``worlds`` worlds at every physics step from now on (see :meth:`replay`)."""
+        self.physics.trace_worlds, self.physics.trace, self._replay = worlds, [], []
+
+    def _record(self, waypoint: np.ndarray) -> None:
+        k, n = self.physics.trace_worlds, self.n_agents
+        qpos = np.stack(self.physics.trace).reshape(-1, k, n, 7)
+        self.physics.trace = []
+        offset = self.physics.offset[: k * n].reshape(k, n, 3)
+        target = np.zeros((k, 3))
+        target[:, :2] = self.layout.cell_xy()[self.target[:k].cpu().numpy()]
+        self._replay.append({"position": qpos[..., :3] - offset, "quaternion": qpos[..., 3:],
+                             "waypoint": waypoint[:k] - offset, "target": target})
+
+    def replay(self) -> list[dict[str, np.ndarray]]:
+        """The decision epochs recorded since the last call: per epoch, vehicle positions [S, k, n, 3] and
+        quaternions [S, k, n, 4] (w, x, y, z) at each of its S physics steps, the waypoints flown to [k, n, 3] and
+        the target's position [k, 3] during the epoch, in each world's own coordinates."""
+        out, self._replay = self._replay, []
+        return out
+
+    def lattice(self) -> np.ndarray:
+        """[cells, 3] ground positions of the waypoint markers."""
+        return np.concatenate([self.layout.cell_xy(), np.zeros((self.cells, 1))], 1)
+
+    def render_frame(self, world: int = 0, width: int = 320, height: int = 240) -> np.ndarray | None:
+        """An RGB frame [height, width, 3] of ``world`` from an oblique camera, or None where offscreen rendering
+        is not available (it needs ``MUJOCO_GL=egl`` or ``osmesa`` set before MuJoCo is imported)."""
+        if self._renderer is None:
+            self._renderer = False
+            if os.environ.get("MUJOCO_GL") in ("egl", "osmesa"):
+                try:
+                    self._renderer = mujoco.Renderer(self.physics.model, height, width)
+                except Exception:  # noqa: BLE001 - no usable GL backend: frames are optional
+                    self._renderer = False
+        if not self._renderer:
+            return None
+        camera = mujoco.MjvCamera()
+        centre = self.layout.cell_xy().mean(0)
+        camera.lookat[:] = [centre[0] + self.physics.offset[world * self.n_agents, 0], centre[1], 1.0]
+        camera.distance = 1.4 * self.layout.spacing * max(self.config.rows, self.config.cols) + 1.0
+        camera.elevation, camera.azimuth = -35.0, 90.0
+        mujoco.mj_forward(self.physics.model, self.physics.data)  # positions of the current state
+        self._renderer.update_scene(self.physics.data, camera)
+        return self._renderer.render()
 
     def positions(self) -> dict[str, torch.Tensor]:
         """Vehicle and target lattice (col, row) coordinates, [B, n, 2] and [B, 1, 2] (the grid replay's view)."""
