@@ -12,8 +12,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
-from conftest import smoke_config
+from conftest import run_killed_in_checkpoint, smoke_config
 
+from dectl import checkpoint
+from dectl.outputs import read_metrics
 from dectl.schema import ConfigError
 from envs import GROUP, make_env, pettingzoo_env
 from envs.quadrotor.detector import NoisyDetector
@@ -239,3 +241,22 @@ def test_pettingzoo_view_reports_epoch_duration_and_crashes():
     info = infos["agent_0"]
     assert info["duration"] == pytest.approx(1.0, abs=0.011) and info["crashed"] is False
     assert set(rewards) == {"agent_0", "agent_1"}
+
+
+def test_a_killed_run_resumes_mid_episode_to_the_uninterrupted_run(tmp_path, monkeypatch):
+    """A Dec-HDRQN run killed inside a checkpoint (physics state saved as tensors, loaded weights-only) resumes to
+    exactly the rows and final state of the uninterrupted run. (Resets re-place vehicles exactly, so a run-level
+    test forgives a lost mid-flight state; test_episode_state_round_trips[quadrotor] pins that one.)"""
+    env = {"name": "quadrotor", "timestep": 0.02, "hover_time": 0.4, "spacing": 1.0, "horizon": 8, "wind": 0.5}
+    algo = {"name": "dec_hdrqn", "num_envs": 4, "batch_size": 4, "buffer_episodes": 8, "warmup_episodes": 2,
+            "updates_per_frame": 0.05, "target_update_every": 5}
+    exp = validate(smoke_config(env, algo, frames=240, eval_every=80, eval_episodes=2, checkpoint_every=80))
+    run_experiment(exp, tmp_path / "whole")
+    run_killed_in_checkpoint(exp, tmp_path / "split", monkeypatch)
+    run_experiment(exp, tmp_path / "split", resume=True)
+    rows = [read_metrics(tmp_path / d / "metrics.csv") for d in ("whole", "split")]
+    strip = [[{k: v for k, v in r.items() if k != "wall_time_s" and v == v} for r in table] for table in rows]
+    assert strip[0] == strip[1] and len(strip[0]) == 4
+    physics = [checkpoint.load(tmp_path / d / "checkpoints" / "last.pt")["procedure"]["env"]["physics"]
+               for d in ("whole", "split")]
+    assert all(torch.equal(physics[0][key], physics[1][key]) for key in ("qpos", "qvel", "wind"))
