@@ -190,7 +190,7 @@ class QuadrotorEnv(BatchedDecPOMDP):
         self.physics.place(worlds, self.cell[idx].cpu().numpy())
         v = (worlds[:, None] * n + np.arange(n)).reshape(-1)
         if self.config.wind:
-            angle = self.rand(len(v)).double().numpy() * 2 * math.pi
+            angle = self.rand(len(v)).double().cpu().numpy() * 2 * math.pi
             strength = self.config.wind * torch.randn(len(v), generator=self.rng, device=self.device).abs()
             self.physics.wind[v, 0] = strength.double().cpu().numpy() * np.cos(angle)
             self.physics.wind[v, 1] = strength.double().cpu().numpy() * np.sin(angle)
