@@ -103,9 +103,10 @@ def bench_envs(args) -> list[dict]:
     return rows + bench_quadrotor(args)
 
 
-def quadrotor_physics_rate(worlds: int, per_world: bool, repeats: int, seconds: float) -> float:
+def quadrotor_physics_rate(worlds: int, per_world: bool, repeats: int, seconds: float, control: bool = True) -> float:
     """Vehicle-steps/s of hover-and-fly physics with the controller at every step: ``worlds`` worlds of 2 vehicles
-    in one scene, or (``per_world``) one MjData per world (with the MJCF's thrust motors) stepped in a Python loop."""
+    in one scene, or (``per_world``) one MjData per world (with the MJCF's thrust motors) stepped in a Python loop;
+    ``control=False``: ``mj_step`` alone at fixed hover thrust (the physics' own cost)."""
     cfg = QuadrotorConfig()
     scenes = ([cfg.worlds(1, actuation="motors") for _ in range(worlds)] if per_world else [cfg.worlds(worlds)])
     goals = []
@@ -113,9 +114,13 @@ def quadrotor_physics_rate(worlds: int, per_world: bool, repeats: int, seconds: 
         scene.place(np.arange(scene.W), np.zeros((scene.W, 2), dtype=int))
         goals.append(scene.waypoints(np.arange(scene.W), np.full((scene.W, 2), 4)).reshape(-1, 3))
 
+    for scene, goal in zip(scenes, goals, strict=True):
+        scene.control(goal)
+
     def step():
         for scene, goal in zip(scenes, goals, strict=True):
-            scene.control(goal)
+            if control:
+                scene.control(goal)
             mujoco.mj_step(scene.model, scene.data)
 
     return 2 * worlds * _timed(step, seconds, 20, repeats)
@@ -128,12 +133,13 @@ def bench_quadrotor(args) -> list[dict]:
     for worlds in args.quadrotor_worlds:
         scene = quadrotor_physics_rate(worlds, False, args.repeats, args.seconds)
         loop = quadrotor_physics_rate(worlds, True, args.repeats, args.seconds)
+        raw = quadrotor_physics_rate(worlds, True, args.repeats, args.seconds, control=False)
         epochs = batched_rate("quadrotor", worlds, "cpu", 1, args.seconds)
         rows.append({"env": "quadrotor", "batch": worlds, "vehicle_steps_per_s": scene,
                      "per_world_mjdata_vehicle_steps_per_s": loop, "ratio": scene / loop,
-                     "decision_epochs_per_s": epochs})
+                     "per_world_mj_step_only": raw, "decision_epochs_per_s": epochs})
     print_table(rows, ["env", "batch", "vehicle_steps_per_s", "per_world_mjdata_vehicle_steps_per_s", "ratio",
-                       "decision_epochs_per_s"])
+                       "per_world_mj_step_only", "decision_epochs_per_s"])
     return rows
 
 
