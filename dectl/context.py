@@ -51,8 +51,9 @@ class Logger:
     def begin_eval(self, step: int) -> None:
         """An evaluation at ``step`` begins (replaying loggers start a new recording)."""
 
-    def eval_step(self, env, t: int) -> None:
-        """The evaluation environment before its step ``t``."""
+    def eval_step(self, env, t: int, running=None) -> None:
+        """The evaluation environment before its step ``t`` (and once after the last); ``running`` [M] bool marks
+        the slots whose first episode is still going (a finished slot has auto-reset into a new episode)."""
 
     def close(self) -> None:
         pass

@@ -280,6 +280,8 @@ class BatchedDecPOMDP(EnvBase):
                 tensordict_.set(key, torch.zeros_like(tensordict_.get(key)))
             tensordict_.set("success", torch.zeros_like(tensordict_.get("success")))
             tensordict_.set("is_init", done.view(-1, 1).clone())
+            for key, value in self.step_values(True).items():  # a fresh start's entries, as reset() gives
+                tensordict_.set(key, tensordict_.get(key).index_put((idx,), value[idx].view(-1, 1)))
         self._carried = tensordict_
         return tensordict, tensordict_
 

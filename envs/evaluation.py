@@ -71,8 +71,8 @@ def specialization_index(covered: torch.Tensor, n_targets: int) -> float:
 def evaluate(policy: Callable, env, gamma: float, seed: int, on_step: Callable | None = None) -> EpisodeStats:
     """Run the first episode of every batch slot of ``env`` to its end with ``policy(td) -> td`` (greedy).
 
-    ``on_step(env, t)``, if given, sees the environment before each step t and once after the last (replays for
-    loggers).
+    ``on_step(env, t, running)``, if given, sees the environment before each step t and once after the last, with
+    the mask [M] of the episodes still running (replays for loggers).
     Episodes are cut at ``env.horizon`` steps (environments truncate there themselves).
     """
     M = env.batch_size[0]
@@ -90,7 +90,7 @@ def evaluate(policy: Callable, env, gamma: float, seed: int, on_step: Callable |
     t = 0
     while bool(running.any()) and t < env.horizon:
         if on_step is not None:
-            on_step(env, t)
+            on_step(env, t, running)
         td = policy(td)
         out, td = env.step_and_maybe_reset(td)
         nxt = out.get("next")
@@ -112,5 +112,5 @@ def evaluate(policy: Callable, env, gamma: float, seed: int, on_step: Callable |
         running &= ~nxt.get("done").view(M)
         t += 1
     if on_step is not None:
-        on_step(env, t)
+        on_step(env, t, running)
     return EpisodeStats(ret, disc, success, length, covered, getattr(env, "k", 0), info)

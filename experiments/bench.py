@@ -104,31 +104,36 @@ def bench_envs(args) -> list[dict]:
 
 
 def quadrotor_physics_rate(worlds: int, per_world: bool, repeats: int, seconds: float, control: bool = True) -> float:
-    """Vehicle-steps/s of hover-and-fly physics with the controller at every step: ``worlds`` worlds of 2 vehicles
-    in one scene, or (``per_world``) one MjData per world (with the MJCF's thrust motors) stepped in a Python loop;
-    ``control=False``: ``mj_step`` alone at fixed hover thrust (the physics' own cost)."""
+    """Vehicle-steps/s of flight: ``worlds`` worlds of 2 vehicles in one scene, or (``per_world``) one MjData per
+    world (with the MJCF's thrust motors) in a Python loop, each flying 1 s towards a waypoint two cells away through
+    ``Worlds.fly`` (controller, crash, contact, reach and freeze checks at every physics step);
+    ``control=False``: ``mj_step`` alone at the last thrust (the physics' own cost)."""
     cfg = QuadrotorConfig()
     scenes = ([cfg.worlds(1, actuation="motors") for _ in range(worlds)] if per_world else [cfg.worlds(worlds)])
     goals = []
     for scene in scenes:
         scene.place(np.arange(scene.W), np.zeros((scene.W, 2), dtype=int))
-        goals.append(scene.waypoints(np.arange(scene.W), np.full((scene.W, 2), 4)).reshape(-1, 3))
+        goals.append(scene.waypoints(np.arange(scene.W), np.full((scene.W, 2), 8)))
+    steps = int(round(1.0 / cfg.timestep))
 
-    for scene, goal in zip(scenes, goals, strict=True):
-        scene.control(goal)
+    def fly():
+        for scene, goal in zip(scenes, goals, strict=True):
+            scene.place(np.arange(scene.W), np.zeros((scene.W, 2), dtype=int))
+            assert scene.fly(goal, np.zeros((scene.W, 2), bool), 1.0).physics_steps == steps
 
     def step():
-        for scene, goal in zip(scenes, goals, strict=True):
-            if control:
-                scene.control(goal)
+        for scene in scenes:
             mujoco.mj_step(scene.model, scene.data)
 
+    if control:
+        return 2 * worlds * steps * _timed(fly, seconds, 2, repeats)
     return 2 * worlds * _timed(step, seconds, 20, repeats)
 
 
 def bench_quadrotor(args) -> list[dict]:
-    """Quadrotor rows: physics vehicle-steps/s (one scene of W worlds vs one MjData per world in a Python loop)
-    and decision epochs/s of the macro-action environment (random macro-actions, resets included)."""
+    """Quadrotor rows: vehicle-steps/s of flight (one scene of W worlds vs one MjData per world in a Python loop, and
+    that loop's bare ``mj_step``) and decision epochs/s of the macro-action environment (random macro-actions,
+    resets included)."""
     rows = []
     for worlds in args.quadrotor_worlds:
         scene = quadrotor_physics_rate(worlds, False, args.repeats, args.seconds)

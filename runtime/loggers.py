@@ -58,9 +58,10 @@ class RerunLogger(Logger):
     def begin_eval(self, frames):
         self._eval = frames
 
-    def eval_step(self, env, t):
+    def eval_step(self, env, t, running=None):
+        running = [True] * env.batch_size[0] if running is None else running.cpu().tolist()
         if hasattr(env, "replay"):
-            return self._physics_replay(env, t)
+            return self._physics_replay(env, t, running)
         positions = getattr(env, "positions", None)
         if positions is None or self.replay_episodes == 0:
             return
@@ -69,14 +70,17 @@ class RerunLogger(Logger):
         groups = positions()
         colors = {"agents": [40, 120, 255], "targets": [230, 60, 40], "goals": [60, 180, 80]}
         for j in range(min(self.replay_episodes, env.batch_size[0])):
+            if not running[j]:  # the slot has moved on to a new episode
+                continue
             for group, xy in groups.items():
                 rr.log(
                     f"eval/frames_{self._eval}/episode_{j}/{group}",
                     rr.Points2D(xy[j].float().cpu().numpy() + 0.5, radii=0.3, colors=colors.get(group)),
                 )
 
-    def _physics_replay(self, env, t):
-        """3-D replay of a physics domain: vehicle poses per physics step, waypoints, target, camera frames."""
+    def _physics_replay(self, env, t, running):
+        """3-D replay of a physics domain: vehicle poses per physics step, waypoints, target, camera frames — of each
+        replayed slot's first episode only."""
         rr, k = self.rr, min(self.replay_episodes, env.batch_size[0])
         if k == 0:
             return
@@ -84,17 +88,22 @@ class RerunLogger(Logger):
         if t == 0:
             env.start_replay(k)
             self._physics_step = 0
+            self._live = running[:k]
             for j in range(k):
                 rr.log(f"{root}/episode_{j}/lattice", rr.Points3D(env.lattice(), radii=0.06, colors=[150, 150, 150]),
                        static=True)
                 for i in range(env.n_agents):
                     rr.log(f"{root}/episode_{j}/quadrotor_{i}/body",
                            rr.Boxes3D(half_sizes=[[0.2, 0.2, 0.05]], colors=[[40, 120, 255]]), static=True)
+        live = self._live  # the slots whose first episode the recorded epoch (the previous step) belonged to
+        self._live = running[:k]
         for epoch in env.replay():
             for step in range(epoch["position"].shape[0]):
                 rr.set_time("physics_step", sequence=self._physics_step)
                 self._physics_step += 1
                 for j in range(k):
+                    if not live[j]:
+                        continue
                     for i in range(env.n_agents):
                         w, x, y, z = epoch["quaternion"][step, j, i]
                         rr.log(f"{root}/episode_{j}/quadrotor_{i}",
@@ -105,7 +114,7 @@ class RerunLogger(Logger):
                                                                              colors=[60, 180, 80]))
                         rr.log(f"{root}/episode_{j}/target", rr.Points3D(epoch["target"][j:j + 1], radii=0.25,
                                                                           colors=[230, 60, 40]))
-        frame = env.render_frame(0)
+        frame = env.render_frame(0) if running[0] else None
         if frame is not None:
             rr.set_time("physics_step", sequence=self._physics_step)
             rr.log(f"{root}/episode_0/camera", rr.Image(frame))

@@ -139,14 +139,15 @@ def test_episode_state_round_trips(name):
 
 
 @pytest.mark.skipif(len(DEVICES) < 2, reason="needs CUDA")
-@pytest.mark.parametrize("name", [n for n in BATCHED if n != "quadrotor"])  # MuJoCo physics runs on the CPU
+@pytest.mark.parametrize("name", BATCHED)
 def test_cpu_and_gpu_agree_on_deterministic_dynamics(name):
     config = {"name": name}
     if name in ("mast", "mamt"):
         config.update(agent_noise=0.0, flicker=0.0)
     cpu, gpu = make_env(config, num_envs=32, seed=0), make_env(config, num_envs=32, device="cuda", seed=0)
     state = cpu.episode_state()
-    gpu.load_episode_state({k: v.cuda() if k != "rng" else gpu.rng.get_state() for k, v in state.items()})
+    gpu.load_episode_state({k: v if k == "physics" else v.cuda() if k != "rng" else gpu.rng.get_state()
+                            for k, v in state.items()})  # MuJoCo physics state stays on the CPU
     action = random_actions(cpu)
     if name in ("mast", "mamt"):
         cpu._transition(action)

@@ -9,6 +9,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import mujoco
 import numpy as np
 import pytest
 import torch
@@ -18,8 +19,9 @@ from dectl import checkpoint
 from dectl.outputs import read_metrics
 from dectl.schema import ConfigError
 from envs import GROUP, make_env, pettingzoo_env
+from envs.quadrotor.control import quat_to_matrix
 from envs.quadrotor.detector import NoisyDetector
-from envs.quadrotor.env import EAST, HOVER, NORTH, SOUTH, WEST, QuadrotorConfig
+from envs.quadrotor.env import EAST, HOVER, NORTH, SOUTH, WEST, QuadrotorConfig, QuadrotorEnv
 from runtime.config import validate
 from runtime.run import run_experiment
 
@@ -44,6 +46,19 @@ def test_hover_holds_altitude_for_five_seconds():
     assert worlds.hover_check(5.0, kick=0.0) < 1e-6
     assert worlds.hover_check(5.0, kick=0.5) < 0.1  # a 0.5 m/s, 1 rad/s kick is absorbed within 10 cm
     assert worlds.hover_check(5.0, kick=0.5, settle=2.0) < 0.005
+    # from a tilted, spinning start, the vehicle holds its position in 3-D, level, for 5 s of simulated time
+    worlds.place(np.arange(2), np.zeros((2, 2), dtype=int))
+    goal = worlds.qpos[:, :3].copy()
+    worlds.qpos[:, 3:] = [0.985, 0.12, -0.1, 0.1] / np.linalg.norm([0.985, 0.12, -0.1, 0.1])
+    worlds.qvel[:, 3:] = [1.0, -1.0, 0.5]
+    worst = 0.0
+    for step in range(int(5.0 / worlds.dt)):
+        worlds.control(goal)
+        mujoco.mj_step(worlds.model, worlds.data)
+        if step * worlds.dt >= 2.0:
+            worst = max(worst, float(np.linalg.norm(worlds.qpos[:, :3] - goal, axis=1).max()))
+    tilt = np.arccos(1 - 2 * (worlds.qpos[:, 4] ** 2 + worlds.qpos[:, 5] ** 2))
+    assert worst < 0.02 and tilt.max() < 0.01
 
 
 @pytest.mark.parametrize("n_agents", [1, 2])
@@ -95,6 +110,52 @@ def test_capture_needs_every_vehicle_over_the_target_and_ends_the_episode():
     start_at(env, [[CENTRE, 5]], target=5)
     reward, terminated, success = env._transition(torch.tensor([[NORTH, HOVER]]))
     assert reward.tolist() == [0.0] and not terminated.any()
+
+
+def test_capture_needs_the_vehicles_physically_over_the_target():
+    env = quadrotor(flicker=0.0, ma_timeout=1.2, hover_time=0.5)
+    start_at(env, [[CENTRE, 5]], target=5)
+    env.physics.wind[0, 0] = -4.0  # a headwind holds vehicle 0 back: its move times out short of the waypoint
+    reward, terminated, success = env._transition(torch.tensor([[EAST, HOVER]]))
+    assert not env.last_epoch.reached[0, 0] and env.cell.tolist() == [[5, 5]]
+    assert reward.tolist() == [0.0] and not success.any()
+
+
+def test_a_crash_over_the_target_is_no_capture():
+    env = quadrotor(flicker=0.0)
+    start_at(env, [[5, 5]], target=5)
+    env.physics.qpos[0, 3:] = [math.cos(math.radians(50)), math.sin(math.radians(50)), 0.0, 0.0]
+    reward, terminated, success = env._transition(torch.tensor([[HOVER, HOVER]]))
+    assert reward.tolist() == [-1.0] and not success.any() and terminated.all()
+
+
+def test_vehicle_contact_crashes_both():
+    env = quadrotor(flicker=0.0)
+    start_at(env, [[CENTRE, CENTRE]], target=8)
+    env.physics.qpos[1, 2] = env.physics.qpos[0, 2] + 0.05
+    env._transition(torch.full((1, 2), HOVER))
+    assert env.last_epoch.crashed.tolist() == [[True, True]]
+
+
+def test_a_yawed_level_vehicle_is_not_tilted():
+    env = quadrotor(flicker=0.0)
+    start_at(env, [[CENTRE, 0]], target=8)
+    env.physics.qpos[0, 3:] = [math.cos(math.radians(60)), 0.0, 0.0, math.sin(math.radians(60))]
+    env._transition(torch.full((1, 2), HOVER))
+    assert not env.last_epoch.crashed.any()
+
+
+def test_a_fresh_episode_after_an_auto_reset_carries_fresh_step_entries():
+    env = quadrotor(num_envs=2, flicker=0.0)
+    td = env.reset()
+    start_at(env, [[0, 1]] * 2, target=8)
+    env.physics.qpos[0, 3:] = [math.cos(math.radians(50)), math.sin(math.radians(50)), 0.0, 0.0]
+    td.set((GROUP, "action"), torch.full((2, 2), HOVER))
+    out, carried = env.step_and_maybe_reset(td)
+    assert out["next", "crashed"].view(-1).tolist() == [True, False]
+    assert carried["crashed"].view(-1).tolist() == [False, False] and carried["is_init"].view(-1).tolist() == [True,
+                                                                                                            False]
+    assert carried["duration"].view(-1)[0] == 0 and carried["duration"].view(-1)[1] > 0
 
 
 def test_forced_flip_is_a_crash_that_ends_the_episode_with_the_penalty():
@@ -170,6 +231,19 @@ def test_a_world_flies_the_same_whatever_the_others_do():
     assert single.last_epoch.duration[0] == batch.last_epoch.duration[0]
 
 
+def test_an_early_finishing_world_is_frozen_while_a_slower_one_flies():
+    single, batch = quadrotor(1, flicker=0.0), quadrotor(2, flicker=0.0)
+    start_at(single, [[CENTRE, CENTRE]], target=8)
+    start_at(batch, [[CENTRE, CENTRE]] * 2, target=8)
+    batch.physics.wind[2:, 0] = 2.0  # world 1 flies west into a headwind: it finishes last
+    single._transition(torch.tensor([[EAST, NORTH]]))
+    batch._transition(torch.tensor([[EAST, NORTH], [WEST, WEST]]))
+    assert batch.last_epoch.duration[1] > batch.last_epoch.duration[0]
+    np.testing.assert_array_equal(single.physics.qpos, batch.physics.qpos[:2])
+    np.testing.assert_array_equal(single.physics.qvel, batch.physics.qvel[:2])
+    assert single.last_epoch.duration[0] == batch.last_epoch.duration[0]
+
+
 def test_wrench_actuation_flies_like_the_mjcf_thrust_motors():
     cfg = QuadrotorConfig()
     paths = []
@@ -183,8 +257,41 @@ def test_wrench_actuation_flies_like_the_mjcf_thrust_motors():
     assert paths[0][1] == paths[1][1]
 
 
+def test_wrench_and_motors_agree_step_by_step_after_a_3d_kick():
+    """Frame conventions: from a tilted vehicle spinning about all three axes, five physics steps with the body wrench
+    equal five with the MJCF motors (torque rotated to the world frame, body-frame rates into the controller)."""
+    states = []
+    for actuation in ("forces", "motors"):
+        worlds = QuadrotorConfig(n_agents=1).worlds(1, actuation=actuation)
+        worlds.place(np.zeros(1, int), np.zeros((1, 1), int))
+        q = np.array([0.95, 0.2, -0.15, 0.1])
+        worlds.qpos[0, 3:] = q / np.linalg.norm(q)
+        worlds.qvel[0, 3:] = [1.5, -2.0, 3.0]
+        goal = worlds.waypoints(np.zeros(1, int), np.ones((1, 1), int)).reshape(-1, 3)
+        for _ in range(5):
+            worlds.control(goal)
+            mujoco.mj_step(worlds.model, worlds.data)
+        states.append(worlds.data.qvel.copy())
+    np.testing.assert_allclose(states[0], states[1], atol=1e-9)
+
+
+def test_the_controller_damps_body_frame_rates():
+    """On a pitched vehicle, adding a body roll rate changes the commanded body torque by −k_rate·J·x̂ only."""
+    cfg = QuadrotorConfig(n_agents=1)
+    worlds = cfg.worlds(1)
+    torques = []
+    for rate in (0.0, 1.0):
+        worlds.place(np.zeros(1, int), np.zeros((1, 1), int))
+        worlds.qpos[0, 3:] = [math.cos(0.2), 0.0, math.sin(0.2), 0.0]  # pitched 0.4 rad
+        worlds.qvel[0, 3:] = [rate, 0.0, 0.0]
+        worlds.control(worlds.qpos[:, :3].copy())
+        R = quat_to_matrix(worlds.qpos[:, 3:])[0]
+        torques.append(R.T @ worlds.data.xfrc_applied[worlds.bodies[0], 3:])
+    np.testing.assert_allclose(torques[1] - torques[0], -cfg.rate_gain * worlds.controller.J[:, 0], atol=2e-3)
+
+
 def test_wind_is_drawn_per_vehicle_only_when_asked():
-    calm, windy = quadrotor(flicker=0.0), quadrotor(flicker=0.0, wind=3.0, seed=3)
+    calm, windy = quadrotor(flicker=0.0), quadrotor(flicker=0.0, wind=1.5, seed=3)
     assert np.abs(windy.physics.wind).max() > 0 and not np.abs(calm.physics.wind).any()
 
 
@@ -198,6 +305,9 @@ def test_wind_is_drawn_per_vehicle_only_when_asked():
     ({"timestep": 0.08}, "cannot stabilise hover"),
     ({"layer_gap": 0.1}, "layer_gap"),
     ({"spacing": 0.2}, "twice"),
+    ({"crash_tilt": 0.3}, "must exceed the controller's commanded tilt limit"),
+    ({"tolerance": 0.001}, "tighter than the hover"),
+    ({"wind": 50.0}, "horizontal force the controller may command"),
 ])
 def test_bad_configs_are_refused_in_one_sentence(options, match):
     with pytest.raises(ConfigError, match=match) as err:
@@ -205,13 +315,34 @@ def test_bad_configs_are_refused_in_one_sentence(options, match):
     assert str(err.value).count(". ") == 0
 
 
-def test_rerun_logs_vehicle_poses_per_physics_step(tmp_path):
+def test_rerun_logs_vehicle_poses_per_physics_step(tmp_path, monkeypatch):
+    import rerun as rr
+
+    logged_rotations, log, replay = [], rr.log, QuadrotorEnv.replay
+
+    def recorded_replay(self):  # the quaternions the environment hands to the logger, in order
+        epochs = replay(self)
+        expected.extend(q for epoch in epochs for q in epoch["quaternion"][:, 0, 0])
+        return epochs
+
+    def spy(path, entity, *args, **kwargs):
+        if path.endswith("episode_0/quadrotor_0") and isinstance(entity, rr.Transform3D):
+            logged_rotations.append((expected[len(logged_rotations)],
+                                     entity.quaternion.as_arrow_array().to_pylist()[0]))
+        return log(path, entity, *args, **kwargs)
+
+    expected = []
+    monkeypatch.setattr(QuadrotorEnv, "replay", recorded_replay)
+    monkeypatch.setattr(rr, "log", spy)
     cfg = {**smoke_config({"name": "quadrotor", "horizon": 3}, {"name": "random"}, frames=8, eval_every=8,
                           eval_episodes=2), "logger": {"name": "rerun"}}
     run_experiment(validate(cfg), tmp_path)
     rerun = shutil.which("rerun", path=os.path.dirname(sys.executable)) or shutil.which("rerun")
     printed = subprocess.run([rerun, "rrd", "print", "-v", str(tmp_path / "run.rrd")], capture_output=True,
                              text=True, timeout=60).stdout
+    assert logged_rotations, "Transform3D logged"
+    for wxyz, xyzw in logged_rotations:  # MuJoCo's w-first quaternion, in rerun's xyzw order
+        np.testing.assert_allclose(xyzw, [*wxyz[1:], wxyz[0]], atol=1e-6)
     for entity in ("quadrotor_0", "quadrotor_1/body", "lattice", "waypoints", "target"):
         assert f"eval/frames_0/episode_0/{entity}" in printed
     rows = [int(line.split(" with ")[1].split()[0]) for line in printed.splitlines()

@@ -32,13 +32,17 @@ import torch
 
 from dectl.schema import ConfigError, param, prob
 from envs.base import BatchedDecPOMDP
-from envs.quadrotor.control import Gains
+from envs.quadrotor.control import GRAVITY, Gains
 from envs.quadrotor.detector import NoisyDetector
+from envs.quadrotor.model import Airframe
 from envs.quadrotor.physics import Layout, Worlds
 
 NORTH, SOUTH, WEST, EAST, HOVER = range(5)
 MOVES = ((1, 0), (-1, 0), (0, -1), (0, 1), (0, 0))  # (row, col) steps
 MIN_ALTITUDE, MAX_ALTITUDE, MIN_LAYER_GAP = 0.5, 30.0, 0.5
+QUADROTOR_MASS = Airframe().mass
+MARGINAL_HOVER = 0.1
+"""m: a stable hover holds within millimetres a second after the start-up kick; this far off, the loop is marginal"""
 
 
 @dataclass
@@ -90,11 +94,24 @@ class QuadrotorConfig:
         if self.hover_time >= self.ma_timeout:
             raise ConfigError(f"{prefix}.hover_time={self.hover_time} s must be shorter than {prefix}.ma_timeout "
                               f"({self.ma_timeout} s).")
+        if self.crash_tilt <= self.max_tilt:
+            raise ConfigError(f"{prefix}.crash_tilt={self.crash_tilt} rad must exceed the controller's commanded "
+                              f"tilt limit {prefix}.max_tilt={self.max_tilt} rad, or every manoeuvre is a crash.")
+        authority = QUADROTOR_MASS * GRAVITY * math.tan(self.max_tilt)
+        if 3 * self.wind > authority:
+            raise ConfigError(f"{prefix}.wind={self.wind} N: gusts up to 3·wind would exceed the {authority:.2f} N "
+                              f"of horizontal force the controller may command at {prefix}.max_tilt={self.max_tilt} "
+                              "rad.")
         hover_error, reach_time = flight_check(self)
-        if not hover_error < self.tolerance:
+        if not hover_error < MARGINAL_HOVER:
+            what = "diverged or tipped over" if math.isinf(hover_error) else f"was still {hover_error:.3g} m off"
             raise ConfigError(f"{prefix}.timestep={self.timestep} s: the controller cannot stabilise hover at this "
-                              f"physics rate with these gains (altitude error {hover_error:.3g} m after a 1 m/s, "
-                              "2 rad/s kick; try a smaller timestep).")
+                              f"physics rate with these gains (the vehicle {what} a second after a 1 m/s, 2 rad/s "
+                              "kick; try a smaller timestep).")
+        if not hover_error < self.tolerance:
+            raise ConfigError(f"{prefix}.tolerance={self.tolerance} m is tighter than the hover the controller holds "
+                              f"at {prefix}.timestep={self.timestep} s with these gains (altitude error "
+                              f"{hover_error:.3g} m a second after a kick).")
         if not reach_time < self.ma_timeout:
             raise ConfigError(f"{prefix}.spacing={self.spacing} m: a vehicle cannot reach the neighbouring waypoint "
                               f"within {prefix}.ma_timeout={self.ma_timeout} s at {prefix}.max_speed="

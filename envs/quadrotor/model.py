@@ -1,6 +1,6 @@
 """The quadrotor and its scene as MJCF written from primitive geoms (no downloaded assets).
 
-The vehicle is a 450 mm-class X-frame quadrotor (the class of menagerie's Skydio X2 and of DJI F450 builds):
+The vehicle is a 320 mm-class X-frame quadrotor (motor-to-motor diagonal 0.32 m; the mass of menagerie's Skydio X2):
 1.2 kg in all, rotor axes 0.16 m from the centre, four thrust actuators at sites ``thrust0..3`` whose gear adds the
 rotor's yaw reaction torque (``gear="0 0 1 0 0 ±k"``, sign alternating with the spin direction), 0–7.5 N each
 (thrust-to-weight 2.5). Inertia comes from the geoms' masses and shapes, as MuJoCo computes it. One box covers the

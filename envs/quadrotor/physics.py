@@ -196,7 +196,9 @@ class Worlds:
             crashed |= (1 - 2 * (q[:, 1] ** 2 + q[:, 2] ** 2) < self.cos_crash) & ~frozen_v
             if self.data.ncon:
                 geoms = self.hull_vehicle[np.concatenate([self.data.contact.geom1, self.data.contact.geom2])]
-                crashed[geoms[geoms >= 0]] = True
+                touched = np.zeros(V, bool)
+                touched[geoms[geoms >= 0]] = True
+                crashed |= touched & ~frozen_v
             close = ((self.qpos[:, :3] - goal) ** 2).sum(1) < tol2
             finished |= np.where(hover_v, np.repeat(elapsed, n) >= self.hover_time - 1e-9, close)
             done = (finished | crashed).reshape(W, n).all(1) | crashed.reshape(W, n).any(1)
