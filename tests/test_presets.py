@@ -27,6 +27,7 @@ SWEEPS = {  # preset: (env, algo, budget, sweeper params)
     "c8_transfer_heterogeneous": ("hallway", "lectr", "default",
                                   {"scenario": "same,transfer,heterogeneous_learners,heterogeneous_actions"}),
     "c9_comm_cost": ("hallway", "lectr", "default", {"algo.cost": "0.0,0.05,0.2,0.5,1.0,2.0"}),
+    "quadrotor_capture": ("quadrotor", "dec_hdrqn", "default", {"algo": "random,dec_drqn,dec_hdrqn", "seed": "range(5)"}),
 }
 
 

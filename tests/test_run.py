@@ -29,7 +29,7 @@ EXTERNAL = {"name": "pettingzoo", "factory": "envs:pettingzoo_env", "kwargs": {"
 # the physics domain with a coarser step and shorter macro-actions, and only the algorithms that differ in how they
 # drive an environment (the teaching heuristics share one code path, exercised on every grid domain)
 QUADROTOR = {"name": "quadrotor", "timestep": 0.02, "hover_time": 0.4, "spacing": 1.0, "horizon": 8}
-QUADROTOR_ALGOS = ("random", "iql", "dec_drqn", "dec_hdrqn", "importance_advising", "lectr")
+QUADROTOR_ALGOS = ("random", "iql", "dec_drqn", "dec_hdrqn", "lectr")
 ENVS = [{"name": n} for n in BATCHED if n != "quadrotor"] + [EXTERNAL]
 PAIRS = [(a, e) for a in ALGORITHMS for e in ENVS] + [(a, QUADROTOR) for a in QUADROTOR_ALGOS]
 # small learner settings so that a smoke budget exercises learning, not only collection
