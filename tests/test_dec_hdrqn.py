@@ -479,3 +479,43 @@ def test_backward_autograd_acts_and_learns_through_forward_autograd(monkeypatch)
             out, td = env.step_and_maybe_reset(algo.act(td, explore=True))
             algo.learn(out)
         assert (False in calls, True in calls) == ((True, True) if backward == "autograd" else (False, False))
+
+
+SMALL = {"num_envs": 4, "batch_size": 8, "buffer_episodes": 16, "warmup_episodes": 2, "updates_per_frame": 0.1}
+
+
+def test_the_beta_schedule_reaches_the_loss_in_training(tmp_path, monkeypatch):
+    """β annealed from 0.2 to 1.0 over the run: every gradient step's loss uses the scheduled β of its frame."""
+    seen, forward = [], HystereticDQNLoss.forward
+
+    def spy(self, batch):
+        seen.append(self.beta)
+        return forward(self, batch)
+
+    monkeypatch.setattr(HystereticDQNLoss, "forward", spy)
+    algo = {"name": "dec_hdrqn", **SMALL, "beta": 0.2, "beta_end": 1.0, "beta_frames": 800}
+    run_experiment(validate(smoke_config({"name": "mast", "grid": 3}, algo, frames=800, eval_every=400)), tmp_path)
+    assert len(seen) > 20
+    assert seen == sorted(seen) and seen[0] < 0.35 and seen[-1] > 0.9
+
+
+@pytest.mark.parametrize("concurrent", [True, False])
+def test_concurrent_flag_decides_the_agents_samples_in_training(concurrent, tmp_path, monkeypatch):
+    """Inside real gradient steps, concurrent CERT sampling gives every agent the same (episode, t) per trace;
+    ``algo.concurrent=false`` gives each agent its own."""
+    drawn, sample = [], CERTBuffer.sample
+
+    def spy(self, *args, **kwargs):
+        out = sample(self, *args, **kwargs)
+        drawn.append((out["episode"], out["start"]))
+        return out
+
+    monkeypatch.setattr(CERTBuffer, "sample", spy)
+    algo = {"name": "dec_hdrqn", **SMALL, "concurrent": concurrent}
+    run_experiment(validate(smoke_config({"name": "mast", "grid": 3}, algo, frames=400)), tmp_path)
+    assert drawn
+    same = torch.cat([((e[:, 0] == e[:, 1]) & (s[:, 0] == s[:, 1])).float() for e, s in drawn])
+    if concurrent:
+        assert same.all()
+    else:
+        assert same.mean() < 0.5
