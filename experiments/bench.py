@@ -107,7 +107,7 @@ def quadrotor_physics_rate(worlds: int, per_world: bool, repeats: int, seconds: 
     """Vehicle-steps/s of flight: ``worlds`` worlds of 2 vehicles in one scene, or (``per_world``) one MjData per
     world (with the MJCF's thrust motors) in a Python loop, each flying 1 s towards a waypoint two cells away through
     ``Worlds.fly`` (controller, crash, contact, reach and freeze checks at every physics step);
-    ``control=False``: ``mj_step`` alone at the last thrust (the physics' own cost)."""
+    ``control=False``: ``mj_step`` alone at a held hover thrust (the physics' own cost, in flight)."""
     cfg = QuadrotorConfig()
     scenes = ([cfg.worlds(1, actuation="motors") for _ in range(worlds)] if per_world else [cfg.worlds(worlds)])
     goals = []
@@ -125,6 +125,10 @@ def quadrotor_physics_rate(worlds: int, per_world: bool, repeats: int, seconds: 
         for scene in scenes:
             mujoco.mj_step(scene.model, scene.data)
 
+    if not control:  # hover thrust from one controller call, held: the vehicles stay in flight
+        for scene, goal in zip(scenes, goals, strict=True):
+            scene.place(np.arange(scene.W), np.zeros((scene.W, 2), dtype=int))
+            scene.control(scene.qpos[:, :3].copy())
     if control:
         return 2 * worlds * steps * _timed(fly, seconds, 2, repeats)
     return 2 * worlds * _timed(step, seconds, 20, repeats)

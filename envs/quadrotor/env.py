@@ -71,7 +71,7 @@ class QuadrotorConfig:
     rate_gain: float = param(28.0, "controller: angular acceleration per rad/s of body rate (1/s)", gt=0.0)
     max_speed: float = param(2.0, "controller: horizontal speed limit (m/s)", gt=0.0)
     max_climb: float = param(1.5, "controller: vertical speed limit (m/s)", gt=0.0)
-    max_tilt: float = param(0.45, "controller: commanded tilt limit (rad)", gt=0.0, lt=1.2)
+    max_tilt: float = param(0.45, "controller: commanded tilt limit (rad)", gt=0.0, lt=1.5)
     one_hot: bool = param(False, "one-hot cell encodings instead of normalised (x, y)")
     horizon: int = param(25, "episode length before truncation (decision epochs)", ge=1)
     gamma: float = param(0.95, "discount factor per decision epoch", gt=0.0, le=1.0)
@@ -99,7 +99,7 @@ class QuadrotorConfig:
                               f"tilt limit {prefix}.max_tilt={self.max_tilt} rad, or every manoeuvre is a crash.")
         authority = QUADROTOR_MASS * GRAVITY * math.tan(self.max_tilt)
         if 3 * self.wind > authority:
-            raise ConfigError(f"{prefix}.wind={self.wind} N: gusts up to 3·wind would exceed the {authority:.2f} N "
+            raise ConfigError(f"{prefix}.wind={self.wind} N: a wind of up to 3·wind would exceed the {authority:.2f} N "
                               f"of horizontal force the controller may command at {prefix}.max_tilt={self.max_tilt} "
                               "rad.")
         hover_error, reach_time = flight_check(self)
