@@ -126,7 +126,7 @@ def quadrotor_physics_rate(worlds: int, per_world: bool, repeats: int, seconds: 
             mujoco.mj_step(scene.model, scene.data)
 
     if not control:  # hover thrust from one controller call, held: the vehicles stay in flight
-        for scene, goal in zip(scenes, goals, strict=True):
+        for scene in scenes:
             scene.place(np.arange(scene.W), np.zeros((scene.W, 2), dtype=int))
             scene.control(scene.qpos[:, :3].copy())
     if control:
