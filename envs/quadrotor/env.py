@@ -140,7 +140,6 @@ def flight_check(config: QuadrotorConfig) -> tuple[float, float]:
 
 @functools.lru_cache(maxsize=32)
 def _flight_check(fields: tuple) -> tuple[float, float]:
-    config = QuadrotorConfig(*fields)
     single = QuadrotorConfig(*fields)
     single.n_agents = 1
     worlds = single.worlds(1)
@@ -148,7 +147,7 @@ def _flight_check(fields: tuple) -> tuple[float, float]:
         hover_error = worlds.hover_check(3.0, kick=1.0, settle=2.0)
         worlds.place(np.zeros(1, dtype=int), np.zeros((1, 1), dtype=int))
         epoch = worlds.fly(worlds.waypoints(np.zeros(1, dtype=int), np.ones((1, 1), dtype=int)),
-                           np.zeros((1, 1), bool), config.ma_timeout)
+                           np.zeros((1, 1), bool), single.ma_timeout)
     reached = bool(epoch.reached.all()) and not bool(epoch.crashed.any())
     return hover_error, float(epoch.duration[0]) if reached else math.inf
 

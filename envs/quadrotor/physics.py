@@ -148,6 +148,11 @@ class Worlds:
                                  (R @ torque_body[:, :, None])[:, :, 0]], 1)
         self.data.xfrc_applied[self.bodies] = wrench
 
+    def tilted(self) -> np.ndarray:
+        """[V] vehicles tilted beyond the crash limit (cos tilt = world z of the body z axis = 1 − 2(x² + y²))."""
+        q = self.qpos[:, 3:]
+        return 1 - 2 * (q[:, 1] ** 2 + q[:, 2] ** 2) < self.cos_crash
+
     def hover_check(self, seconds: float, kick: float = 0.0, settle: float = 0.0) -> float:
         """Hold every vehicle over its first cell for ``seconds`` after a ``kick``: a vertical velocity of ``kick`` m/s
         and a roll rate of 2·``kick`` rad/s. Returns the worst altitude error (m) after ``settle`` seconds (inf if
@@ -160,8 +165,7 @@ class Worlds:
         for step in range(int(round(seconds / self.dt))):
             self.control(goal)
             mujoco.mj_step(self.model, self.data)
-            q = self.qpos[:, 3:]
-            if not np.isfinite(self.qpos).all() or (1 - 2 * (q[:, 1] ** 2 + q[:, 2] ** 2) < self.cos_crash).any():
+            if not np.isfinite(self.qpos).all() or self.tilted().any():
                 return math.inf
             if (step + 1) * self.dt > settle:
                 worst = max(worst, float(np.abs(self.qpos[:, 2] - goal[:, 2]).max()))
@@ -181,8 +185,8 @@ class Worlds:
         finished = np.zeros(V, bool)
         crashed = np.zeros(V, bool)
         tol2 = self.tolerance**2
-        steps = 0
-        while steps < int(math.ceil(timeout / self.dt - 1e-9)):
+        steps, max_steps = 0, int(math.ceil(timeout / self.dt - 1e-9))
+        while steps < max_steps:
             steps += 1
             self.control(goal)
             mujoco.mj_step(self.model, self.data)
@@ -192,8 +196,7 @@ class Worlds:
             elapsed[~frozen] += self.dt
             if self.trace_worlds:
                 self.trace.append(self.qpos[: self.trace_worlds * n].copy())
-            q = self.qpos[:, 3:]
-            crashed |= (1 - 2 * (q[:, 1] ** 2 + q[:, 2] ** 2) < self.cos_crash) & ~frozen_v
+            crashed |= self.tilted() & ~frozen_v
             if self.data.ncon:
                 geoms = self.hull_vehicle[np.concatenate([self.data.contact.geom1, self.data.contact.geom2])]
                 touched = np.zeros(V, bool)
