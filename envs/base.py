@@ -15,7 +15,10 @@ collectors use — auto-resets finished episodes. ``step_and_maybe_reset`` itsel
 re-observes only the finished episodes instead of TorchRL's generic full-batch reset and per-key merge, which at
 large B costs more than the step (same contract and outputs as ``EnvBase.step_and_maybe_reset``). All randomness
 comes from one ``torch.Generator`` per object, so a seed fixes every episode and episodes of a batch are independent
-draws of one stream. In-flight episodes can be checkpointed and continued exactly: ``episode_state`` with
+draws of one stream. A batch may hold the episodes of several independent runs (``seed`` a list of S seeds, the
+batch split into S equal consecutive blocks, one ``torch.Generator`` per block): block s then draws exactly the
+numbers a batch of B / S episodes seeded with seed s draws, so seed-batched training reproduces each seed's own run.
+Subclasses draw through :meth:`rand` / :meth:`randint` with ``rows`` naming the episodes a draw is for. In-flight episodes can be checkpointed and continued exactly: ``episode_state`` with
 ``carried_step`` (the step handed to the policy next), and ``resume_episodes`` to restore both.
 """
 
@@ -58,6 +61,8 @@ class BatchedDecPOMDP(EnvBase):
     name = "dec_pomdp"
     restorable = True
     """Whether ``episode_state``/``load_episode_state`` capture the in-flight episodes (exact resume)."""
+    supports_sessions = True
+    """Whether one batch may hold several seeds' episodes (every draw goes through ``rand``/``randint`` with rows)."""
 
     def __init__(
         self,
@@ -70,14 +75,19 @@ class BatchedDecPOMDP(EnvBase):
         gamma: float,
         num_envs: int = 1,
         device: str | torch.device = "cpu",
-        seed: int | None = None,
+        seed: int | list[int] | None = None,
     ):
         super().__init__(device=device, batch_size=torch.Size([num_envs]))
+        seeds = [0 if seed is None else int(seed)] if not isinstance(seed, (list, tuple)) else [int(s) for s in seed]
+        if len(seeds) > 1 and (not self.supports_sessions or num_envs % len(seeds)):
+            raise ValueError(f"{type(self).__name__} cannot split {num_envs} episodes into {len(seeds)} seeds' blocks")
+        self.sessions = len(seeds)
         self.n_agents = n_agents
         self.info = EnvInfo(self.name, n_agents, tuple(n_actions), obs_dim, obs_cardinality, horizon, gamma)
         self.horizon = horizon
-        self.rng = torch.Generator(device=self.device)
-        self.rng.manual_seed(0 if seed is None else int(seed))
+        self.rngs = [torch.Generator(device=self.device) for _ in seeds]
+        self.rng = self.rngs[0]
+        self.reseed(seeds)
         self.t = torch.zeros(num_envs, dtype=torch.long, device=self.device)
         self._carried: TensorDictBase | None = None
         self._resume: TensorDictBase | None = None
@@ -163,17 +173,43 @@ class BatchedDecPOMDP(EnvBase):
         return {"t": self.t}
 
     # -------------------------------------------------------------- helpers
-    def rand(self, *shape: int) -> torch.Tensor:
-        return torch.rand(shape, generator=self.rng, device=self.device)
+    def rand(self, *shape: int, rows: torch.Tensor | None = None) -> torch.Tensor:
+        """Uniform [0, 1) numbers of ``shape``, whose first dimension runs over the episodes ``rows`` (sorted int64;
+        None: all B)."""
+        if self.sessions == 1:
+            return torch.rand(shape, generator=self.rng, device=self.device)
+        return self._per_session(lambda g, s: torch.rand(s, generator=g, device=self.device), shape, rows)
 
-    def randint(self, high: int, *shape: int) -> torch.Tensor:
-        return torch.randint(0, high, shape, generator=self.rng, device=self.device)
+    def randint(self, high: int, *shape: int, rows: torch.Tensor | None = None) -> torch.Tensor:
+        if self.sessions == 1:
+            return torch.randint(0, high, shape, generator=self.rng, device=self.device)
+        return self._per_session(lambda g, s: torch.randint(0, high, s, generator=g, device=self.device), shape, rows)
+
+    def _per_session(self, draw, shape: tuple[int, ...], rows: torch.Tensor | None) -> torch.Tensor:
+        """Each seed's block draws its own rows' numbers from its own generator, in row order."""
+        per = self.batch_size[0] // self.sessions
+        counts = [per] * self.sessions if rows is None else \
+            torch.bincount(rows // per, minlength=self.sessions).tolist()
+        if sum(counts) != shape[0]:
+            raise ValueError(f"a draw of shape {tuple(shape)} for {sum(counts)} episodes: pass rows=")
+        return torch.cat([draw(g, (k, *shape[1:])) for g, k in zip(self.rngs, counts, strict=True) if k])
+
+    def reseed(self, seeds: int | list[int]) -> None:
+        """Seed the generator of every seed's block (an int: a batch of one block)."""
+        seeds = [seeds] if isinstance(seeds, int) else list(seeds)
+        if len(seeds) != self.sessions:
+            raise ValueError(f"{len(seeds)} seeds for a batch of {self.sessions} seeds' blocks")
+        for g, s in zip(self.rngs, seeds, strict=True):
+            g.manual_seed(int(s))
 
     def episode_state(self) -> dict:
-        return {"rng": self.rng.get_state(), **{k: v.clone() for k, v in self.state_tensors().items()}}
+        rng = self.rng.get_state() if self.sessions == 1 else [g.get_state() for g in self.rngs]
+        return {"rng": rng, **{k: v.clone() for k, v in self.state_tensors().items()}}
 
     def load_episode_state(self, state: dict) -> None:
-        self.rng.set_state(state["rng"])
+        rng = state["rng"] if isinstance(state["rng"], list) else [state["rng"]]
+        for g, s in zip(self.rngs, rng, strict=True):
+            g.set_state(s)
         for key, value in self.state_tensors().items():
             value.copy_(state[key])
 
@@ -296,4 +332,6 @@ class BatchedDecPOMDP(EnvBase):
         return self._output(reward, terminated, truncated & ~terminated, success)
 
     def _set_seed(self, seed: int | None) -> None:
+        if self.sessions > 1:
+            raise ValueError("a batch of several seeds' blocks is seeded with reseed(seeds)")
         self.rng.manual_seed(0 if seed is None else int(seed))

@@ -136,8 +136,8 @@ class CaptureEnv(BatchedDecPOMDP):
             idx = torch.arange(self.batch_size[0], device=self.device)
         # Rejection sampling: redraw the episodes whose initial state is already a capture.
         while idx.numel():
-            agents = self.randint(cells, idx.numel(), n)
-            targets = self.randint(cells, idx.numel(), k)
+            agents = self.randint(cells, idx.numel(), n, rows=idx)
+            targets = self.randint(cells, idx.numel(), k, rows=idx)
             self.agents[idx] = agents
             self.targets[idx] = targets
             idx = idx[self._captured(agents, targets)]
@@ -171,7 +171,7 @@ class CaptureEnv(BatchedDecPOMDP):
         k, cells = self.k, self.m * self.m
         agents, targets = (self.agents, self.targets) if idx is None else (self.agents[idx], self.targets[idx])
         B, n = agents.shape
-        seen = self.rand(B, n, k) >= self.config.flicker
+        seen = self.rand(B, n, k, rows=idx) >= self.config.flicker
         target_index = targets.unsqueeze(1).expand(B, n, k).masked_fill(~seen, cells)  # ``cells`` = not seen
         index = agents.clone()
         for j in range(k):  # k is small; a reduction over a size-1 dim is slower than this loop

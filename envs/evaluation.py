@@ -29,6 +29,15 @@ class EpisodeStats:
     info: dict[str, torch.Tensor] | None = None
     """Per-episode totals [M] of the environment's ``step_info`` entries: flags count once (any step), values sum."""
 
+    def split(self, parts: int) -> list[EpisodeStats]:
+        """The statistics of ``parts`` equal consecutive blocks of the episodes (one per seed-batched session)."""
+        def block(x, k):
+            return None if x is None else x.view(parts, -1, *x.shape[1:])[k]
+
+        return [EpisodeStats(block(self.ret, k), block(self.discounted_return, k), block(self.success, k),
+                             block(self.length, k), block(self.covered, k), self.n_targets,
+                             {key: block(v, k) for key, v in (self.info or {}).items()}) for k in range(parts)]
+
     def means(self) -> dict[str, float]:
         out = {
             "eval_return": float(self.ret.mean()),
@@ -68,7 +77,7 @@ def specialization_index(covered: torch.Tensor, n_targets: int) -> float:
 
 
 @torch.no_grad()
-def evaluate(policy: Callable, env, gamma: float, seed: int, on_step: Callable | None = None) -> EpisodeStats:
+def evaluate(policy: Callable, env, gamma: float, seed: int | list[int], on_step: Callable | None = None) -> EpisodeStats:
     """Run the first episode of every batch slot of ``env`` to its end with ``policy(td) -> td`` (greedy).
 
     ``on_step(env, t, running)``, if given, sees the environment before each step t and once after the last, with
@@ -77,7 +86,10 @@ def evaluate(policy: Callable, env, gamma: float, seed: int, on_step: Callable |
     """
     M = env.batch_size[0]
     dev = env.device
-    env.set_seed(seed)
+    if isinstance(seed, list):
+        env.reseed(seed)
+    else:
+        env.set_seed(seed)
     td = env.reset()
     ret = torch.zeros(M, device=dev)
     disc = torch.zeros(M, device=dev)

@@ -331,6 +331,7 @@ class PettingZooBatch(BatchedDecPOMDP):
     """
 
     restorable = False
+    supports_sessions = False
 
     def __init__(self, config: PettingZooConfig, num_envs: int = 1, device="cpu", seed: int | None = None):
         self.config = config

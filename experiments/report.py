@@ -6,7 +6,8 @@
 Runs are grouped by their Hydra overrides without ``seed``. A run of several independent sessions (``algo.sessions``
 > 1, e.g. a teaching baseline; or a LeCTR run, which meta-tests sessions on held-out seeds) lists them in its
 ``summary.json``, and the table's statistics then count every session as a sample (seeds × sessions), with the
-advice each exchanged as an extra column. Only the run directories' own files are read
+advice each exchanged as an extra column. A seed-batched job (``seeds`` > 1 or ``algo.vary``) contributes the run
+directories of its sessions, each with the overrides of the single run it equals. Only the run directories' own files are read
 (``.hydra/overrides.yaml``, ``metrics.csv``, ``summary.json``), so partial sweeps work: a job that is missing or did
 not finish is counted under ``incomplete`` and left out of the statistics. Writes ``report.md``, ``report.csv``,
 ``tests.csv`` and ``curves.png`` into the sweep directory (or ``--out``) and prints the Markdown table.
@@ -58,10 +59,24 @@ def without_seed(overrides: list[str]) -> list[str]:
     return sorted(o for o in overrides if o.split("=", 1)[0].lstrip("+~") != "seed")
 
 
+def is_run(path: Path) -> bool:
+    return (path / ".hydra" / "overrides.yaml").is_file()
+
+
+def run_dirs(sweep: Path) -> list[Path]:
+    """The runs of a sweep directory (or of one seed-batched job): its job directories, with a seed-batched job
+    standing for its sessions' directories."""
+    out = []
+    for job in sorted(p for p in sweep.iterdir() if p.is_dir()):
+        sessions = [p for p in sorted(job.iterdir()) if p.is_dir() and is_run(p)]
+        out += sessions or ([job] if is_run(job) else [])
+    return out
+
+
 def collect(sweep: Path, metric: str, also: tuple[str, ...] = ()) -> tuple[dict[str, Group], list[str]]:
     """Groups keyed by the overrides that vary across the sweep, and the overrides common to all runs."""
     runs = {}
-    for run in sorted(p for p in sweep.iterdir() if p.is_dir()):
+    for run in run_dirs(sweep):
         overrides_file = run / ".hydra" / "overrides.yaml"
         if overrides_file.is_file():
             runs[run] = without_seed(yaml.safe_load(overrides_file.read_text()) or [])

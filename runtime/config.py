@@ -54,6 +54,8 @@ class TopConfig:
     """The run's own settings, at the top level of the config."""
 
     seed: int = param(0, "seed of the run (environments, learners, evaluation)", ge=0)
+    seeds: int = param(1, "seed-batched training: this job trains seeds seed, seed+1, ..., seed+seeds-1 in one "
+                          "process, one run directory each (algorithms that batch sessions: dec_hdrqn, dec_drqn)", ge=1)
     device: str = param("auto", "'auto' (CUDA when present, else CPU), 'cpu', 'cuda' or 'cuda:N'")
     threads: int = param(0, "torch CPU threads (0: torch's default, or 1 per job in a multirun)", ge=0)
     resume: str | None = param(None, "run directory to resume from its last checkpoint")
@@ -71,6 +73,8 @@ class Experiment:
     budget: BudgetConfig
     logger: LoggerConfig
     info: EnvInfo
+    raw: dict | None = None
+    """The composed config as plain values (for the run directories of a seed-batched job's sessions)."""
 
     @property
     def algorithm(self):
@@ -113,7 +117,7 @@ def validate(cfg: DictConfig | Mapping) -> Experiment:
     info = env_info(env)
     ALGORITHMS[algo.name].check_env(info)
     ALGORITHMS[algo.name].check_config(algo, info)
-    exp = Experiment(top, env, algo, budget, logger, info)
+    exp = Experiment(top, env, algo, budget, logger, info, raw=dict(cfg))
     if getattr(env, "num_workers", 0) and exp.algorithm.procedure is not None:
         raise ConfigError(f"env.num_workers serves the standard training loop; algo={algo.name} builds many short "
                           "session environments of its own: use env.num_workers=0.")

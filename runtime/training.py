@@ -8,18 +8,28 @@ state and RNG, the step the collector carries into its next batch (current obser
 counters and running sums, so ``resume`` continues exactly where the checkpoint was taken. The environment records
 that carried step itself (``BatchedDecPOMDP.carried_step``) and returns it from its next reset after a restore
 (``resume_episodes``), which the collector's public ``reset()`` then carries: no private collector state is used.
+
+A seed-batched job (``seeds`` > 1 or ``algo.vary``; algorithms with ``batches_sessions``) trains its K sessions in
+one loop: one environment of K × B episodes, one evaluation environment of K × M, and per session its own counters,
+windows and run directory ``<job>/<label>/`` (``.hydra/config.yaml`` and ``overrides.yaml`` of the equivalent
+single run, ``metrics.csv``, ``summary.json``), so ``report.py`` reads the sessions as the runs they stand for. The
+job's own directory holds the checkpoint (all sessions), a summary listing the sessions and their ``curve.png``.
 """
 
 from __future__ import annotations
 
+import copy
 import math
 from collections import defaultdict
+from pathlib import Path
 
 import torch
+import yaml
 from torchrl.collectors import Collector
 
-from algorithms.base import Procedure
+from algorithms.base import Procedure, Session
 from dectl.context import Outcome, RunContext
+from dectl.outputs import Table, write_json, write_text
 from dectl.plots import Panel
 from dectl.schema import ConfigError
 from dectl.stats import curve_auc, curve_final
@@ -47,6 +57,10 @@ def summarize(rows: list[dict[str, float]]) -> dict[str, float]:
     return out
 
 
+CURVES = (("eval_return", "greedy return"), ("eval_discounted_return", "greedy discounted return"),
+          ("eval_success", "greedy success"))
+
+
 class ExploringPolicy:
     """``algo.act(td, explore=True)`` with the output spec a TorchRL collector reads (``spec``, ``out_keys``)."""
 
@@ -69,6 +83,14 @@ class TrainingLoop(Procedure):
 
     @classmethod
     def check(cls, exp) -> None:
+        sessions = exp.algorithm.sessions_of(exp.algo, exp.top.seed, exp.top.seeds)
+        if len(sessions) > 1:
+            env = make_env(exp.env, num_envs=1)
+            if not getattr(env, "supports_sessions", False):
+                raise ConfigError(f"env={exp.info.name} cannot hold several runs' episodes in one batch "
+                                  f"({len(sessions)} sessions from seeds={exp.top.seeds} and algo.vary); run them as "
+                                  "separate jobs (-m seed=...).")
+            env.close()
         sessions = getattr(exp.algo, "sessions", 1)
         if exp.budget.eval_episodes % sessions:
             raise ConfigError(f"budget.eval_episodes ({exp.budget.eval_episodes}) must be a multiple of algo.sessions "
@@ -79,26 +101,60 @@ class TrainingLoop(Procedure):
         self.device = exp.device()
         seed = exp.top.seed
         torch.manual_seed(seed)
-        self.algo = exp.algorithm(exp.algo, exp.info, self.device, seed)
-        self.env = make_env(exp.env, num_envs=self.algo.num_envs, device=self.device, seed=seed)
-        self.eval_seed = seed + EVAL_SEED_OFFSET
-        self.eval_env = make_env(exp.env, num_envs=exp.budget.eval_episodes, device=self.device, seed=self.eval_seed)
-        self.metrics = ctx.table("metrics.csv", list(BASE_COLUMNS) + list(getattr(self.eval_env, "eval_metric_keys", ()))
-                                 + list(self.algo.metric_keys))
+        runs = exp.algorithm.sessions_of(exp.algo, seed, exp.top.seeds)
+        K = self.K = len(runs)
+        self.runs = runs
+        if K > 1:
+            self.algo = exp.algorithm(exp.algo, exp.info, self.device, seed, sessions=runs)
+        else:
+            self.algo = exp.algorithm(runs[0].config, exp.info, self.device, seed)
+        seeds = [r.seed for r in runs] if K > 1 else seed
+        self.env = make_env(exp.env, num_envs=self.algo.num_envs, device=self.device, seed=seeds)
+        self.eval_seed = [r.seed + EVAL_SEED_OFFSET for r in runs] if K > 1 else seed + EVAL_SEED_OFFSET
+        self.eval_env = make_env(exp.env, num_envs=K * exp.budget.eval_episodes, device=self.device,
+                                 seed=self.eval_seed)
+        columns = list(BASE_COLUMNS) + list(getattr(self.eval_env, "eval_metric_keys", ())) + list(self.algo.metric_keys)
+        if K > 1:
+            self.tables = [self._session_table(run, columns) for run in runs]
+        else:
+            self.tables = [ctx.table("metrics.csv", columns)]
         self.sessions = int(getattr(exp.algo, "sessions", 1))
         self.session_returns: list[list[float]] = []  # per evaluation, the greedy return of each session
         B = self.algo.num_envs
-        self.c = {"frames": 0, "episodes": 0, "next_eval": 0, "next_checkpoint": exp.budget.checkpoint_every}
+        self.c = {"frames": 0, "episodes": [0] * K, "next_eval": 0, "next_checkpoint": exp.budget.checkpoint_every}
         self.ep_return = torch.zeros(B, device=self.device)
         self.ep_success = torch.zeros(B, dtype=torch.bool, device=self.device)
         self._reset_window()
 
+    def _session_table(self, run: Session, columns: list[str]) -> Table:
+        """Session ``run``'s directory: the config and overrides of its equivalent single run, and its metrics."""
+        path = self.ctx.run_dir / run.label
+        hydra_dir = path / ".hydra"
+        hydra_dir.mkdir(parents=True, exist_ok=True)
+        cfg = copy.deepcopy(self.exp.raw or {})
+        cfg.update({"seed": run.seed, "seeds": 1, "resume": None})
+        if "algo" in cfg:
+            cfg["algo"] = {**cfg["algo"], **run.values, "vary": None}
+        write_text(hydra_dir / "config.yaml", yaml.safe_dump(cfg, sort_keys=False))
+        job = self.ctx.run_dir / ".hydra" / "overrides.yaml"
+        overrides = (yaml.safe_load(job.read_text()) or []) if job.is_file() else []
+        batched = {"seed", "seeds", "algo.vary", *(f"algo.{k}" for k in run.values)}
+        kept = [o for o in overrides if o.split("=", 1)[0].lstrip("+~") not in batched
+                and not o.lstrip("+~").startswith("algo.vary.")]
+        kept += [f"algo.{k}={v}" for k, v in run.values.items()] + [f"seed={run.seed}"]
+        write_text(hydra_dir / "overrides.yaml", yaml.safe_dump(kept))
+        table = Table(path / "metrics.csv", columns)
+        if not self.ctx.resuming:
+            table.create()
+        return table
+
     def _reset_window(self):
-        self.win_return = torch.zeros((), device=self.device)
-        self.win_success = torch.zeros((), device=self.device)
-        self.win_episodes = torch.zeros((), device=self.device)
-        self.learn_sums: dict[str, float] = defaultdict(float)
-        self.learn_counts: dict[str, int] = defaultdict(int)
+        K = self.K
+        self.win_return = torch.zeros(K, device=self.device)
+        self.win_success = torch.zeros(K, device=self.device)
+        self.win_episodes = torch.zeros(K, device=self.device)
+        self.learn_sums: dict[str, list[float]] = defaultdict(lambda: [0.0] * K)
+        self.learn_counts: dict[str, list[int]] = defaultdict(lambda: [0] * K)
 
     # ------------------------------------------------------------ checkpoints
     def _state(self) -> dict:
@@ -112,6 +168,7 @@ class TrainingLoop(Procedure):
                         "win_success": self.win_success, "win_episodes": self.win_episodes,
                         "learn_sums": dict(self.learn_sums), "learn_counts": dict(self.learn_counts),
                         "session_returns": self.session_returns},
+            "session_rows": [t.rows for t in self.tables] if self.K > 1 else [],
             "torch_rng": torch.get_rng_state(),
         }
 
@@ -120,35 +177,49 @@ class TrainingLoop(Procedure):
         if state["env"] and getattr(self.env, "restorable", False):  # external simulators start new episodes
             self.env.resume_episodes(state["env"], state["td"])
         self.c.update(state["counters"])
+        if isinstance(self.c["episodes"], int):
+            self.c["episodes"] = [self.c["episodes"]]
+        if self.K > 1:
+            for table, rows in zip(self.tables, state["session_rows"], strict=True):
+                table.truncate(int(rows))
         run = state["running"]
         self.ep_return.copy_(run["ep_return"])
         self.ep_success.copy_(run["ep_success"])
         self.win_return, self.win_success = run["win_return"], run["win_success"]
         self.win_episodes = run["win_episodes"]
-        self.learn_sums = defaultdict(float, run["learn_sums"])
-        self.learn_counts = defaultdict(int, run["learn_counts"])
+        self.learn_sums = defaultdict(lambda: [0.0] * self.K, {k: list(v) for k, v in run["learn_sums"].items()})
+        self.learn_counts = defaultdict(lambda: [0] * self.K, {k: list(v) for k, v in run["learn_counts"].items()})
         self.session_returns = [list(r) for r in run.get("session_returns", [])]
         torch.set_rng_state(state["torch_rng"])
 
     # ------------------------------------------------------------ evaluation
     def _evaluate(self) -> dict:
-        ctx = self.ctx
+        ctx, K = self.ctx, self.K
         ctx.logger.begin_eval(self.c["frames"])
         policy = lambda td: self.algo.act(td, explore=False)  # noqa: E731
         stats = evaluate(policy, self.eval_env, self.exp.info.gamma, self.eval_seed, on_step=ctx.logger.eval_step)
         if self.sessions > 1:  # episode b of the evaluation is played by session b // (M / sessions)
             self.session_returns.append(stats.ret.view(self.sessions, -1).mean(1).tolist())
-        episodes = float(self.win_episodes)
-        self.c["episodes"] += int(episodes)
-        row = {
-            "frames": self.c["frames"], "episodes": self.c["episodes"], "wall_time_s": ctx.wall(), **stats.means(),
-            "train_return": float(self.win_return) / episodes if episodes else math.nan,
-            "train_success": float(self.win_success) / episodes if episodes else math.nan,
-            **{k: v / self.learn_counts[k] for k, v in self.learn_sums.items()}, **self.algo.diagnostics(),
-        }
-        ctx.write(self.metrics, row, self.c["frames"])
+        episodes = self.win_episodes.tolist()
+        returns, successes = self.win_return.tolist(), self.win_success.tolist()
+        diagnostics = self.algo.diagnostics()
+        rows = []
+        for k, part in enumerate(stats.split(K) if K > 1 else [stats]):
+            self.c["episodes"][k] += int(episodes[k])
+            learned = {key: v[k] / self.learn_counts[key][k] for key, v in self.learn_sums.items()
+                       if self.learn_counts[key][k]}
+            row = {
+                "frames": self.c["frames"], "episodes": self.c["episodes"][k], "wall_time_s": ctx.wall(),
+                **part.means(),
+                "train_return": returns[k] / episodes[k] if episodes[k] else math.nan,
+                "train_success": successes[k] / episodes[k] if episodes[k] else math.nan,
+                **learned, **{key: v[k] if K > 1 else v for key, v in diagnostics.items()},
+            }
+            prefix = f"{self.runs[k].label}/" if K > 1 else ""
+            ctx.write(self.tables[k], row, self.c["frames"], prefix=prefix)
+            rows.append(row)
         self._reset_window()
-        return row
+        return {key: sum(r[key] for r in rows) / K for key in ("eval_return", "eval_success")}
 
     # ------------------------------------------------------------------ loop
     def run(self) -> Outcome:
@@ -164,9 +235,9 @@ class TrainingLoop(Procedure):
             self.eval_env.close()
 
     def _loop(self, collector, bar) -> Outcome:
-        ctx, budget, B = self.ctx, self.exp.budget, self.algo.num_envs
+        ctx, budget, B = self.ctx, self.exp.budget, self.algo.num_envs // self.K
         try:
-            if self.metrics.rows == 0:
+            if self.tables[0].rows == 0:
                 self._evaluate()
                 self.c["next_eval"] = budget.eval_every
             for batch in collector:
@@ -174,8 +245,11 @@ class TrainingLoop(Procedure):
                     break
                 out = batch[:, 0]
                 for key, value in self.algo.learn(out).items():
-                    self.learn_sums[key] += value
-                    self.learn_counts[key] += 1
+                    sums, counts = self.learn_sums[key], self.learn_counts[key]
+                    for k, v in enumerate(value if isinstance(value, list) else [value]):
+                        if not math.isnan(v):  # NaN: this session made no update at this step
+                            sums[k] += v
+                            counts[k] += 1
                 self._count_episodes(out)
                 self.c["frames"] += B
                 bar.update(B)
@@ -202,34 +276,64 @@ class TrainingLoop(Procedure):
         self.ep_return += nxt.get((GROUP, "reward"))[:, 0, 0]
         if "success" in nxt.keys():
             self.ep_success |= nxt.get("success").view(-1)
-        self.win_return += (self.ep_return * done).sum()
-        self.win_success += (self.ep_success & done).sum()
-        self.win_episodes += done.sum()  # added to the total at the next evaluation: no device sync per step
+        K = self.K
+        self.win_return += (self.ep_return * done).view(K, -1).sum(1)
+        self.win_success += (self.ep_success & done).view(K, -1).sum(1)
+        self.win_episodes += done.view(K, -1).sum(1)  # added to the totals at the next evaluation: no sync per step
         self.ep_return.masked_fill_(done, 0.0)
         self.ep_success.masked_fill_(done, False)
 
-    def _finish(self) -> Outcome:
-        rows = self.metrics.read()
-        wall = self.ctx.wall()
-        summary = {
+    def _summary(self, rows: list[dict[str, float]], k: int, wall: float) -> dict:
+        return {
             **summarize(rows),
             "frames": self.c["frames"],
-            "episodes": self.c["episodes"],
+            "episodes": self.c["episodes"][k],
             "evaluations": len(rows),
             "wall_time_s": wall,
             "frames_per_s": self.c["frames"] / wall if wall > 0 else math.nan,
         }
+
+    def _finish(self) -> Outcome:
+        wall = self.ctx.wall()
+        if self.K > 1:
+            return self._finish_sessions(wall)
+        rows = self.tables[0].read()
+        summary = self._summary(rows, 0, wall)
         if self.session_returns:  # independent sessions: report.py counts each one as a sample
             curves = list(zip(*self.session_returns, strict=True))  # [sessions][evaluations]
             summary["per_session"] = {"sessions": {
                 "auc_return": [curve_auc(c) for c in curves], "final_return": [curve_final(c) for c in curves],
                 **self.algo.session_metrics()}}
         frames = [r["frames"] for r in rows]
-        panels = [Panel(label, {"greedy": (frames, [[r[key] for r in rows]])}) for key, label in (
-            ("eval_return", "greedy return"), ("eval_discounted_return", "greedy discounted return"),
-            ("eval_success", "greedy success"))]
+        panels = [Panel(label, {"greedy": (frames, [[r[key] for r in rows]])}) for key, label in CURVES]
         headline = (f"final return {summary['final_return']:.3f} (discounted {summary['final_discounted_return']:.3f}), "
                     f"success {summary['final_success']:.2f}, AUC return {summary['auc_return']:.3f} | "
                     f"{summary['frames']} frames in {wall:.1f} s ({summary['frames_per_s']:.0f} frames/s)")
+        return self.ctx.finish(summary, panels=panels, title=f"{self.exp.algo.name} on {self.exp.info.name}",
+                               headline=headline)
+
+    def _finish_sessions(self, wall: float) -> Outcome:
+        """Each session's summary.json in its own directory; the job's lists them, with one curve per arm."""
+        per_arm: dict[str, list[list[dict]]] = defaultdict(list)
+        finals = []
+        for k, (run, table) in enumerate(zip(self.runs, self.tables, strict=True)):
+            rows = table.read()
+            summary = {"status": "completed", "algo": self.exp.algo.name, "env": self.exp.info.name,
+                       "seed": run.seed, "device": str(self.device), **self._summary(rows, k, wall),
+                       "batched": {"job": str(self.ctx.run_dir), "sessions": self.K}}
+            write_json(Path(table.path).parent / "summary.json", summary)
+            arm = ",".join(f"{key}={v}" for key, v in run.values.items()) or "seeds"
+            per_arm[arm].append(rows)
+            finals.append(summary["final_return"])
+        frames = [r["frames"] for r in self.tables[0].read()]
+        panels = [Panel(label, {arm: (frames, [[r[key] for r in rows] for rows in runs])
+                                for arm, runs in per_arm.items()}) for key, label in CURVES]
+        total = self.K * self.c["frames"]
+        summary = {"frames": self.c["frames"], "sessions": [run.label for run in self.runs], "wall_time_s": wall,
+                   "session_frames_per_s": total / wall if wall > 0 else math.nan,
+                   "mean_final_return": sum(finals) / len(finals)}
+        headline = (f"{self.K} sessions × {self.c['frames']} frames in {wall:.1f} s "
+                    f"({summary['session_frames_per_s']:.0f} frames/s in all); mean final return "
+                    f"{summary['mean_final_return']:.3f}; one run directory per session in {self.ctx.run_dir}")
         return self.ctx.finish(summary, panels=panels, title=f"{self.exp.algo.name} on {self.exp.info.name}",
                                headline=headline)

@@ -181,12 +181,12 @@ def test_traces_past_the_episode_end_are_zero_padded_and_masked():
 def test_fifo_evicts_whole_oldest_episodes():
     order = []
     buf = filled_buffer(episodes=200, capacity=10, order=order)
-    kept = buf.complete.nonzero().squeeze(-1)
+    kept = buf.complete[:, 0].nonzero().squeeze(-1)
     ids = (buf.obs[kept, 0, 0, 0] // 100).long().tolist()
     assert sorted(ids) == sorted(order[-len(ids):]), "the buffer holds the most recent finished episodes"
     assert len(ids) >= 10 - 2, "all slots but those of the episodes in progress"
     for e in kept.tolist():  # whole episodes: every step of each kept episode is still there
-        L = int(buf.length[e])
+        L = int(buf.length[e, 0])
         assert torch.equal(buf.obs[e, :L, 0, 0] % 100, torch.arange(L).float())
 
 
@@ -449,8 +449,8 @@ def test_both_backward_paths_train_dec_hdrqn_to_the_same_parameters():
         out, td = env_.step_and_maybe_reset(algos[0].act(td, explore=True))
         for algo in algos:
             algo.learn(out.clone())
-        updates = algos[0].updates
-    assert algos[1].updates == updates
+        updates = algos[0].updates[0]
+    assert algos[1].updates[0] == updates
     assert torch.allclose(algos[0].net.flat, algos[1].net.flat, atol=1e-5)
     assert not torch.allclose(algos[0].net.flat, algos[1].loss.target_value_network_params["flat"])  # it learned
 
@@ -475,7 +475,7 @@ def test_backward_autograd_acts_and_learns_through_forward_autograd(monkeypatch)
         algo = exp.algorithm(exp.algo, exp.info, "cpu", 0)
         env = make_env(exp.env, num_envs=4, seed=0)
         td = env.reset()
-        while algo.updates == 0:
+        while algo.updates[0] == 0:
             out, td = env.step_and_maybe_reset(algo.act(td, explore=True))
             algo.learn(out)
         assert (False in calls, True in calls) == ((True, True) if backward == "autograd" else (False, False))
@@ -489,7 +489,7 @@ def test_the_beta_schedule_reaches_the_loss_in_training(tmp_path, monkeypatch):
     seen, forward = [], HystereticDQNLoss.forward
 
     def spy(self, batch):
-        seen.append(self.beta)
+        seen.append(float(torch.as_tensor(self.beta).max()))
         return forward(self, batch)
 
     monkeypatch.setattr(HystereticDQNLoss, "forward", spy)

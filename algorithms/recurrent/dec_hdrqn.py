@@ -7,26 +7,41 @@ the team reward only. Per collected frame it makes ``updates_per_frame`` gradien
 target network is hard-updated every ``target_update_every`` updates. ε decays linearly; β may follow a linear
 schedule from ``beta`` to ``beta_end``. ``algo=dec_drqn`` is the same learner with β = 1.
 
+Seed-batched (``seeds`` = S > 1, optionally ``algo.vary``): one instance trains K independent runs ("sessions") —
+their networks are the row blocks of one stacked parameter (K·n agent rows), their buffers the column blocks of
+one CERT buffer, their episodes the K blocks of one batched environment — while each keeps its own generators
+(network initialisation, exploration, CERT sampling), warm-up, update credit, Adam state, target-update schedule,
+ε and β (``algorithms/recurrent/sessions.py``). Session k therefore computes exactly what a run of its own with
+its seed computes; every tensor operation of acting and learning serves all K.
+
 The policy carries its recurrent state in the TensorDict (``("agents", "rnn_h")``, ``("agents", "rnn_c")`` at the
 root, kept across steps by TorchRL's step_mdp) and zeroes it where ``is_init`` marks an episode start.
 """
 
 from __future__ import annotations
 
+import dataclasses
+import itertools
 from dataclasses import dataclass
+from typing import Any
 
 import torch
 from tensordict import TensorDict, TensorDictBase
 from torchrl.data import Unbounded
-from torchrl.objectives import HardUpdate
 
-from algorithms.base import Algorithm
+from algorithms.base import Algorithm, Session
 from algorithms.exploration import epsilon_greedy, linear_schedule
 from algorithms.recurrent.cert import CERTBuffer
 from algorithms.recurrent.hysteretic_loss import HystereticDQNLoss
 from algorithms.recurrent.network import BACKWARDS, RecurrentQNetwork
-from dectl.schema import ConfigError, param, prob
+from algorithms.recurrent.sessions import SessionAdam, SessionHardUpdate, clip_per_session
+from dectl.schema import ConfigError, check_ranges, param, prob
 from envs.base import GROUP, EnvInfo
+
+
+VARIABLE = ("beta", "beta_end", "beta_frames", "epsilon_start", "epsilon_end", "epsilon_frames", "concurrent", "lr")
+"""Options that may differ between the sessions of one seed-batched job (everything else fixes shapes or the
+update schedule of the shared tensors)."""
 
 
 @dataclass
@@ -56,8 +71,28 @@ class DecHDRQNConfig:
     backward: str = param("written", "gradients of the network and loss: written (written-out backward passes, "
                                      "fast on CPU) or autograd (plain autograd: edit the network here)",
                           choices=BACKWARDS)
+    vary: dict[str, list[Any]] | None = param(None, "seed-batched arms, e.g. {beta:[0.2,1.0]}: option -> values "
+                                                    "(beta, beta_end, beta_frames, epsilon_start, epsilon_end, "
+                                                    "epsilon_frames, concurrent, lr); the job trains every "
+                                                    "combination for each of its seeds")
 
     def check(self, prefix: str) -> None:
+        for key, values in (self.vary or {}).items():
+            if key not in VARIABLE:
+                raise ConfigError(f"{prefix}.vary.{key}: only {', '.join(VARIABLE)} may differ between the sessions "
+                                  f"of one job; runs that differ in {key} must be separate jobs.")
+            if not isinstance(values, list) or not values:
+                raise ConfigError(f"{prefix}.vary.{key} must be a non-empty list of values (got {values!r}).")
+            kind = type(getattr(DecHDRQNConfig(), key) if key != "beta_end" else 1.0)
+            for i, v in enumerate(values):
+                if kind is float and isinstance(v, int) and not isinstance(v, bool):
+                    values[i] = v = float(v)
+                if type(v) is not kind:
+                    raise ConfigError(f"{prefix}.vary.{key} holds {v!r}, which is not a {kind.__name__}.")
+                try:
+                    check_ranges(dataclasses.replace(self, vary=None, **{key: v}), prefix)
+                except (ConfigError, TypeError) as err:
+                    raise ConfigError(f"{prefix}.vary.{key}: {err}") from None
         if self.buffer_episodes < max(self.batch_size, self.num_envs + 1):
             raise ConfigError(
                 f"{prefix}.buffer_episodes ({self.buffer_episodes}) must hold at least one minibatch "
@@ -75,45 +110,95 @@ class DecHDRQN(Algorithm):
     name = "dec_hdrqn"
     Config = DecHDRQNConfig
     metric_keys = ("loss", "td_error", "q", "updates", "epsilon", "beta")
+    batches_sessions = True
 
-    def __init__(self, config: DecHDRQNConfig, info: EnvInfo, device, seed: int):
+    @classmethod
+    def sessions_of(cls, config: DecHDRQNConfig, seed: int, seeds: int) -> list[Session]:
+        vary = config.vary or {}
+        arms = [dict(zip(vary, values, strict=True)) for values in itertools.product(*vary.values())]
+        if (seeds > 1 or len(arms) > 1) and config.share_params:
+            raise ConfigError("algo.share_params=true trains one network per team and cannot be seed-batched; "
+                              "run the seeds as a sweep (-m seed=...) with seeds=1 and no algo.vary.")
+        sessions = []
+        for values in arms:
+            for s in range(seed, seed + seeds):
+                label = ",".join([*(f"{k}={v}" for k, v in values.items()), f"seed={s}"])
+                sessions.append(Session(label, s, dataclasses.replace(config, vary=None, **values), values))
+        return sessions
+
+    def __init__(self, config: DecHDRQNConfig, info: EnvInfo, device, seed: int,
+                 sessions: list[Session] | None = None):
         super().__init__(config, info, device, seed)
-        self.net = RecurrentQNetwork(info.n_agents, info.obs_dim, info.max_actions, config.share_params,
+        self.sessions = sessions or [Session("", seed, config)]
+        K, n = self.K, self.n = len(self.sessions), info.n_agents
+        self.configs = [s.config for s in self.sessions]
+        self.rngs = [self.rng] + [torch.Generator(device=self.device) for _ in self.sessions[1:]]
+        for g, s in zip(self.rngs, self.sessions, strict=True):
+            g.manual_seed(int(s.seed))
+        flats = []
+        for s in self.sessions:  # each session's networks are initialised as its own run's would be
+            torch.manual_seed(int(s.seed))
+            flats.append(RecurrentQNetwork(n, info.obs_dim, info.max_actions, config.share_params).flat.data)
+        self.net = RecurrentQNetwork(K * n, info.obs_dim, info.max_actions, config.share_params,
                                      backward=config.backward).to(self.device)
+        with torch.no_grad():
+            self.net.flat.copy_(torch.cat(flats))
         self._valid = self.valid_actions()
-        self.loss = HystereticDQNLoss(self.net, info.gamma, config.beta, self._valid, config.backward).to(self.device)
-        self.target_updater = HardUpdate(self.loss, value_network_update_interval=config.target_update_every)
-        self.optimizer = torch.optim.Adam(self.loss.parameters(), lr=config.lr, fused=True)
-        self.buffer = CERTBuffer(config.buffer_episodes, info.horizon, info.n_agents, info.obs_dim,
-                                 streams=config.num_envs, seed=seed, concurrent=config.concurrent,
+        self.loss = HystereticDQNLoss(self.net, info.gamma, 1.0, self._valid.repeat(K, 1), config.backward,
+                                      sessions=K).to(self.device)
+        self.optimizer = SessionAdam(self.net.flat, K, [c.lr for c in self.configs])
+        self.target_updater = SessionHardUpdate(self.net.flat, self.loss.target_value_network_params.get("flat"), K,
+                                                config.target_update_every)
+        self.buffer = CERTBuffer(config.buffer_episodes, info.horizon, n, info.obs_dim, streams=config.num_envs,
+                                 seed=[s.seed for s in self.sessions], concurrent=[c.concurrent for c in self.configs],
                                  device=self.device, state_size=self.net.hidden if config.burn_in else 0)
-        self.updates = 0
-        self._credit = 0.0
+        self.updates = [0] * K
+        self._credit = [0.0] * K
+
+    @property
+    def num_envs(self) -> int:
+        return self.K * int(self.config.num_envs)
+
+    def _epsilons(self) -> list[float]:
+        return [linear_schedule(c.epsilon_start, c.epsilon_end, c.epsilon_frames, self.frames) for c in self.configs]
+
+    def _betas(self) -> list[float]:
+        return [c.beta if c.beta_end is None else linear_schedule(c.beta, c.beta_end, c.beta_frames, self.frames)
+                for c in self.configs]
 
     @property
     def epsilon(self) -> float:
-        c = self.config
-        return linear_schedule(c.epsilon_start, c.epsilon_end, c.epsilon_frames, self.frames)
+        return self._epsilons()[0]
 
     @property
     def beta(self) -> float:
-        c = self.config
-        return c.beta if c.beta_end is None else linear_schedule(c.beta, c.beta_end, c.beta_frames, self.frames)
+        return self._betas()[0]
+
+    def _to_rows(self, x: torch.Tensor) -> torch.Tensor:
+        """[K·B, n, ...] (session-major episodes) → [B, K·n, ...] (the network's agent rows)."""
+        K, n = self.K, self.n
+        return x.reshape(K, -1, n, *x.shape[2:]).transpose(0, 1).reshape(-1, K * n, *x.shape[2:])
+
+    def _from_rows(self, x: torch.Tensor) -> torch.Tensor:
+        K, n = self.K, self.n
+        return x.reshape(-1, K, n, *x.shape[2:]).transpose(0, 1).reshape(-1, n, *x.shape[2:])
 
     @torch.no_grad()
     def act(self, td: TensorDictBase, explore: bool) -> TensorDictBase:
         obs = td.get((GROUP, "observation"))
-        B = obs.shape[0]
+        rows = self._to_rows(obs)
+        B = rows.shape[0]
         h, c = td.get((GROUP, "rnn_h"), None), td.get((GROUP, "rnn_c"), None)
-        if h is None:
-            h, c = self.net.initial_state(B, self.device)
+        h, c = self.net.initial_state(B, self.device) if h is None else (self._to_rows(h), self._to_rows(c))
         is_init = td.get("is_init", None)
-        reset = None if is_init is None else is_init.view(B, 1, 1).expand(B, 1, self.info.n_agents)
-        q, (h, c) = self.net(obs.unsqueeze(1), (h, c), reset)
-        action = epsilon_greedy(q[:, 0], self._valid, self.epsilon if explore else 0.0, self.rng)
+        reset = None if is_init is None else self._to_rows(is_init.view(-1, 1).expand(-1, self.n)).unsqueeze(1)
+        q, (h, c) = self.net(rows.unsqueeze(1), (h, c), reset)
+        q = self._from_rows(q[:, 0]).view(self.K, B, self.n, -1)
+        eps = self._epsilons() if explore else [0.0] * self.K
+        action = torch.cat([epsilon_greedy(q[k], self._valid, eps[k], self.rngs[k]) for k in range(self.K)])
         td.set((GROUP, "action"), action)
-        td.set((GROUP, "rnn_h"), h)
-        td.set((GROUP, "rnn_c"), c)
+        td.set((GROUP, "rnn_h"), self._from_rows(h))
+        td.set((GROUP, "rnn_c"), self._from_rows(c))
         return td
 
     def output_spec(self, batch: int):
@@ -123,64 +208,85 @@ class DecHDRQN(Algorithm):
             spec[GROUP, key] = Unbounded(shape=shape, device=self.device)
         return spec
 
-    def learn(self, td: TensorDictBase) -> dict[str, float]:
-        super().learn(td)
+    def learn(self, td: TensorDictBase) -> dict[str, float | list[float]]:
+        """One step of every session's episodes; returns each statistic's mean over this step's updates, per
+        session (NaN for a session without updates; plain numbers when the job has one session)."""
+        self.frames += td.batch_size[0] // self.K
         nxt = td.get("next")
         self.buffer.add(
             td.get((GROUP, "observation")), td.get((GROUP, "action")), nxt.get((GROUP, "reward")).squeeze(-1),
             nxt.get((GROUP, "observation")), nxt.get((GROUP, "terminated")).squeeze(-1), nxt.get("done").view(-1),
             torch.cat([td.get((GROUP, "rnn_h")), td.get((GROUP, "rnn_c"))], -1) if self.config.burn_in else None,
         )
-        if len(self.buffer) < self.config.warmup_episodes:
+        finished = self.buffer.finished()
+        B = int(self.config.num_envs)
+        for k, c in enumerate(self.configs):
+            if finished[k] >= c.warmup_episodes:
+                self._credit[k] += B * c.updates_per_frame
+        sums = torch.zeros(3, self.K, dtype=torch.float64)
+        counts = torch.zeros(self.K, dtype=torch.float64)
+        while True:
+            active = [credit >= 1.0 for credit in self._credit]
+            if not any(active):
+                break
+            self._credit = [credit - 1.0 if on else credit for credit, on in zip(self._credit, active, strict=True)]
+            on = torch.tensor(active)
+            sums += self.update(active) * on
+            counts += on
+        if not counts.any():
             return {}
-        self._credit += td.batch_size[0] * self.config.updates_per_frame
-        stats, n = {}, 0
-        while self._credit >= 1.0:
-            self._credit -= 1.0
-            for key, value in self.update().items():
-                stats[key] = stats.get(key, 0.0) + value
-            n += 1
-        return {k: v / n for k, v in stats.items()} if n else {}
+        means = (sums / counts).tolist()  # NaN where a session made no update
+        out = {key: means[i] for i, key in enumerate(("loss", "td_error", "q"))}
+        return out if self.K > 1 else {key: v[0] for key, v in out.items()}
 
-    def update(self) -> dict[str, float]:
-        """One gradient step on a concurrent minibatch of traces."""
-        c = self.config
-        sample = self.buffer.sample(c.batch_size, c.trace_length, c.burn_in)
+    def update(self, active: list[bool] | None = None) -> torch.Tensor:
+        """One gradient step of the ``active`` sessions (all: None) on concurrent minibatches of traces; returns
+        [3, K] (loss, |δ|, Q taken) per session (float64 on the CPU)."""
+        c, K = self.config, self.K
+        active = [True] * K if active is None else active
+        sample = self.buffer.sample(c.batch_size, c.trace_length, c.burn_in, active=active)
         keys = ("obs", "action", "reward", "terminated", "mask") + (
             ("burn_obs", "burn_state", "burn_reset") if c.burn_in else ())
         batch = TensorDict({k: sample[k] for k in keys}, batch_size=[c.batch_size])
-        self.loss.beta = self.beta
+        self.loss.beta = torch.tensor(self._betas(), device=self.device).repeat_interleave(self.n)
         out = self.loss(batch)
-        self.optimizer.zero_grad(set_to_none=True)
+        self.net.flat.grad = None
         out["loss"].backward()
         if c.grad_clip > 0:
-            torch.nn.utils.clip_grad_norm_(self.loss.parameters(), c.grad_clip)
-        self.optimizer.step()
-        self.target_updater.step()
-        self.updates += 1
-        return {"loss": float(out["loss_value"]), "td_error": float(out["td_error"]), "q": float(out["q"])}
+            clip_per_session(self.net.flat.grad, K, c.grad_clip)
+        self.optimizer.step(torch.tensor(active, device=self.device))
+        self.target_updater.step(active)
+        self.updates = [u + int(on) for u, on in zip(self.updates, active, strict=True)]
+        return torch.stack([out["loss_value"], out["td_error"], out["q"]]).double().cpu()
 
-    def diagnostics(self) -> dict[str, float]:
-        return {"epsilon": self.epsilon, "beta": self.beta, "updates": float(self.updates)}
+    def diagnostics(self) -> dict[str, float | list[float]]:
+        out = {"epsilon": self._epsilons(), "beta": self._betas(), "updates": [float(u) for u in self.updates]}
+        return out if self.K > 1 else {key: v[0] for key, v in out.items()}
 
     def state_dict(self):
         return {
             **super().state_dict(),
+            "rngs": [g.get_state() for g in self.rngs],
             "loss": self.loss.state_dict(),
             "optimizer": self.optimizer.state_dict(),
             "buffer": self.buffer.state_dict(),
-            "updates": self.updates,
-            "credit": self._credit,
-            "target_counter": int(self.target_updater.counter),
+            "updates": list(self.updates),
+            "credit": list(self._credit),
+            "target_counter": list(self.target_updater.counter),
         }
 
     def load_state_dict(self, state):
         super().load_state_dict(state)
+        for g, s in zip(self.rngs, state["rngs"], strict=True):
+            g.set_state(s)
         self.loss.load_state_dict(state["loss"])
         self.optimizer.load_state_dict(state["optimizer"])
         self.buffer.load_state_dict(state["buffer"])
-        self.updates, self._credit = int(state["updates"]), float(state["credit"])
-        self.target_updater.counter = int(state["target_counter"])
+        self.updates = [int(u) for u in state["updates"]]
+        self._credit = [float(x) for x in state["credit"]]
+        self.target_updater.counter = [int(x) for x in state["target_counter"]]
+        if len(self.updates) != self.K:
+            raise ValueError(f"the checkpoint holds {len(self.updates)} sessions, this job {self.K}")
 
 
 class DecDRQN(DecHDRQN):

@@ -12,7 +12,9 @@ observations from a zero recurrent state — or, when the batch carries a burn-i
 target network is TorchRL's target-parameter copy, updated with ``torchrl.objectives.HardUpdate``; it runs in the
 same call as the online network, as constant parameter rows that receive no gradient. The TD part's gradient is
 written out (``backward="written"``, one autograd node); ``backward="autograd"`` computes the same loss with plain
-differentiable operations (:func:`hysteretic_td`).
+differentiable operations (:func:`hysteretic_td`). β is a number or one value per agent row [n] (seed-batched
+sessions with different β); with ``sessions`` K the agent rows are K sessions' teams and the statistics are per
+session ([K], each summed over its own rows only).
 """
 
 from __future__ import annotations
@@ -21,18 +23,22 @@ import torch
 from tensordict import TensorDict, TensorDictBase
 from torchrl.objectives import LossModule
 
+from algorithms.recurrent.sessions import session_sums
+
 
 class HystereticDQNLoss(LossModule):
     """Inputs (TensorDict [batch]): ``obs`` [b, τ+1, n, d], ``action``/``reward``/``terminated``/``mask``
-    [b, τ, n]. Outputs: ``loss`` (to minimise), ``td_error`` (mean |δ| over valid steps), ``q`` (mean Q taken)."""
+    [b, τ, n]. Outputs: ``loss`` (to minimise), and per session [K]: ``loss_value``, ``td_error`` (mean |δ| over
+    valid steps), ``q`` (mean Q taken)."""
 
     value_network: torch.nn.Module
     value_network_params: TensorDictBase
     target_value_network_params: TensorDictBase
 
     def __init__(self, value_network: torch.nn.Module, gamma: float, beta: float = 1.0,
-                 valid_actions: torch.Tensor | None = None, backward: str = "written"):
+                 valid_actions: torch.Tensor | None = None, backward: str = "written", sessions: int = 1):
         super().__init__()
+        self.sessions = sessions
         self.td_loss = _HystereticTD.apply if backward == "written" else hysteretic_td
         self.convert_to_functional(value_network, "value_network", create_target_params=True)
         self._param_keys = {".".join(k) if isinstance(k, tuple) else k: k  # name the network takes → TensorDict key
@@ -70,16 +76,13 @@ class HystereticDQNLoss(LossModule):
             best = q_next.argmax(-1, keepdim=True)
             target = reward + self.gamma * (~terminated).float() * q_target[:, 1:].gather(-1, best).squeeze(-1)
         loss, taken, delta = self.td_loss(q, target, action, mask, self.beta)  # taken, δ: [b, τ, n]
-        valid = mask.sum().clamp(min=1.0)
-        return TensorDict(
-            {
-                "loss": loss,
-                "loss_value": loss.detach(),
-                "td_error": (delta.abs() * mask).sum() / valid,
-                "q": (taken * mask).sum() / valid,
-            },
-            batch_size=[],
-        )
+        K = self.sessions
+        with torch.no_grad():
+            valid = session_sums(mask, K).clamp(min=1.0)
+            per_step = torch.where(delta < 0, self.beta * delta, delta) * delta * mask / mask.sum((0, 1)).clamp(min=1.0)
+            stats = {"loss_value": session_sums(per_step, K), "td_error": session_sums(delta.abs() * mask, K) / valid,
+                     "q": session_sums(taken * mask, K) / valid}
+        return TensorDict({"loss": loss, **stats}, batch_size=[])
 
 
 def hysteretic_td(q, target, action, mask, beta):
@@ -87,7 +90,8 @@ def hysteretic_td(q, target, action, mask, beta):
     also the taken Q-values and δ (no gradient). ``q`` [b, τ+1, n, A]; the rest [b, τ, n]."""
     taken = q[:, :-1].gather(-1, action.unsqueeze(-1)).squeeze(-1)
     delta = target - taken
-    weight = torch.where(delta < 0, torch.full_like(delta, beta), torch.ones_like(delta))
+    weight = torch.where(delta < 0, torch.as_tensor(beta, dtype=delta.dtype, device=delta.device).expand_as(delta),
+                         torch.ones_like(delta))
     per_agent = (weight * delta.square() * mask).sum((0, 1)) / mask.sum((0, 1)).clamp(min=1.0)
     return per_agent.sum(), taken.detach(), delta.detach()
 

@@ -158,6 +158,7 @@ class QuadrotorEnv(BatchedDecPOMDP):
 
     step_info = {"duration": torch.float32, "crashed": torch.bool}
     eval_metric_keys = ("eval_crashed", "eval_duration")
+    supports_sessions = False  # the physics draws wind and detector noise outside rand/randint's rows
 
     def __init__(self, config: QuadrotorConfig, num_envs: int = 1, device="cpu", seed: int | None = None):
         self.config = config
