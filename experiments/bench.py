@@ -5,6 +5,7 @@
     python experiments/bench.py external   # env=pettingzoo (both adapters) vs the raw PettingZoo env
     python experiments/bench.py memory     # MAST state size at B=65536 and resident memory over 10^4 steps
     python experiments/bench.py train      # dec_hdrqn on mast_reference 4x4 and 6x6: speed and time to target
+    python experiments/bench.py train --sweep   # the C1 preset's sweep: one run at a time vs seed-batched jobs
     python experiments/bench.py advising   # a training step (act, step, learn) of every teaching baseline vs none
     python experiments/bench.py workers    # env=pettingzoo with its copies on 0, 1 and 2 Ray actors
     python experiments/bench.py launchers  # wall-clock of one small sweep with the basic, joblib and Ray launchers
@@ -257,8 +258,62 @@ ANCHOR = {4: {"frames_per_s": 160, "updates_per_s": 32, "seconds_to_target": 290
 TARGETS = {4: 0.63, 6: 0.25}
 
 
+def _sweep_job(algo: str, grid: int, seed: int, seeds: int, frames: int) -> tuple[float, dict]:
+    """Wall-clock of one job of the C1 preset (``seeds`` sessions from ``seed``) and its job summary."""
+    cfg = compose(["+experiment=c1_hysteresis", f"algo={algo}", f"env.grid={grid}", f"seed={seed}", f"seeds={seeds}",
+                   f"budget.frames={frames}", "budget.checkpoint_every=1000000000", "budget.progress=false"])
+    exp = validate(cfg)
+    with tempfile.TemporaryDirectory() as run_dir:
+        start = time.perf_counter()
+        summary = run_experiment(exp, run_dir).summary
+        wall = time.perf_counter() - start
+        first = Path(run_dir) / "seed=0" / "metrics.csv" if seeds > 1 else Path(run_dir) / "metrics.csv"
+        summary["updates"] = read_metrics(first)[-1]["updates"]
+    summary["batch_size"] = exp.algo.batch_size
+    return wall, summary
+
+
+def session_bytes(algo: str, grid: int, seeds: int) -> float:
+    """Memory of one session of a ``seeds``-session job: its CERT block, parameters, target, gradient, Adam."""
+    exp = validate(compose(["+experiment=c1_hysteresis", f"algo={algo}", f"env.grid={grid}", f"seeds={seeds}"]))
+    learner = exp.algorithm(exp.algo, exp.info, "cpu", 0, sessions=exp.algorithm.sessions_of(exp.algo, 0, seeds))
+    return (learner.buffer.nbytes + 5 * learner.net.flat.numel() * 4) / seeds
+
+
+def bench_sweep(args) -> list[dict]:
+    """The C1 preset (grids × {dec_drqn, dec_hdrqn} × seeds) at ``--sweep-frames`` frames per run, one process at a
+    time: each run alone (measured on ``--sweep-sample`` seeds per cell, scaled to all seeds) vs one seed-batched
+    job per cell (measured)."""
+    rows, total_single, total_batched = [], 0.0, 0.0
+    n, frames = args.sweep_seeds, args.sweep_frames
+    for grid in args.sweep_grids:
+        for algo in ("dec_drqn", "dec_hdrqn"):
+            singles = [_sweep_job(algo, grid, seed, 1, frames) for seed in range(args.sweep_sample)]
+            single = statistics.mean(w for w, _ in singles)
+            batched, summary = _sweep_job(algo, grid, 0, n, frames)
+            total_single += single * n
+            total_batched += batched
+            rows.append({"algo": algo, "grid": grid, "runs": n, "frames": frames,
+                         "one_at_a_time_s": single * n, "batched_s": batched, "speedup": single * n / batched,
+                         "updates_per_s_alone": statistics.mean(s["updates"] / w for w, s in singles),
+                         "updates_per_s_per_session": summary["updates"] / batched,
+                         "updates_per_s_total": summary["updates"] / batched * n,
+                         "traces_per_s_total": summary["updates"] / batched * n * summary["batch_size"],
+                         "MB_per_session": session_bytes(algo, grid, n) / 2**20})
+    paper = 1_000_000 / frames
+    rows.append({"algo": "all", "grid": "+".join(map(str, args.sweep_grids)), "runs": n * 2 * len(args.sweep_grids),
+                 "frames": frames, "one_at_a_time_s": total_single, "batched_s": total_batched,
+                 "speedup": total_single / total_batched, "paper_budget_h_alone": total_single * paper / 3600,
+                 "paper_budget_h_batched": total_batched * paper / 3600})
+    keys = list(dict.fromkeys(k for r in rows for k in r))
+    print_table([{k: r.get(k, "") for k in keys} for r in rows], keys)
+    return rows
+
+
 def bench_train(args) -> list[dict]:
     """Greedy discounted return Σγᵗrₜ (200 episodes per evaluation) over wall-clock time, median over seeds."""
+    if args.sweep:
+        return bench_sweep(args)
     for item in args.algo:
         if "=" not in item:
             raise SystemExit(f"--algo takes KEY=VALUE pairs of dec_hdrqn's config, got {item!r}")
@@ -380,6 +435,12 @@ def main(argv=None) -> None:
     parser.add_argument("--algo", nargs="+", default=[], metavar="KEY=VALUE",
                         help="train: dec_hdrqn settings other than the defaults, e.g. batch_size=128 lr=0.002")
     parser.add_argument("--jobs", type=int, default=8, help="launchers: jobs of the sweep")
+    parser.add_argument("--sweep", action="store_true", help="train: the C1 preset's sweep, alone vs seed-batched")
+    parser.add_argument("--sweep-grids", type=int, nargs="+", default=[3, 4, 5, 6], help="train --sweep: grids")
+    parser.add_argument("--sweep-seeds", type=int, default=10, help="train --sweep: seeds per cell")
+    parser.add_argument("--sweep-frames", type=int, default=5_000, help="train --sweep: frames per run")
+    parser.add_argument("--sweep-sample", type=int, default=2,
+                        help="train --sweep: seeds per cell timed alone (scaled to --sweep-seeds)")
     args = parser.parse_args(argv)
     args.batches = args.batches or ([1024] if args.what == "advising" else list(BATCHES))
     if args.threads:

@@ -38,7 +38,6 @@ from algorithms.recurrent.sessions import SessionAdam, SessionHardUpdate, clip_p
 from dectl.schema import ConfigError, check_ranges, param, prob
 from envs.base import GROUP, EnvInfo
 
-
 VARIABLE = ("beta", "beta_end", "beta_frames", "epsilon_start", "epsilon_end", "epsilon_frames", "concurrent", "lr")
 """Options that may differ between the sessions of one seed-batched job (everything else fixes shapes or the
 update schedule of the shared tensors)."""
