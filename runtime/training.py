@@ -331,9 +331,9 @@ class TrainingLoop(Procedure):
         total = self.K * self.c["frames"]
         summary = {"frames": self.c["frames"], "sessions": [run.label for run in self.runs], "wall_time_s": wall,
                    "session_frames_per_s": total / wall if wall > 0 else math.nan,
-                   "mean_final_return": sum(finals) / len(finals)}
+                   "final_return": sum(finals) / len(finals)}
         headline = (f"{self.K} sessions × {self.c['frames']} frames in {wall:.1f} s "
                     f"({summary['session_frames_per_s']:.0f} frames/s in all); mean final return "
-                    f"{summary['mean_final_return']:.3f}; one run directory per session in {self.ctx.run_dir}")
+                    f"{summary["final_return"]:.3f}; one run directory per session in {self.ctx.run_dir}")
         return self.ctx.finish(summary, panels=panels, title=f"{self.exp.algo.name} on {self.exp.info.name}",
                                headline=headline)

@@ -13,10 +13,12 @@ from runtime.config import validate
 CONF = Path(__file__).resolve().parents[1] / "conf"
 PRESETS = sorted(p.stem for p in (CONF / "experiment").glob("*.yaml"))
 SWEEPS = {  # preset: (env, algo, budget, sweeper params)
-    "c1_hysteresis": ("mast", "dec_hdrqn", "paper",
-                      {"algo": "dec_drqn,dec_hdrqn", "env.grid": "3,4,5,6", "seed": "range(10)"}),
-    "c2_cert": ("mast", "dec_hdrqn", "paper", {"algo.concurrent": "true,false", "seed": "range(10)"}),
-    "c3_beta": ("mast", "dec_hdrqn", "paper", {"algo.beta": "0.1,0.2,0.4,0.6,0.8,1.0", "seed": "range(10)"}),
+    "c1_hysteresis": ("mast", "dec_hdrqn", "paper", {"algo": "dec_drqn,dec_hdrqn", "env.grid": "3,4,5,6"}),
+    "c1_grids": ("mast", "dec_hdrqn", "paper", {"env": "mast,mast_reference", "env.grid": "3,4,5,6,7,8",
+                                                 "env.n_agents": "2,3"}),
+    "c2_cert": ("mast", "dec_hdrqn", "paper", {}),
+    "c3_beta": ("mast", "dec_hdrqn", "paper", {}),
+    "c3_beta_schedule": ("mast", "dec_hdrqn", "paper", {}),
     "c4_specialization": ("mamt", "dec_hdrqn", "paper", {"seed": "range(10)"}),
     "teaching_baselines": ("hallway", "no_teaching", "teaching", {
         "algo": "no_teaching,ask_important,ask_uncertain,early_advising,importance_advising,early_correcting,"
@@ -28,6 +30,13 @@ SWEEPS = {  # preset: (env, algo, budget, sweeper params)
                                   {"scenario": "same,transfer,heterogeneous_learners,heterogeneous_actions"}),
     "c9_comm_cost": ("hallway", "lectr", "default", {"algo.cost": "0.0,0.05,0.2,0.5,1.0,2.0"}),
     "quadrotor_capture": ("quadrotor", "dec_hdrqn", "default", {"algo": "random,dec_drqn,dec_hdrqn", "seed": "range(5)"}),
+}
+
+
+SEED_BATCHED = {  # preset: the arms of each job's sessions
+    "c1_hysteresis": [{}], "c1_grids": [{"beta": 0.4}, {"beta": 1.0}],
+    "c2_cert": [{"concurrent": True}, {"concurrent": False}],
+    "c3_beta": [{"beta": b} for b in (0.1, 0.2, 0.4, 0.6, 0.8, 1.0)], "c3_beta_schedule": [{}],
 }
 
 
@@ -47,10 +56,14 @@ def test_preset_composes_validates_and_sweeps_its_comparison(preset):
     with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
         cfg = compose("config", overrides=[f"+experiment={preset}"], return_hydra_config=True)
     env, algo, budget, sweep = SWEEPS[preset]
-    params = {k: str(v) for k, v in cfg.hydra.sweeper.params.items()}
+    params = {k: str(v) for k, v in (cfg.hydra.sweeper.params or {}).items()}
     assert params == sweep
     exp = validate(cfg)
     assert (exp.env.name, exp.algo.name, exp.budget.name) == (env, algo, budget)
+    if preset in SEED_BATCHED:  # their seeds are the sessions of each job
+        assert exp.top.seeds == 10
+        sessions = exp.algorithm.sessions_of(exp.algo, exp.top.seed, exp.top.seeds)
+        assert [s.values for s in sessions[::10]] == SEED_BATCHED[preset]
     for key in ("algo", "env", "scenario"):  # every swept option of a group composes with the preset
         for name in sweep.get(key, "").split(",") if "," in sweep.get(key, "") else []:
             with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
