@@ -334,6 +334,6 @@ class TrainingLoop(Procedure):
                    "final_return": sum(finals) / len(finals)}
         headline = (f"{self.K} sessions × {self.c['frames']} frames in {wall:.1f} s "
                     f"({summary['session_frames_per_s']:.0f} frames/s in all); mean final return "
-                    f"{summary["final_return"]:.3f}; one run directory per session in {self.ctx.run_dir}")
+                    f"{summary['final_return']:.3f}; one run directory per session in {self.ctx.run_dir}")
         return self.ctx.finish(summary, panels=panels, title=f"{self.exp.algo.name} on {self.exp.info.name}",
                                headline=headline)
