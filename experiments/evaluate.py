@@ -7,7 +7,8 @@ Loads each run's composed config and ``checkpoints/last.pt``, plays ``--episodes
 the run's seed, different from its training and evaluation episodes) and writes ``final_eval.json`` into the run
 directory; prints one row per run and the mean [95% bootstrap CI] over runs. It replays runs of the standard training
 loop; a run of an algorithm with a procedure of its own (LeCTR) evaluates its policies in that run (``report.md``)
-and is skipped with a note.
+and is skipped with a note. A seed-batched job (``seeds`` > 1, ``algo.vary``) replays all its sessions in one batch
+and writes each session's ``final_eval.json`` into that session's run directory.
 """
 
 from __future__ import annotations
@@ -31,21 +32,30 @@ from runtime.config import validate  # noqa: E402
 SEED_OFFSET = 2_000_003
 
 
-def evaluate_run(run: Path, episodes: int) -> dict[str, float] | None:
-    """The run's final greedy policy on ``episodes`` fresh episodes (``final_eval.json``); None for a run whose
-    procedure evaluates itself."""
+def evaluate_run(run: Path, episodes: int) -> list[tuple[str, dict[str, float]]]:
+    """The final greedy policy of the run (of each session of a seed-batched job) on ``episodes`` fresh episodes
+    (``final_eval.json``): (name, metrics) per run; none for a run whose procedure evaluates itself."""
     exp = validate(OmegaConf.load(run / ".hydra" / "config.yaml"))
     if exp.algorithm.procedure is not None:
         print(f"{run.name}: a run of algo={exp.algo.name}, whose own procedure evaluates its policies (see its "
               "report.md): skipped", file=sys.stderr)
-        return None
-    algo = exp.algorithm(exp.algo, exp.info, torch.device("cpu"), exp.top.seed)
+        return []
+    sessions = exp.algorithm.sessions_of(exp.algo, exp.top.seed, exp.top.seeds)
+    cpu = torch.device("cpu")
+    if len(sessions) > 1:
+        algo = exp.algorithm(exp.algo, exp.info, cpu, exp.top.seed, sessions=sessions)
+    else:
+        algo = exp.algorithm(sessions[0].config, exp.info, cpu, exp.top.seed)
     algo.load_state_dict(checkpoint.load(run / "checkpoints" / "last.pt")["procedure"]["algo"])
-    seed = exp.top.seed + SEED_OFFSET
-    env = make_env(exp.env, num_envs=episodes, seed=seed)
-    metrics = evaluate(lambda td: algo.act(td, explore=False), env, exp.info.gamma, seed).means()
-    write_json(run / "final_eval.json", {"episodes": episodes, **metrics})
-    return metrics
+    seeds = [s.seed + SEED_OFFSET for s in sessions]
+    env = make_env(exp.env, num_envs=episodes * len(sessions), seed=seeds if len(seeds) > 1 else seeds[0])
+    stats = evaluate(lambda td: algo.act(td, explore=False), env, exp.info.gamma, seeds if len(seeds) > 1 else seeds[0])
+    out = []
+    for session, part in zip(sessions, stats.split(len(sessions)), strict=True):
+        metrics = part.means()
+        write_json(run / session.label / "final_eval.json", {"episodes": episodes, **metrics})
+        out.append((f"{run.name}/{session.label}" if session.label else run.name, metrics))
+    return out
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -59,11 +69,9 @@ def main(argv: list[str] | None = None) -> None:
         raise SystemExit(f"error: {args.path} holds no finished run (no checkpoints/last.pt).")
     results = []
     for run in runs:
-        metrics = evaluate_run(run, args.episodes)
-        if metrics is None:
-            continue
-        results.append(metrics)
-        print(run.name, " ".join(f"{k}={v:.3f}" for k, v in metrics.items()))
+        for name, metrics in evaluate_run(run, args.episodes):
+            results.append(metrics)
+            print(name, " ".join(f"{k}={v:.3f}" for k, v in metrics.items()))
     if not results:
         raise SystemExit(f"error: {args.path} holds no run of the standard training loop to replay.")
     for key in results[0]:

@@ -6,7 +6,7 @@ import math
 
 import pytest
 import torch
-from conftest import run_killed_in_checkpoint, smoke_config
+from conftest import run_cli, run_killed_in_checkpoint, smoke_config
 
 from algorithms.recurrent.cert import CERTBuffer
 from algorithms.recurrent.sessions import SessionAdam
@@ -150,6 +150,26 @@ def test_session_adam_leaves_an_inactive_session_untouched():
     reference.grad = p.grad[:2].clone()
     torch_adam.step()
     assert torch.allclose(p[:2], reference, atol=1e-7), "the equations of torch.optim.Adam"
+
+
+def test_a_batched_sweep_reports_and_replays_its_sessions_as_runs(tmp_path):
+    """A multirun of seed-batched jobs: report.py groups the sessions by what their single runs would override
+    (the arm, not the job), and evaluate.py replays every session into its own directory."""
+    proc = run_cli("run.py", "-m", "algo=dec_hdrqn", "env=mast", "env.grid=3", "seeds=2", "algo.num_envs=4",
+                   "algo.batch_size=8", "algo.buffer_episodes=16", "algo.warmup_episodes=2",
+                   "algo.vary={beta:[0.3,1.0]}", "budget=smoke", "budget.frames=200", "budget.eval_every=100",
+                   "budget.eval_episodes=8", "seed=0,5", f"hydra.sweep.dir={tmp_path / 'sweep'}", cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    job = tmp_path / "sweep" / "1"
+    assert sorted(p.name for p in job.iterdir() if p.name.startswith("beta")) == [
+        "beta=0.3,seed=5", "beta=0.3,seed=6", "beta=1.0,seed=5", "beta=1.0,seed=6"]
+    report = run_cli("report.py", str(tmp_path / "sweep"), cwd=tmp_path)
+    assert report.returncode == 0, report.stderr
+    table = [line for line in report.stdout.splitlines() if line.startswith("| algo.beta=")][:2]  # the results table
+    assert [line.split(" | ")[:2] for line in table] == [["| algo.beta=0.3", "4"], ["| algo.beta=1.0", "4"]]
+    replay = run_cli("evaluate.py", str(job), "--episodes", "16", cwd=tmp_path)
+    assert replay.returncode == 0, replay.stderr
+    assert all((job / label / "final_eval.json").is_file() for label in ("beta=0.3,seed=5", "beta=1.0,seed=6"))
 
 
 @pytest.mark.parametrize("overrides, message", [
