@@ -46,7 +46,12 @@ def evaluate_run(run: Path, episodes: int) -> list[tuple[str, dict[str, float]]]
         algo = exp.algorithm(exp.algo, exp.info, cpu, exp.top.seed, sessions=sessions)
     else:
         algo = exp.algorithm(sessions[0].config, exp.info, cpu, exp.top.seed)
-    algo.load_state_dict(checkpoint.load(run / "checkpoints" / "last.pt")["procedure"]["algo"])
+    try:
+        algo.load_state_dict(checkpoint.load(run / "checkpoints" / "last.pt")["procedure"]["algo"])
+    except (KeyError, ValueError, RuntimeError) as err:
+        print(f"{run.name}: its checkpoint does not fit this version's {exp.algo.name} ({err}): skipped",
+              file=sys.stderr)
+        return []
     seeds = [s.seed + SEED_OFFSET for s in sessions]
     env = make_env(exp.env, num_envs=episodes * len(sessions), seed=seeds if len(seeds) > 1 else seeds[0])
     stats = evaluate(lambda td: algo.act(td, explore=False), env, exp.info.gamma, seeds if len(seeds) > 1 else seeds[0])

@@ -29,11 +29,11 @@ from torchrl.collectors import Collector
 
 from algorithms.base import Procedure, Session
 from dectl.context import Outcome, RunContext
-from dectl.outputs import Table, write_json, write_text
+from dectl.outputs import Table, versions, write_json, write_text
 from dectl.plots import Panel
 from dectl.schema import ConfigError
 from dectl.stats import curve_auc, curve_final
-from envs import make_env
+from envs import ENVS, make_env
 from envs.base import GROUP
 from envs.evaluation import evaluate
 
@@ -55,6 +55,11 @@ def summarize(rows: list[dict[str, float]]) -> dict[str, float]:
         out[f"final_{name}"] = curve_final(values)
         out[f"auc_{name}"] = curve_auc(values)
     return out
+
+
+def override_value(value) -> str:
+    """A value as a command-line override spells it (true, null, 0.2)."""
+    return "null" if value is None else str(value).lower() if isinstance(value, bool) else str(value)
 
 
 CURVES = (("eval_return", "greedy return"), ("eval_discounted_return", "greedy discounted return"),
@@ -84,13 +89,11 @@ class TrainingLoop(Procedure):
     @classmethod
     def check(cls, exp) -> None:
         sessions = exp.algorithm.sessions_of(exp.algo, exp.top.seed, exp.top.seeds)
-        if len(sessions) > 1:
-            env = make_env(exp.env, num_envs=1)
-            if not getattr(env, "supports_sessions", False):
-                raise ConfigError(f"env={exp.info.name} cannot hold several runs' episodes in one batch "
-                                  f"({len(sessions)} sessions from seeds={exp.top.seeds} and algo.vary); run them as "
-                                  "separate jobs (-m seed=...).")
-            env.close()
+        if len(sessions) > 1 and not getattr(ENVS[exp.env.name][1], "supports_sessions", False):
+            arms = " and algo.vary" if getattr(exp.algo, "vary", None) else ""
+            raise ConfigError(f"env={exp.info.name} cannot hold several runs' episodes in one batch "
+                              f"({len(sessions)} sessions from seeds={exp.top.seeds}{arms}); run them as "
+                              "separate jobs (-m seed=...).")
         sessions = getattr(exp.algo, "sessions", 1)
         if exp.budget.eval_episodes % sessions:
             raise ConfigError(f"budget.eval_episodes ({exp.budget.eval_episodes}) must be a multiple of algo.sessions "
@@ -141,7 +144,7 @@ class TrainingLoop(Procedure):
         batched = {"seed", "seeds", "algo.vary", *(f"algo.{k}" for k in run.values)}
         kept = [o for o in overrides if o.split("=", 1)[0].lstrip("+~") not in batched
                 and not o.lstrip("+~").startswith("algo.vary.")]
-        kept += [f"algo.{k}={v}" for k, v in run.values.items()] + [f"seed={run.seed}"]
+        kept += [f"algo.{k}={override_value(v)}" for k, v in run.values.items()] + [f"seed={run.seed}"]
         write_text(hydra_dir / "overrides.yaml", yaml.safe_dump(kept))
         table = Table(path / "metrics.csv", columns)
         if not self.ctx.resuming:
@@ -185,10 +188,11 @@ class TrainingLoop(Procedure):
         run = state["running"]
         self.ep_return.copy_(run["ep_return"])
         self.ep_success.copy_(run["ep_success"])
-        self.win_return, self.win_success = run["win_return"], run["win_success"]
-        self.win_episodes = run["win_episodes"]
-        self.learn_sums = defaultdict(lambda: [0.0] * self.K, {k: list(v) for k, v in run["learn_sums"].items()})
-        self.learn_counts = defaultdict(lambda: [0] * self.K, {k: list(v) for k, v in run["learn_counts"].items()})
+        self.win_return, self.win_success = run["win_return"].reshape(-1), run["win_success"].reshape(-1)
+        self.win_episodes = run["win_episodes"].reshape(-1)
+        listed = lambda v: list(v) if isinstance(v, list) else [v]  # noqa: E731 (one session: an earlier layout)
+        self.learn_sums = defaultdict(lambda: [0.0] * self.K, {k: listed(v) for k, v in run["learn_sums"].items()})
+        self.learn_counts = defaultdict(lambda: [0] * self.K, {k: listed(v) for k, v in run["learn_counts"].items()})
         self.session_returns = [list(r) for r in run.get("session_returns", [])]
         torch.set_rng_state(state["torch_rng"])
 
@@ -197,7 +201,20 @@ class TrainingLoop(Procedure):
         ctx, K = self.ctx, self.K
         ctx.logger.begin_eval(self.c["frames"])
         policy = lambda td: self.algo.act(td, explore=False)  # noqa: E731
-        stats = evaluate(policy, self.eval_env, self.exp.info.gamma, self.eval_seed, on_step=ctx.logger.eval_step)
+        rngs, idle_state = getattr(self.algo, "rngs", []) if K > 1 else [], {}
+
+        def on_step(env, t, running):
+            # a single run stops evaluating when its episodes have ended: a session's generator must not keep
+            # drawing (greedy tie-breaks) for the other sessions' longer episodes
+            if rngs:
+                for k, idle in enumerate((~running.view(K, -1).any(1)).tolist()):
+                    if idle and k not in idle_state:
+                        idle_state[k] = rngs[k].get_state()
+            ctx.logger.eval_step(env, t, running)
+
+        stats = evaluate(policy, self.eval_env, self.exp.info.gamma, self.eval_seed, on_step=on_step)
+        for k, state in idle_state.items():
+            rngs[k].set_state(state)
         if self.sessions > 1:  # episode b of the evaluation is played by session b // (M / sessions)
             self.session_returns.append(stats.ret.view(self.sessions, -1).mean(1).tolist())
         episodes = self.win_episodes.tolist()
@@ -247,7 +264,7 @@ class TrainingLoop(Procedure):
                 for key, value in self.algo.learn(out).items():
                     sums, counts = self.learn_sums[key], self.learn_counts[key]
                     for k, v in enumerate(value if isinstance(value, list) else [value]):
-                        if not math.isnan(v):  # NaN: this session made no update at this step
+                        if v is not None:  # None: this session made no update at this step
                             sums[k] += v
                             counts[k] += 1
                 self._count_episodes(out)
@@ -320,7 +337,7 @@ class TrainingLoop(Procedure):
             rows = table.read()
             summary = {"status": "completed", "algo": self.exp.algo.name, "env": self.exp.info.name,
                        "seed": run.seed, "device": str(self.device), **self._summary(rows, k, wall),
-                       "batched": {"job": str(self.ctx.run_dir), "sessions": self.K}}
+                       "batched": {"job": str(self.ctx.run_dir), "sessions": self.K}, "versions": versions()}
             write_json(Path(table.path).parent / "summary.json", summary)
             arm = ",".join(f"{key}={v}" for key, v in run.values.items()) or "seeds"
             per_arm[arm].append(rows)

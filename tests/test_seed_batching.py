@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import pytest
 import torch
+import yaml
 from conftest import run_cli, run_killed_in_checkpoint, smoke_config
 
 from algorithms.recurrent.cert import CERTBuffer
@@ -32,8 +34,9 @@ def params(run_dir):
     return next(v for k, v in state.items() if "flat" in k and "target" not in k)
 
 
-def config(seed=0, seeds=1, frames=600, **algo):
-    cfg = smoke_config(ENV, {"name": "dec_hdrqn", **SMALL, **algo}, frames=frames, eval_every=200)
+def config(seed=0, seeds=1, frames=600, eval_every=200, eval_episodes=8, **algo):
+    cfg = smoke_config(ENV, {"name": "dec_hdrqn", **SMALL, **algo}, frames=frames, eval_every=eval_every,
+                       eval_episodes=eval_episodes)
     return {**cfg, "seed": seed, "seeds": seeds}
 
 
@@ -52,6 +55,20 @@ def test_a_batched_session_reproduces_its_own_run_exactly(tmp_path):
         assert torch.equal(batched[k * n : (k + 1) * n], params(single))
         updates.append(mine[-1]["updates"])
     assert len(set(updates)) > 1, "the sessions made different numbers of updates (per-session warm-up and credit)"
+
+
+def test_a_session_whose_evaluation_ends_first_still_equals_its_run(tmp_path):
+    """One evaluation episode per session and frequent evaluations: sessions whose episode ends early stop drawing
+    greedy tie-breaks, as their single runs stop evaluating, while another session's episode runs on."""
+    kw = {"frames": 600, "eval_every": 100, "eval_episodes": 1}
+    run_experiment(validate(config(seeds=3, **kw)), tmp_path / "batched")
+    lengths = set()
+    for seed in range(3):
+        run_experiment(validate(config(seed=seed, **kw)), tmp_path / f"seed{seed}")
+        mine = rows(tmp_path / "batched" / f"seed={seed}" / "metrics.csv")
+        assert mine == rows(tmp_path / f"seed{seed}" / "metrics.csv"), seed
+        lengths |= {r["eval_length"] for r in mine}
+    assert len(lengths) > 1, "evaluation episodes of different lengths"
 
 
 def test_sessions_with_different_beta_and_sampling_equal_their_separate_runs(tmp_path):
@@ -170,6 +187,14 @@ def test_a_batched_sweep_reports_and_replays_its_sessions_as_runs(tmp_path):
     replay = run_cli("evaluate.py", str(job), "--episodes", "16", cwd=tmp_path)
     assert replay.returncode == 0, replay.stderr
     assert all((job / label / "final_eval.json").is_file() for label in ("beta=0.3,seed=5", "beta=1.0,seed=6"))
+    # a session's overrides are those of the single run it equals
+    session = job / "beta=0.3,seed=6"
+    overrides = yaml.safe_load((session / ".hydra" / "overrides.yaml").read_text())
+    assert "seed=6" in overrides and "algo.beta=0.3" in overrides
+    single = validate(compose(overrides))
+    assert (single.top.seed, single.top.seeds, single.algo.beta, single.algo.vary) == (6, 1, 0.3, None)
+    saved = yaml.safe_load((session / ".hydra" / "config.yaml").read_text())
+    assert saved["algo"] == dataclasses.asdict(single.algo) and saved["seed"] == 6 and saved["seeds"] == 1
 
 
 @pytest.mark.parametrize("overrides, message", [
@@ -179,7 +204,7 @@ def test_a_batched_sweep_reports_and_replays_its_sessions_as_runs(tmp_path):
     (["algo=dec_hdrqn", "env=mast", "algo.vary={batch_size:[8,16]}"], "runs that differ in batch_size must be "
                                                                        "separate jobs"),
     (["algo=dec_hdrqn", "env=mast", "algo.vary={beta:[0.5,2.0]}"], r"algo.vary.beta: algo.beta must be > 0.0"),
-    (["algo=dec_hdrqn", "env=mast", "algo.vary={concurrent:[0.5]}"], "not a bool"),
+    (["algo=dec_hdrqn", "env=mast", "algo.vary={concurrent:[0.5]}"], "not of type bool"),
     (["algo=dec_hdrqn", "env=mast", "algo.vary={beta:[]}"], "non-empty list"),
     (["algo=dec_hdrqn", "env=mast", "algo.share_params=true", "seeds=2"], "cannot be seed-batched"),
 ])

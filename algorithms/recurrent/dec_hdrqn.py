@@ -87,7 +87,7 @@ class DecHDRQNConfig:
                 if kind is float and isinstance(v, int) and not isinstance(v, bool):
                     values[i] = v = float(v)
                 if type(v) is not kind:
-                    raise ConfigError(f"{prefix}.vary.{key} holds {v!r}, which is not a {kind.__name__}.")
+                    raise ConfigError(f"{prefix}.vary.{key} holds {v!r}, which is not of type {kind.__name__}.")
                 try:
                     check_ranges(dataclasses.replace(self, vary=None, **{key: v}), prefix)
                 except (ConfigError, TypeError) as err:
@@ -118,6 +118,8 @@ class DecHDRQN(Algorithm):
         if (seeds > 1 or len(arms) > 1) and config.share_params:
             raise ConfigError("algo.share_params=true trains one network per team and cannot be seed-batched; "
                               "run the seeds as a sweep (-m seed=...) with seeds=1 and no algo.vary.")
+        if seeds == 1 and len(arms) == 1:  # one run: an ordinary run directory
+            return [Session("", seed, dataclasses.replace(config, vary=None, **arms[0]), arms[0])]
         sessions = []
         for values in arms:
             for s in range(seed, seed + seeds):
@@ -209,7 +211,7 @@ class DecHDRQN(Algorithm):
 
     def learn(self, td: TensorDictBase) -> dict[str, float | list[float]]:
         """One step of every session's episodes; returns each statistic's mean over this step's updates, per
-        session (NaN for a session without updates; plain numbers when the job has one session)."""
+        session (None for a session without updates; plain numbers when the job has one session)."""
         self.frames += td.batch_size[0] // self.K
         nxt = td.get("next")
         self.buffer.add(
@@ -230,12 +232,13 @@ class DecHDRQN(Algorithm):
                 break
             self._credit = [credit - 1.0 if on else credit for credit, on in zip(self._credit, active, strict=True)]
             on = torch.tensor(active)
-            sums += self.update(active) * on
+            sums += torch.where(on, self.update(active), 0.0)
             counts += on
         if not counts.any():
             return {}
-        means = (sums / counts).tolist()  # NaN where a session made no update
-        out = {key: means[i] for i, key in enumerate(("loss", "td_error", "q"))}
+        means = (sums / counts.clamp(min=1)).tolist()
+        out = {key: [m if n else None for m, n in zip(means[i], counts.tolist(), strict=True)]  # None: no update
+               for i, key in enumerate(("loss", "td_error", "q"))}
         return out if self.K > 1 else {key: v[0] for key, v in out.items()}
 
     def update(self, active: list[bool] | None = None) -> torch.Tensor:
@@ -275,6 +278,9 @@ class DecHDRQN(Algorithm):
         }
 
     def load_state_dict(self, state):
+        if "rngs" not in state:
+            raise ValueError("the checkpoint was written by an earlier DecTL version, before per-session learner "
+                             "state; it cannot be continued or replayed by this one")
         super().load_state_dict(state)
         for g, s in zip(self.rngs, state["rngs"], strict=True):
             g.set_state(s)

@@ -52,6 +52,7 @@ class SessionAdam:
     def step(self, active: torch.Tensor) -> None:
         """One Adam step for the sessions where ``active`` [K] (bool) is set; the others are left untouched."""
         grad = self.param.grad
+        active = active.cpu()
         self.steps += active.long()
         step = self.steps.clamp(min=1).double()
         on = active.double()
