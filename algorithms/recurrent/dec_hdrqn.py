@@ -239,6 +239,10 @@ class DecHDRQN(Algorithm):
         means = (sums / counts.clamp(min=1)).tolist()
         out = {key: [m if n else None for m, n in zip(means[i], counts.tolist(), strict=True)]  # None: no update
                for i, key in enumerate(("loss", "td_error", "q"))}
+        return self._per_run(out)
+
+    def _per_run(self, out: dict[str, list]) -> dict:
+        """Per-session lists as they are, or plain values when the job has one session."""
         return out if self.K > 1 else {key: v[0] for key, v in out.items()}
 
     def update(self, active: list[bool] | None = None) -> torch.Tensor:
@@ -256,14 +260,14 @@ class DecHDRQN(Algorithm):
         out["loss"].backward()
         if c.grad_clip > 0:
             clip_per_session(self.net.flat.grad, K, c.grad_clip)
-        self.optimizer.step(torch.tensor(active, device=self.device))
+        self.optimizer.step(torch.tensor(active))  # the optimiser's step counts live on the CPU
         self.target_updater.step(active)
         self.updates = [u + int(on) for u, on in zip(self.updates, active, strict=True)]
         return torch.stack([out["loss_value"], out["td_error"], out["q"]]).double().cpu()
 
     def diagnostics(self) -> dict[str, float | list[float]]:
-        out = {"epsilon": self._epsilons(), "beta": self._betas(), "updates": [float(u) for u in self.updates]}
-        return out if self.K > 1 else {key: v[0] for key, v in out.items()}
+        return self._per_run({"epsilon": self._epsilons(), "beta": self._betas(),
+                              "updates": [float(u) for u in self.updates]})
 
     def state_dict(self):
         return {
