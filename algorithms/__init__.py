@@ -5,7 +5,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 
 from algorithms.base import Algorithm
-from algorithms.random_policy import RandomPolicy
+from algorithms.random_policy import ConstantPolicy, RandomPolicy
 from algorithms.recurrent.dec_hdrqn import DecDRQN, DecHDRQN
 from algorithms.tabular.iql import TabularQ
 from algorithms.teaching.baselines import TEACHING_ALGORITHMS
@@ -13,7 +13,7 @@ from algorithms.teaching.lectr.procedure import Lectr
 from dectl.schema import ConfigError, build
 
 ALGORITHMS: dict[str, type[Algorithm]] = {
-    cls.name: cls for cls in (TabularQ, RandomPolicy, DecDRQN, DecHDRQN, *TEACHING_ALGORITHMS, Lectr)
+    cls.name: cls for cls in (TabularQ, RandomPolicy, ConstantPolicy, DecDRQN, DecHDRQN, *TEACHING_ALGORITHMS, Lectr)
 }
 
 

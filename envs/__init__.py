@@ -7,6 +7,7 @@ gives the same environment as a PettingZoo ``ParallelEnv``.
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Mapping
 from typing import Any
 
@@ -15,6 +16,7 @@ from envs.base import GROUP, BatchedDecPOMDP, EnvInfo
 from envs.capture import CaptureEnv, MamtConfig, MastConfig
 from envs.external import PettingZooConfig, external_info, make_external
 from envs.goal_games import GoalGameEnv, HallwayConfig, RoomConfig
+from envs.highway import DrivingBatch, HighwayConfig, IntersectionConfig
 from envs.pettingzoo_view import DecPOMDPParallelEnv
 from envs.quadrotor import QuadrotorConfig, QuadrotorEnv
 from envs.repeated_game import RepeatedGameConfig, RepeatedGameEnv
@@ -28,7 +30,10 @@ ENVS: dict[str, tuple[type, Any]] = {
     "room": (RoomConfig, GoalGameEnv),
     "quadrotor": (QuadrotorConfig, QuadrotorEnv),
     "pettingzoo": (PettingZooConfig, make_external),
+    "highway": (HighwayConfig, DrivingBatch),
+    "intersection": (IntersectionConfig, DrivingBatch),
 }
+DRIVING = ("highway", "intersection")
 
 BATCHED = ("mast", "mamt", "repeated_game", "hallway", "room", "quadrotor")
 
@@ -54,7 +59,13 @@ def env_info(config) -> EnvInfo:
     config = env_config(config)
     if config.name == "pettingzoo":
         return external_info(config)
-    return make_env(config, num_envs=1).info
+    if getattr(config, "num_workers", 0):  # no worker processes just to read the spaces
+        config = dataclasses.replace(config, num_workers=0)
+    env = make_env(config, num_envs=1)
+    try:
+        return env.info
+    finally:
+        env.close()
 
 
 def pettingzoo_env(name: str, **options) -> DecPOMDPParallelEnv:
@@ -65,6 +76,6 @@ def pettingzoo_env(name: str, **options) -> DecPOMDPParallelEnv:
 
 
 __all__ = [
-    "GROUP", "BatchedDecPOMDP", "EnvInfo", "ENVS", "BATCHED", "env_config", "make_env", "env_info",
+    "GROUP", "BatchedDecPOMDP", "EnvInfo", "ENVS", "BATCHED", "DRIVING", "env_config", "make_env", "env_info",
     "pettingzoo_env",
 ]

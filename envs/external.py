@@ -72,8 +72,10 @@ class PettingZooConfig:
     adapter: str = param("dectl", "dectl: thin batched adapter; torchrl: TorchRL's PettingZooWrapper",
                          choices=("dectl", "torchrl"))
     parallel: bool = param(False, "adapter=torchrl: copies in worker processes (TorchRL ParallelEnv)")
-    num_workers: int = param(0, "adapter=dectl: Ray actors that hold and step the copies (0: this process), for "
-                                "slow simulators; spread over a cluster's nodes with env.ray.address", ge=0)
+    num_workers: int = param(0, "adapter=dectl: workers that hold and step the copies (0: this process), for "
+                                "slow simulators", ge=0)
+    worker_backend: str = param("ray", "env.num_workers as Ray actors (spread over a cluster's nodes with "
+                                       "env.ray.address) or local processes", choices=("ray", "process"))
     ray: dict[str, Any] = param(help="ray.init arguments for env.num_workers (address null: a local instance; auto or "
                                      "host:port: a running cluster)", factory=dict)
 
@@ -247,14 +249,18 @@ def external_info(config: PettingZooConfig) -> EnvInfo:
 
 class CopyGroup:
     """Copies ``ids`` of the external environment (global copy numbers), reset and stepped together: what the
-    adapter holds in its own process, or what one Ray worker holds with ``env.num_workers`` > 0.
+    adapter holds in its own process, or what one worker holds with ``env.num_workers`` > 0.
 
     Copy b and its other agents' action spaces are seeded from ``seed + b`` at its first reset, so a copy plays the
-    same episodes in whichever process it lives.
+    same episodes in whichever process it lives. ``info_keys`` (key -> ``any`` | ``mean``) reduces those entries of
+    the controlled agents' step infos to one number per copy and step.
     """
 
-    def __init__(self, config: PettingZooConfig, ids: list[int], seed: int | None):
+    def __init__(self, config: PettingZooConfig, ids: list[int], seed: int | None,
+                 info_keys: dict[str, str] | None = None):
         self.ids, self.first_seed = list(ids), seed
+        self.seeds = [None if seed is None else seed + b for b in self.ids]
+        self.info_keys = dict(info_keys or {})
         self.raw = [build_raw(config) for _ in self.ids]
         self.team = ExternalTeam(self.raw[0], config)
         n, dim = len(self.team.controlled), self.team.obs_dim
@@ -262,6 +268,16 @@ class CopyGroup:
         self.index = np.zeros((len(self.ids), n), dtype=np.int64)
         self.other_obs: list[dict[str, Any]] = [{} for _ in self.ids]
         self.other_spaces = [own_action_spaces(env, self.team.others) for env in self.raw]
+        self.started = [False] * len(self.ids)
+        self.salt: int | None = None
+
+    def reseed(self, salt: int) -> None:
+        """Start every copy afresh at its next reset, from a seed of (seed, copy, salt): a resumed run's new
+        episodes, reproducible from its checkpoint and different from the episodes the run began with."""
+        if self.first_seed is None:
+            return
+        self.salt = int(salt)
+        self.seeds = [int(np.random.SeedSequence([self.first_seed, b, salt]).generate_state(1)[0]) for b in self.ids]
         self.started = [False] * len(self.ids)
 
     def _store(self, k: int, observations: dict) -> None:
@@ -282,21 +298,23 @@ class CopyGroup:
         """Reset the group's copies at ``rows`` (positions in ``ids``); all copies' observations and indices."""
         for k in rows:
             seed = None
-            if not self.started[k] and self.first_seed is not None:
-                seed = self.first_seed + self.ids[k]
+            if not self.started[k] and self.seeds[k] is not None:
+                seed = self.seeds[k]
                 for j, agent in enumerate(self.team.others):
-                    self.other_spaces[k][agent].seed(space_seed(self.first_seed, self.ids[k], j))
+                    base = self.first_seed if self.salt is None else seed
+                    self.other_spaces[k][agent].seed(space_seed(base, self.ids[k], j))
             self.started[k] = True
             observations, _ = self.raw[k].reset(seed=seed)
             self._store(k, observations)
         return self.obs, self.index
 
     def step(self, actions: list[list[int]]) -> tuple[np.ndarray, ...]:
-        """One step of every copy: observations, indices, team rewards [k] and flags [3, k] (terminated,
-        truncated, success)."""
+        """One step of every copy: observations, indices, team rewards [k], flags [3, k] (terminated, truncated,
+        success) and the reduced ``info_keys`` [len(info_keys), k]."""
         team, k_all = self.team, len(self.raw)
         reward = np.zeros(k_all, dtype=np.float32)
         flags = np.zeros((3, k_all), dtype=bool)
+        values = np.zeros((len(self.info_keys), k_all), dtype=np.float32)
         for k, env in enumerate(self.raw):
             live = set(env.agents)
             step = {}
@@ -316,7 +334,11 @@ class CopyGroup:
             flags[0, k] = any(terms.values())
             flags[1, k] = any(truncs.values()) or not env.agents
             flags[2, k] = any(bool(i.get("success", False)) for i in infos.values())
-        return self.obs, self.index, reward, flags
+            for j, (key, how) in enumerate(self.info_keys.items()):
+                seen = [float(infos[a][key]) for a in team.controlled if key in infos.get(a, {})]
+                if seen:
+                    values[j, k] = max(seen) if how == "any" else sum(seen) / len(seen)
+        return self.obs, self.index, reward, flags, values
 
     def close(self) -> None:
         for env in self.raw:
@@ -325,32 +347,46 @@ class CopyGroup:
 
 class PettingZooBatch(BatchedDecPOMDP):
     """B copies of an external PettingZoo ``ParallelEnv`` in DecTL's layout (module docstring): one
-    :class:`CopyGroup` stepped in this process, or with ``num_workers`` = W > 0, W Ray actors holding B / W copies each
-    and stepped concurrently (for slow simulators; a copy's episodes are the same either way). In-flight episodes
-    of an external simulator cannot be checkpointed (``restorable = False``).
+    :class:`CopyGroup` stepped in this process, or with ``num_workers`` = W > 0, W workers (Ray actors, or local
+    processes with ``worker_backend=process``) holding B / W copies each and stepped concurrently (for slow
+    simulators; a copy's episodes are the same either way). In-flight episodes of an external simulator cannot be
+    checkpointed (``restorable = False``): a resumed run starts new episodes, seeded from the run's seed and the
+    checkpoint's frame count (:meth:`restart_episodes`).
     """
 
     restorable = False
     supports_sessions = False
+    group_class = CopyGroup
+    info_keys: dict[str, str] = {}
+    """Step-info entries of the controlled agents reduced per copy (``any`` | ``mean``), exposed as ``step_info``."""
 
     def __init__(self, config: PettingZooConfig, num_envs: int = 1, device="cpu", seed: int | None = None):
         self.config = config
-        self.name = "pettingzoo"
+        self.name = config.name
         shares = np.array_split(np.arange(num_envs), max(1, min(config.num_workers, num_envs)))
         self.slices = [slice(int(ids[0]), int(ids[-1]) + 1) for ids in shares]
+        self._ray = self._workers = None
+        self._values = np.zeros((len(self.info_keys), num_envs), dtype=np.float32)
+        args = [(config, ids.tolist(), seed, self.info_keys) for ids in shares]
         if config.num_workers:
             self.team = external_team(config)
-            ray = init_ray("env.num_workers", "env.ray", **dict(config.ray))
-            # no CPU reservation (the learner's process waits while they step); spread over the cluster's nodes
-            actor = ray.remote(num_cpus=0, scheduling_strategy="SPREAD")(CopyGroup)
-            self.groups = [actor.remote(config, ids.tolist(), seed) for ids in shares]
-            self._ray = ray
+            if config.worker_backend == "process":
+                from envs.workers import ProcessWorkers
+
+                self._workers = ProcessWorkers(self.group_class, args, name=self.name)
+                self.groups = []
+            else:
+                ray = init_ray("env.num_workers", "env.ray", **dict(config.ray))
+                # no CPU reservation (the learner's process waits while they step); spread over the cluster's nodes
+                actor = ray.remote(num_cpus=0, scheduling_strategy="SPREAD")(self.group_class)
+                self.groups = [actor.remote(*a) for a in args]
+                self._ray = ray
             info = self.team.info
             self._obs = np.zeros((num_envs, info.n_agents, info.obs_dim), dtype=np.float32)
             self._index = np.zeros((num_envs, info.n_agents), dtype=np.int64)
         else:  # one group in this process: its arrays are the batch's
-            group = CopyGroup(config, shares[0].tolist(), seed)
-            self.groups, self._ray, self.team = [group], None, group.team
+            group = self.group_class(*args[0])
+            self.groups, self.team = [group], group.team
             self._obs, self._index = group.obs, group.index
             info = self.team.info
         super().__init__(
@@ -359,21 +395,51 @@ class PettingZooBatch(BatchedDecPOMDP):
             num_envs=num_envs, device=device, seed=seed,
         )
 
+    @property
+    def step_info(self) -> dict[str, torch.dtype]:
+        return {key: torch.bool if how == "any" else torch.float32 for key, how in self.info_keys.items()}
+
+    def step_values(self, reset: bool) -> dict[str, torch.Tensor]:
+        out = {}
+        for j, (key, dtype) in enumerate(self.step_info.items()):
+            value = torch.zeros(self.batch_size[0]) if reset else torch.from_numpy(self._values[j].copy())
+            out[key] = value.to(dtype=dtype, device=self.device)
+        return out
+
+    @property
+    def pids(self) -> list[int]:
+        """The worker processes (``worker_backend=process``); none otherwise."""
+        return self._workers.pids if self._workers is not None else []
+
     def _call(self, method: str, args: list) -> list:
         """``method`` of every group with its own argument, in parallel on the workers; the groups' results."""
+        if self._workers is not None:
+            return self._workers.call(method, args)
         if self._ray is None:
             return [getattr(self.groups[0], method)(*args[0])]
         return self._ray.get([getattr(g, method).remote(*a) for g, a in zip(self.groups, args, strict=True)])
 
+    def _call_one(self, group: int, method: str, args: list):
+        """``method(*args)`` of one group only."""
+        if self._workers is not None:
+            return self._workers.call_one(group, method, args)
+        if self._ray is None:
+            return getattr(self.groups[0], method)(*args)
+        return self._ray.get(getattr(self.groups[group], method).remote(*args))
+
     def _collect(self, results: list) -> list:
         """The workers' observations into the batch's arrays (in process they are the same arrays)."""
-        if self._ray is not None:
+        if self._ray is not None or self._workers is not None:
             for part, out in zip(self.slices, results, strict=True):
                 self._obs[part], self._index[part] = out[0], out[1]
         return results
 
     def agent_constants(self) -> dict[str, torch.Tensor]:
         return {"observation_mask": self.team.observation_mask}
+
+    def restart_episodes(self, salt: int) -> None:
+        """Make the next reset start every copy at a fresh seeded episode (of seed, copy and ``salt``)."""
+        self._call("reseed", [[salt] for _ in self.slices])
 
     def _init_state(self, idx):
         rows = set(range(self.batch_size[0]) if idx is None else idx.tolist())
@@ -385,6 +451,7 @@ class PettingZooBatch(BatchedDecPOMDP):
         results = self._collect(self._call("step", [[actions[part]] for part in self.slices]))
         reward = torch.from_numpy(np.concatenate([r[2] for r in results])).to(self.device)
         flags = torch.from_numpy(np.concatenate([r[3] for r in results], axis=1)).to(self.device)
+        self._values = np.concatenate([r[4] for r in results], axis=1)
         return reward, flags[0], flags[2], flags[1]
 
     def _observe(self, idx=None):
@@ -394,7 +461,10 @@ class PettingZooBatch(BatchedDecPOMDP):
 
     def close(self, *args, **kwargs):
         try:
-            self._call("close", [[] for _ in self.groups])
+            if self._workers is not None:
+                self._workers.close()
+            else:
+                self._call("close", [[] for _ in self.groups])
         finally:
             if self._ray is not None:  # even when an actor died: none outlives the environment
                 for actor in self.groups:

@@ -242,8 +242,14 @@ class TrainingLoop(Procedure):
     def run(self) -> Outcome:
         ctx, budget = self.ctx, self.exp.budget
         collector = make_collector(self.env, ExploringPolicy(self.algo, self.algo.num_envs))
-        if ctx.restore(self._load) and getattr(self.env, "restorable", False):
-            collector.reset()  # the reset returns the checkpointed carried step (BatchedDecPOMDP.resume_episodes)
+        if ctx.restore(self._load):
+            if not getattr(self.env, "restorable", False):  # an external simulator: new episodes, seeded by the
+                restart = getattr(self.env, "restart_episodes", None)  # checkpoint; no partial return carries over
+                if restart is not None:
+                    restart(self.c["frames"])
+                self.ep_return.zero_()
+                self.ep_success.zero_()
+            collector.reset()  # restorable: the reset returns the checkpointed carried step (resume_episodes)
         bar = ctx.progress(budget.frames, f"{self.exp.algo.name} on {self.exp.info.name}", self.c["frames"])
         try:
             return self._loop(collector, bar)
