@@ -1,6 +1,6 @@
 # @package _global_
 # Cooperative driving (docs/SPEC.md §2.6, README "Cooperative driving"): Dec-HDRQN vs Dec-DRQN with 2 cars crossing
-# highway-env's intersection among traffic, 3 seeds each. The controls — random actions, always IDLE and always
+# highway-env's intersection among traffic, 4 seeds each. The controls — random actions, always IDLE and always
 # FASTER (algo=constant algo.action=1,2) — come from highway_coop_controls, written into the same sweep directory:
 #   python experiments/run.py -m +experiment=highway_coop hydra.sweep.dir=outputs/highway_coop
 #   python experiments/run.py -m +experiment=highway_coop_controls algo=random hydra.sweep.dir=outputs/highway_coop \
@@ -14,7 +14,7 @@ defaults:
 
 algo:
   num_envs: 8
-  epsilon_frames: 3000
+  epsilon_frames: 4000
   warmup_episodes: 16
 
 env:
@@ -22,10 +22,10 @@ env:
   num_workers: 2
 
 budget:
-  frames: 6000
-  eval_every: 1500
+  frames: 8000
+  eval_every: 2000
   eval_episodes: 40
-  checkpoint_every: 1500
+  checkpoint_every: 2000
 
 threads: 1
 
@@ -33,4 +33,4 @@ hydra:
   sweeper:
     params:
       algo: dec_drqn,dec_hdrqn
-      seed: range(3)
+      seed: range(4)

@@ -19,4 +19,4 @@ threads: 1
 hydra:
   sweeper:
     params:
-      seed: range(3)
+      seed: range(4)
