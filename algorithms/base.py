@@ -157,6 +157,10 @@ class Algorithm:
                                                               device=self.device), shape=(batch, n))},
                          shape=(batch,))
 
+    def restart_episodes(self) -> None:
+        """The environment starts new episodes in every slot (a resumed run of a simulator whose in-flight episodes
+        cannot be restored): forget what was kept of the unfinished ones."""
+
     def learn(self, td: TensorDictBase) -> dict[str, float]:
         self.frames += td.batch_size[0]
         return {}

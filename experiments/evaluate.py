@@ -2,6 +2,7 @@
 
     python experiments/evaluate.py outputs/multirun/<date>/<time> [--episodes 1000]   # every run of a sweep
     python experiments/evaluate.py outputs/<date>/<time>                               # one run
+    python experiments/evaluate.py outputs/<date>/<time> --video policy.mp4 [--video-episodes 2]   # or .gif
 
 Loads each run's composed config and ``checkpoints/last.pt``, plays ``--episodes`` fresh greedy episodes (seeded by
 the run's seed, different from its training and evaluation episodes) and writes ``final_eval.json`` into the run
@@ -9,11 +10,16 @@ directory; prints one row per run and the mean [95% bootstrap CI] over runs. It 
 loop; a run of an algorithm with a procedure of its own (LeCTR) evaluates its policies in that run (``report.md``)
 and is skipped with a note. A seed-batched job (``seeds`` > 1, ``algo.vary``) replays all its sessions in one batch
 and writes each session's ``final_eval.json`` into that session's run directory.
+
+``--video`` records the greedy policy of one run (of a seed-batched job: its first session) on fresh episodes as a
+GIF or MP4, for a domain that renders frames (the driving domains, rendered by highway-env; the quadrotors, where
+MuJoCo's offscreen rendering works).
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import sys
 from pathlib import Path
 
@@ -21,10 +27,12 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import torch  # noqa: E402
 from omegaconf import OmegaConf  # noqa: E402
+from torchrl.envs.utils import step_mdp  # noqa: E402
 
 from dectl import checkpoint  # noqa: E402
 from dectl.outputs import write_json  # noqa: E402
 from dectl.stats import bootstrap_ci  # noqa: E402
+from dectl.video import write_video  # noqa: E402
 from envs import make_env  # noqa: E402
 from envs.evaluation import evaluate  # noqa: E402
 from runtime.config import validate  # noqa: E402
@@ -32,14 +40,14 @@ from runtime.config import validate  # noqa: E402
 SEED_OFFSET = 2_000_003
 
 
-def evaluate_run(run: Path, episodes: int) -> list[tuple[str, dict[str, float]]]:
-    """The final greedy policy of the run (of each session of a seed-batched job) on ``episodes`` fresh episodes
-    (``final_eval.json``): (name, metrics) per run; none for a run whose procedure evaluates itself."""
+def load_policy(run: Path):
+    """The run's validated config, its sessions and its trained algorithm (None where its checkpoint does not fit
+    this version, or its procedure evaluates itself)."""
     exp = validate(OmegaConf.load(run / ".hydra" / "config.yaml"))
     if exp.algorithm.procedure is not None:
         print(f"{run.name}: a run of algo={exp.algo.name}, whose own procedure evaluates its policies (see its "
               "report.md): skipped", file=sys.stderr)
-        return []
+        return exp, [], None
     sessions = exp.algorithm.sessions_of(exp.algo, exp.top.seed, exp.top.seeds)
     cpu = torch.device("cpu")
     if len(sessions) > 1:
@@ -51,10 +59,23 @@ def evaluate_run(run: Path, episodes: int) -> list[tuple[str, dict[str, float]]]
     except (KeyError, ValueError, RuntimeError) as err:
         print(f"{run.name}: its checkpoint does not fit this version's {exp.algo.name} ({err}): skipped",
               file=sys.stderr)
+        return exp, sessions, None
+    return exp, sessions, algo
+
+
+def evaluate_run(run: Path, episodes: int) -> list[tuple[str, dict[str, float]]]:
+    """The final greedy policy of the run (of each session of a seed-batched job) on ``episodes`` fresh episodes
+    (``final_eval.json``): (name, metrics) per run; none for a run whose procedure evaluates itself."""
+    exp, sessions, algo = load_policy(run)
+    if algo is None:
         return []
     seeds = [s.seed + SEED_OFFSET for s in sessions]
     env = make_env(exp.env, num_envs=episodes * len(sessions), seed=seeds if len(seeds) > 1 else seeds[0])
-    stats = evaluate(lambda td: algo.act(td, explore=False), env, exp.info.gamma, seeds if len(seeds) > 1 else seeds[0])
+    try:
+        stats = evaluate(lambda td: algo.act(td, explore=False), env, exp.info.gamma,
+                         seeds if len(seeds) > 1 else seeds[0])
+    finally:
+        env.close()
     out = []
     for session, part in zip(sessions, stats.split(len(sessions)), strict=True):
         metrics = part.means()
@@ -63,11 +84,55 @@ def evaluate_run(run: Path, episodes: int) -> list[tuple[str, dict[str, float]]]
     return out
 
 
+def rendering_config(env_config):
+    """The env config with frames switched on (and no worker processes: one episode is rendered at a time)."""
+    fields = {f.name for f in dataclasses.fields(env_config)}
+    changes = {k: v for k, v in (("render", True), ("num_workers", 0)) if k in fields}
+    return dataclasses.replace(env_config, **changes)
+
+
+def record_video(run: Path, path: Path, episodes: int = 1, fps: float = 4.0) -> Path:
+    """The greedy policy of ``run`` (its first session) on ``episodes`` fresh episodes, written to ``path``."""
+    exp, sessions, algo = load_policy(run)
+    if algo is None:
+        raise SystemExit(f"error: {run} has no policy of the standard training loop to record.")
+    seeds = [s.seed + SEED_OFFSET for s in sessions]
+    env = make_env(rendering_config(exp.env), num_envs=len(sessions), seed=seeds if len(seeds) > 1 else seeds[0])
+    try:
+        if not hasattr(env, "render_frame"):
+            raise SystemExit(f"error: env={exp.info.name} renders no frames (the driving and quadrotor domains do).")
+        frames = []
+        for _ in range(episodes):
+            td = env.reset()
+            frames.append(env.render_frame(0))
+            for _ in range(env.horizon):
+                with torch.no_grad():
+                    out = env.step(algo.act(td, explore=False))
+                frames.append(env.render_frame(0))
+                if bool(out.get(("next", "done"))[0]):
+                    break
+                td = step_mdp(out, keep_other=True)
+        frames = [f for f in frames if f is not None]
+        if not frames:
+            raise SystemExit(f"error: env={exp.info.name} rendered no frame here (no offscreen rendering).")
+        return write_video(frames, path, fps)
+    finally:
+        env.close()
+
+
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("path", type=Path, help="a run directory or a sweep directory")
     parser.add_argument("--episodes", type=int, default=1000)
+    parser.add_argument("--video", type=Path, default=None, help="record the greedy policy to this .gif or .mp4")
+    parser.add_argument("--video-episodes", type=int, default=1)
+    parser.add_argument("--fps", type=float, default=4.0)
     args = parser.parse_args(argv)
+    if args.video is not None:
+        if not (args.path / ".hydra").is_dir():
+            raise SystemExit(f"error: --video records one run; {args.path} is not a run directory.")
+        print(record_video(args.path, args.video, args.video_episodes, args.fps))
+        return
     runs = [args.path] if (args.path / ".hydra").is_dir() else sorted(
         p for p in args.path.iterdir() if (p / "checkpoints" / "last.pt").is_file())
     if not runs:

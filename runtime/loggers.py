@@ -5,7 +5,8 @@
 the training scalars on the ``frames`` timeline and, for each evaluation, a replay of the first evaluation episodes:
 agents' and targets' grid cells per step on the ``eval_step`` timeline, or for a physics domain (one with
 ``replay()``, the quadrotors) 3-D vehicle poses per physics step, waypoints, target and, where offscreen rendering
-works, camera frames on the ``physics_step`` timeline.
+works, camera frames on the ``physics_step`` timeline; for a driving domain (one with ``road_scene()``) the lane
+markings once, every vehicle's box, heading and id per decision step, and with ``env.render`` the rendered frame.
 """
 
 from __future__ import annotations
@@ -14,6 +15,8 @@ import math
 import os
 from dataclasses import dataclass
 from pathlib import Path
+
+import numpy as np
 
 from dectl.context import Logger
 from dectl.schema import param
@@ -62,6 +65,8 @@ class RerunLogger(Logger):
         running = [True] * env.batch_size[0] if running is None else running.cpu().tolist()
         if hasattr(env, "replay"):
             return self._physics_replay(env, t, running)
+        if hasattr(env, "road_scene"):
+            return self._road_replay(env, t, running)
         positions = getattr(env, "positions", None)
         if positions is None or self.replay_episodes == 0:
             return
@@ -119,8 +124,49 @@ class RerunLogger(Logger):
             rr.set_time("physics_step", sequence=self._physics_step)
             rr.log(f"{root}/episode_0/camera", rr.Image(frame))
 
+    def _road_replay(self, env, t, running):
+        """2-D road replay of a driving domain: lanes once; vehicles (controlled blue with their ids, traffic grey,
+        crashed red) as oriented boxes with heading arrows, per decision step."""
+        rr, k = self.rr, min(self.replay_episodes, env.batch_size[0])
+        if k == 0:
+            return
+        root = f"eval/frames_{self._eval}"
+        rr.set_time("eval_step", sequence=t)
+        if t == 0:
+            lanes = env.lane_markings()
+            for j in range(k):
+                rr.log(f"{root}/episode_{j}/lanes", rr.LineStrips2D(lanes, colors=[160, 160, 160], radii=0.08),
+                       static=True)
+        for j, scene in enumerate(env.road_scene(k)):
+            if not running[j]:  # the slot has moved on to a new episode
+                continue
+            boxes, direction = vehicle_boxes(scene)
+            colors = [[230, 60, 40] if crashed else [40, 120, 255] if car >= 0 else [140, 140, 140]
+                      for car, crashed in zip(scene["car"].tolist(), scene["crashed"].tolist(), strict=True)]
+            labels = [f"car_{car}" if car >= 0 else "" for car in scene["car"].tolist()]
+            rr.log(f"{root}/episode_{j}/vehicles", rr.LineStrips2D(boxes, colors=colors, labels=labels, radii=0.1))
+            rr.log(f"{root}/episode_{j}/headings", rr.Arrows2D(origins=scene["position"],
+                                                               vectors=direction * scene["length"][:, None] * 0.6,
+                                                               colors=colors))
+        frame = env.render_frame(0) if running[0] else None
+        if frame is not None:
+            rr.log(f"{root}/episode_0/camera", rr.Image(frame))
+
     def close(self):
         self.rr.disconnect()  # flushes and closes run.rrd
+
+
+def vehicle_boxes(scene: dict) -> tuple[list, np.ndarray]:
+    """Each vehicle's outline (a closed polyline of its 4 corners) and unit heading vector [N, 2]."""
+    heading = scene["heading"]
+    forward = np.stack([np.cos(heading), np.sin(heading)], -1)
+    left = np.stack([-np.sin(heading), np.cos(heading)], -1)
+    half_l, half_w = scene["length"][:, None] / 2, scene["width"][:, None] / 2
+    p = scene["position"]
+    corners = [p + forward * half_l + left * half_w, p - forward * half_l + left * half_w,
+               p - forward * half_l - left * half_w, p + forward * half_l - left * half_w]
+    boxes = np.stack(corners + corners[:1], 1)  # [N, 5, 2]
+    return list(boxes), forward
 
 
 def make_logger(config: LoggerConfig, run_dir: Path, run_name: str) -> Logger:

@@ -247,6 +247,7 @@ class TrainingLoop(Procedure):
                 restart = getattr(self.env, "restart_episodes", None)  # checkpoint; no partial return carries over
                 if restart is not None:
                     restart(self.c["frames"])
+                self.algo.restart_episodes()
                 self.ep_return.zero_()
                 self.ep_success.zero_()
             collector.reset()  # restorable: the reset returns the checkpointed carried step (resume_episodes)

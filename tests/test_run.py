@@ -30,8 +30,14 @@ EXTERNAL = {"name": "pettingzoo", "factory": "envs:pettingzoo_env", "kwargs": {"
 # drive an environment (the teaching heuristics share one code path, exercised on every grid domain)
 QUADROTOR = {"name": "quadrotor", "timestep": 0.02, "hover_time": 0.4, "spacing": 1.0, "horizon": 8}
 QUADROTOR_ALGOS = ("random", "iql", "dec_drqn", "dec_hdrqn", "lectr")
+# the driving domains with short episodes and light traffic, one stepped in worker processes
+DRIVING = [{"name": "intersection", "duration": 4, "initial_vehicles": 3, "num_workers": 2},
+           {"name": "highway", "duration": 4, "vehicles": 6, "num_workers": 0}]
+DRIVING_ALGOS = ("random", "iql", "dec_drqn", "dec_hdrqn")
+DRIVING_BUDGET = {"frames": 64, "eval_every": 32, "eval_episodes": 2, "checkpoint_every": 32}  # a simulator's pace
 ENVS = [{"name": n} for n in BATCHED if n != "quadrotor"] + [EXTERNAL]
-PAIRS = [(a, e) for a in ALGORITHMS for e in ENVS] + [(a, QUADROTOR) for a in QUADROTOR_ALGOS]
+PAIRS = ([(a, e) for a in ALGORITHMS for e in ENVS] + [(a, QUADROTOR) for a in QUADROTOR_ALGOS]
+         + [(a, e) for a in DRIVING_ALGOS for e in DRIVING])
 # small learner settings so that a smoke budget exercises learning, not only collection
 SMOKE_ALGO = {name: {"num_envs": 4, "batch_size": 8, "buffer_episodes": 16, "warmup_episodes": 2,
                      "updates_per_frame": 0.05} for name in ("dec_drqn", "dec_hdrqn")}
@@ -41,12 +47,14 @@ SMOKE_ALGO["lectr"] = SMOKE_LECTR
 
 
 def _compatible(algo: str, env: dict) -> bool:
-    return not (ALGORITHMS[algo].needs_discrete_observations and env["name"] == "pettingzoo")
+    return not (ALGORITHMS[algo].needs_discrete_observations and env["name"] in ("pettingzoo", "highway",
+                                                                                 "intersection"))
 
 
 @pytest.mark.parametrize("algo,env", PAIRS, ids=[f"{a}-{e['name']}" for a, e in PAIRS])
 def test_smoke_matrix(algo, env, tmp_path):
-    cfg = smoke_config(env, {"name": algo, **SMOKE_ALGO.get(algo, {})})
+    budget = DRIVING_BUDGET if env in DRIVING else {}
+    cfg = smoke_config(env, {"name": algo, **SMOKE_ALGO.get(algo, {})}, **budget)
     if not _compatible(algo, env):
         with pytest.raises(ConfigError, match=f"algo={algo} .*needs discrete observations"):
             validate(cfg)
@@ -60,7 +68,7 @@ def test_smoke_matrix(algo, env, tmp_path):
         return
     summary = run_experiment(exp, tmp_path).summary
     rows = read_metrics(tmp_path / "metrics.csv")
-    assert [r["frames"] for r in rows][0] == 0 and rows[-1]["frames"] >= 400
+    assert [r["frames"] for r in rows][0] == 0 and rows[-1]["frames"] >= cfg["budget"]["frames"]
     assert summary["status"] == "completed" and summary["frames"] == rows[-1]["frames"]
     for key in ("final_return", "final_success", "auc_return", "frames", "wall_time_s", "frames_per_s", "seed"):
         assert key in summary
@@ -71,6 +79,8 @@ def test_smoke_matrix(algo, env, tmp_path):
         assert rows[-1]["updates"] > 0, "the smoke budget reached the learning phase"
     if env["name"] == "quadrotor":  # the semi-Markov domain's own columns
         assert rows[-1]["eval_duration"] > 0 and 0 <= rows[-1]["eval_crashed"] <= 1
+    if env["name"] in ("highway", "intersection"):  # the driving domains' own columns
+        assert rows[-1]["eval_speed"] > 0 and 0 <= rows[-1]["eval_crashed"] <= 1
 
 
 def test_main_job_defaults_run_from_the_cli(tmp_path):

@@ -113,6 +113,13 @@ class CERTBuffer:
             slots[s] = new
             self.step[k, s] = 0
 
+    def abandon_in_flight(self) -> None:
+        """Drop the episodes being filled (their environment restarted them): every stream starts its slot anew."""
+        self.step.zero_()
+        if self.state is not None:
+            for k in range(self.sessions):
+                self.state[self.slot[k], 0, k * self.n : (k + 1) * self.n] = 0.0
+
     def sample(self, batch: int, trace: int, burn_in: int = 0, active: list[bool] | None = None
                ) -> dict[str, torch.Tensor]:
         """Traces of length τ: obs [batch, τ+1, K·n, d], action/reward/terminated/mask [batch, τ, K·n], plus the

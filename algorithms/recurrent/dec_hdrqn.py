@@ -209,6 +209,9 @@ class DecHDRQN(Algorithm):
             spec[GROUP, key] = Unbounded(shape=shape, device=self.device)
         return spec
 
+    def restart_episodes(self) -> None:
+        self.buffer.abandon_in_flight()
+
     def learn(self, td: TensorDictBase) -> dict[str, float | list[float]]:
         """One step of every session's episodes; returns each statistic's mean over this step's updates, per
         session (None for a session without updates; plain numbers when the job has one session)."""

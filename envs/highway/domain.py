@@ -50,7 +50,7 @@ class DrivingConfig:
     extra: dict[str, Any] = param(help="further highway-env config keys, passed on as they are", factory=dict)
 
     def check(self, prefix: str) -> None:
-        check_scenario(self.scenario, self.n_agents, f"{prefix}.scenario")
+        check_scenario(self.scenario, self.n_agents, f"{prefix}.scenario", f"{prefix}.n_agents")
         unknown = [f for f in self.features if f not in KINEMATIC_FEATURES]
         if unknown or not self.features:
             raise ConfigError(f"{prefix}.features: {unknown[0] if unknown else 'none given'!r} is not a Kinematics "

@@ -21,6 +21,8 @@ What the adapter adds to highway-env:
 from __future__ import annotations
 
 import functools
+import os
+import tempfile
 from typing import Any
 
 import gymnasium
@@ -38,16 +40,18 @@ SINGLE_EGO = ("merge", "roundabout", "two-way", "u-turn", "lane-keeping")
 """highway-env 1.12 scenarios that create one ego vehicle whatever ``controlled_vehicles`` says."""
 
 
-def check_scenario(scenario: str, n_vehicles: int, where: str = "scenario") -> None:
-    """Refuse a scenario this adapter cannot drive with ``n_vehicles`` cars, in one sentence."""
+def check_scenario(scenario: str, n_vehicles: int, scenario_key: str = "scenario",
+                   count_key: str = "n_vehicles") -> None:
+    """Refuse a scenario this adapter cannot drive with ``n_vehicles`` cars, in one sentence (the keys name the
+    options in the message)."""
     if n_vehicles < 1:
-        raise ConfigError(f"{where}: n_vehicles={n_vehicles} must be at least 1.")
+        raise ConfigError(f"{count_key}={n_vehicles} must be at least 1 (the cars DecTL controls).")
     if scenario in SINGLE_EGO and n_vehicles > 1:
-        raise ConfigError(f"{where}: highway-env's {scenario!r} creates one ego vehicle only, so it cannot drive "
-                          f"{n_vehicles} cars; scenarios with several controlled vehicles: {', '.join(MULTI_VEHICLE)} "
-                          f"(this adapter: {', '.join(SCENARIOS)}).")
+        raise ConfigError(f"{scenario_key}={scenario!r}: highway-env's {scenario!r} creates one ego vehicle only, so "
+                          f"it cannot drive {n_vehicles} cars; scenarios with several controlled vehicles: "
+                          f"{', '.join(MULTI_VEHICLE)} (this adapter: {', '.join(SCENARIOS)}).")
     if scenario not in SCENARIOS:
-        raise ConfigError(f"{where}: unknown scenario {scenario!r} (choose from {', '.join(SCENARIOS)}).")
+        raise ConfigError(f"{scenario_key}: unknown scenario {scenario!r} (choose from {', '.join(SCENARIOS)}).")
 
 
 def _import_highway_env() -> None:
@@ -65,6 +69,9 @@ class HighwayParallelEnv(ParallelEnv):
                  traffic: dict[str, Any] | None = None, extra: dict[str, Any] | None = None,
                  render_mode: str | None = None):
         check_scenario(scenario, n_vehicles)
+        if render_mode is not None:  # pygame draws offscreen (highway-env's viewer stays blank under SDL's dummy driver)
+            os.environ.setdefault("SDL_AUDIODRIVER", "dummy")
+            os.environ.setdefault("XDG_RUNTIME_DIR", tempfile.gettempdir())
         _import_highway_env()
         self.scenario, self.render_mode = scenario, render_mode
         self.env = gymnasium.make(SCENARIOS[scenario], render_mode=render_mode)
@@ -78,6 +85,7 @@ class HighwayParallelEnv(ParallelEnv):
             "controlled_vehicles": int(n_vehicles),
             "action": {"type": "MultiAgentAction", "action_config": dict(defaults["action"])},
             "observation": {"type": "MultiAgentObservation", "observation_config": observation},
+            "offscreen_rendering": render_mode is not None,
             **(traffic or {}),
             **(extra or {}),
         }
@@ -100,11 +108,11 @@ class HighwayParallelEnv(ParallelEnv):
                              for k in range(int(u.action_space[0].n))]
         self._arrived = np.zeros(n_vehicles, dtype=bool)
 
-    @functools.lru_cache(maxsize=None)  # noqa: B019 - one space object per agent, as PettingZoo expects
+    @functools.cache  # noqa: B019 - one space object per agent, as PettingZoo expects
     def observation_space(self, agent: str) -> spaces.Space:
         return self._observation_spaces[agent]
 
-    @functools.lru_cache(maxsize=None)  # noqa: B019
+    @functools.cache  # noqa: B019
     def action_space(self, agent: str) -> spaces.Space:
         return self._action_spaces[agent]
 
