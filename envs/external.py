@@ -48,6 +48,7 @@ from dectl.cluster import init_ray
 from dectl.loading import load_object
 from dectl.schema import ConfigError, param
 from envs.base import BatchedDecPOMDP, EnvInfo
+from envs.workers import ProcessWorkers
 
 log = logging.getLogger("dectl")
 MIXED_CORRELATION = -0.5
@@ -371,8 +372,6 @@ class PettingZooBatch(BatchedDecPOMDP):
         if config.num_workers:
             self.team = external_team(config)
             if config.worker_backend == "process":
-                from envs.workers import ProcessWorkers
-
                 self._workers = ProcessWorkers(self.group_class, args, name=self.name)
                 self.groups = []
             else:

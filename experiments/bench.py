@@ -35,8 +35,9 @@ import torch  # noqa: E402
 from algorithms.teaching.baselines import TEACHING_ALGORITHMS  # noqa: E402
 from dectl.loading import load_object  # noqa: E402
 from dectl.outputs import read_metrics, resident_mb  # noqa: E402
-from envs import BATCHED, make_env, pettingzoo_env  # noqa: E402
+from envs import BATCHED, env_config, make_env, pettingzoo_env  # noqa: E402
 from envs.base import GROUP  # noqa: E402
+from envs.highway.parallel_env import HighwayParallelEnv  # noqa: E402
 from envs.quadrotor.env import QuadrotorConfig  # noqa: E402
 from runtime.config import compose, validate  # noqa: E402
 from runtime.run import run_experiment  # noqa: E402
@@ -101,7 +102,56 @@ def bench_envs(args) -> list[dict]:
                          "ratio": rate / pz})
     print_table(rows, ["env", "batch", "steps_per_s", "pettingzoo_steps_per_s", "ratio"])
     print()
-    return rows + bench_quadrotor(args)
+    rows += bench_quadrotor(args)
+    print()
+    return rows + bench_driving(args)
+
+
+DRIVING_CASES = {"intersection": {"name": "intersection"}, "highway-fast": {"name": "highway"}}
+
+
+def bench_driving(args) -> list[dict]:
+    """highway-env with 2 cars: raw highway-env (its multi-agent config, tuple actions) vs the PettingZoo view and
+    DecTL's batched domain in the same process (the adapter's overhead), then a batch of 4 copies in this process,
+    on 1 and 2 worker processes, and through TorchRL's ParallelEnv over PettingZooWrapper with 2 workers."""
+    rows, seconds = [], max(args.seconds, 3.0)
+    for label, cfg in DRIVING_CASES.items():
+        domain = env_config({**cfg, "num_workers": 0})
+        view = HighwayParallelEnv(**domain.kwargs())
+        raw, rng = view.env, np.random.default_rng(0)
+        k = int(view.action_space("car_0").n)
+        raw.reset(seed=0)
+
+        def raw_step(raw=raw, k=k, rng=rng):
+            _, _, term, trunc, _ = raw.step(tuple(int(a) for a in rng.integers(0, k, 2)))
+            if term or trunc:
+                raw.reset()
+
+        base = _timed(raw_step, seconds, 20, args.repeats)
+        view_rate = pettingzoo_rate(view, args.repeats, seconds)
+        cases = [("dectl in process", 1, 0), ("dectl in process", 4, 0), ("dectl 1 worker", 4, 1),
+                 ("dectl 2 workers", 4, 2), ("dectl 2 workers", 2, 2)]
+        found = {}
+        for how, batch, workers in cases:
+            env = make_env({**cfg, "num_workers": workers}, num_envs=batch, seed=0)
+            found[(how, batch)] = rate = random_play_rate(env, argparse.Namespace(seconds=seconds,
+                                                                                  repeats=args.repeats))
+            rows.append({"env": label, "how": how, "batch": batch, "steps_per_s": rate, "raw_steps_per_s": base,
+                         "overhead_vs_raw": base / rate - 1 if batch == 1 else math.nan,
+                         "speedup_vs_1_worker": math.nan})
+        rows.append({"env": label, "how": "pettingzoo view", "batch": 1, "steps_per_s": view_rate,
+                     "raw_steps_per_s": base, "overhead_vs_raw": base / view_rate - 1, "speedup_vs_1_worker": math.nan})
+        one = found[("dectl 1 worker", 4)]
+        rows[-3]["speedup_vs_1_worker"] = found[("dectl 2 workers", 4)] / one
+        torchrl = make_env({"name": "pettingzoo", "factory": "envs.highway.parallel_env:HighwayParallelEnv",
+                            "kwargs": domain.kwargs(), "adapter": "torchrl",
+                            "parallel": True, "probe_steps": 0, "horizon": domain.horizon}, num_envs=2, seed=0)
+        rate = random_play_rate(torchrl, argparse.Namespace(seconds=seconds, repeats=args.repeats))
+        rows.append({"env": label, "how": "torchrl ParallelEnv 2 workers", "batch": 2, "steps_per_s": rate,
+                     "raw_steps_per_s": base, "overhead_vs_raw": math.nan, "speedup_vs_1_worker": math.nan})
+    print_table(rows, ["env", "how", "batch", "steps_per_s", "raw_steps_per_s", "overhead_vs_raw",
+                       "speedup_vs_1_worker"])
+    return rows
 
 
 def quadrotor_physics_rate(worlds: int, per_world: bool, repeats: int, seconds: float, control: bool = True) -> float:

@@ -30,6 +30,8 @@ SWEEPS = {  # preset: (env, algo, budget, sweeper params)
                                   {"scenario": "same,transfer,heterogeneous_learners,heterogeneous_actions"}),
     "c9_comm_cost": ("hallway", "lectr", "default", {"algo.cost": "0.0,0.05,0.2,0.5,1.0,2.0"}),
     "quadrotor_capture": ("quadrotor", "dec_hdrqn", "default", {"algo": "random,dec_drqn,dec_hdrqn", "seed": "range(5)"}),
+    "highway_coop": ("intersection", "dec_hdrqn", "default", {"algo": "dec_drqn,dec_hdrqn", "seed": "range(4)"}),
+    "highway_coop_controls": ("intersection", "random", "default", {"seed": "range(4)"}),
 }
 
 
@@ -68,3 +70,10 @@ def test_preset_composes_validates_and_sweeps_its_comparison(preset):
         for name in sweep.get(key, "").split(",") if "," in sweep.get(key, "") else []:
             with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
                 validate(compose("config", overrides=[f"+experiment={preset}", f"{key}={name}"]))
+
+
+def test_the_driving_controls_compose_with_a_constant_action():
+    with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
+        exp = validate(compose("config", overrides=["+experiment=highway_coop_controls", "algo=constant",
+                                                     "algo.action=2"]))
+    assert (exp.algo.name, exp.algo.action, exp.env.num_workers) == ("constant", 2, 2)
