@@ -111,6 +111,12 @@ def space_seed(seed: int, copy_index: int, agent: int) -> int:
     return int(np.random.SeedSequence([seed, copy_index, agent]).generate_state(1)[0])
 
 
+def copy_seed(seed: int, copy_index: int) -> int:
+    """The reset seed of one copy: independent streams for every (seed, copy) — copies of neighbouring run seeds
+    do not share episodes (as ``seed + b`` would)."""
+    return int(np.random.SeedSequence([int(seed), int(copy_index)]).generate_state(1)[0])
+
+
 def _describe(space: spaces.Space) -> str:
     return type(space).__name__ + (f"{tuple(space.shape)}" if getattr(space, "shape", None) else "")
 
@@ -252,7 +258,7 @@ class CopyGroup:
     """Copies ``ids`` of the external environment (global copy numbers), reset and stepped together: what the
     adapter holds in its own process, or what one worker holds with ``env.num_workers`` > 0.
 
-    Copy b and its other agents' action spaces are seeded from ``seed + b`` at its first reset, so a copy plays the
+    Copy b and its other agents' action spaces are seeded from ``copy_seed(seed, b)`` at its first reset, so a copy plays the
     same episodes in whichever process it lives. ``info_keys`` (key -> ``any`` | ``mean``) reduces those entries of
     the controlled agents' step infos to one number per copy and step.
     """
@@ -260,7 +266,7 @@ class CopyGroup:
     def __init__(self, config: PettingZooConfig, ids: list[int], seed: int | None,
                  info_keys: dict[str, str] | None = None):
         self.ids, self.first_seed = list(ids), seed
-        self.seeds = [None if seed is None else seed + b for b in self.ids]
+        self.seeds = [None if seed is None else copy_seed(seed, b) for b in self.ids]
         self.info_keys = dict(info_keys or {})
         self.raw = [build_raw(config) for _ in self.ids]
         self.team = ExternalTeam(self.raw[0], config)
@@ -271,6 +277,13 @@ class CopyGroup:
         self.other_spaces = [own_action_spaces(env, self.team.others) for env in self.raw]
         self.started = [False] * len(self.ids)
         self.salt: int | None = None
+
+    def seed_copies(self, seed: int) -> None:
+        """Start copy b afresh at its next reset from ``copy_seed(seed, b)`` (as at construction): an evaluation that seeds its
+        environment faces the same episodes every time."""
+        self.first_seed, self.salt = int(seed), None
+        self.seeds = [copy_seed(self.first_seed, b) for b in self.ids]
+        self.started = [False] * len(self.ids)
 
     def reseed(self, salt: int) -> None:
         """Start every copy afresh at its next reset, from a seed of (seed, copy, salt): a resumed run's new
@@ -435,6 +448,11 @@ class PettingZooBatch(BatchedDecPOMDP):
 
     def agent_constants(self) -> dict[str, torch.Tensor]:
         return {"observation_mask": self.team.observation_mask}
+
+    def _set_seed(self, seed: int | None) -> None:
+        super()._set_seed(seed)
+        if seed is not None and hasattr(self, "slices"):  # every copy's next episode from copy_seed(seed, b)
+            self._call("seed_copies", [[seed] for _ in self.slices])
 
     def restart_episodes(self, salt: int) -> None:
         """Make the next reset start every copy at a fresh seeded episode (of seed, copy and ``salt``)."""

@@ -27,8 +27,10 @@ class WorkerError(RuntimeError):
     """A simulator worker raised or died."""
 
 
-def _serve(conn, factory: Callable, args: tuple, parent: int) -> None:
+def _serve(conn, factory: Callable, args: tuple, parent: int, inherited: list) -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    for end in inherited:  # the parent's ends of the pipes (forked copies): only the parent may hold them
+        end.close()
     try:
         obj = factory(*args)
     except BaseException:  # noqa: BLE001 - reported to the parent
@@ -64,8 +66,8 @@ class ProcessWorkers:
         try:
             for i, a in enumerate(args):
                 parent, child = ctx.Pipe()
-                proc = ctx.Process(target=_serve, args=(child, factory, tuple(a), os.getpid()), name=f"dectl-{name}-{i}",
-                                   daemon=True)
+                proc = ctx.Process(target=_serve, name=f"dectl-{name}-{i}", daemon=True,
+                                   args=(child, factory, tuple(a), os.getpid(), [*self.conns, parent]))
                 proc.start()
                 child.close()
                 self.procs.append(proc)

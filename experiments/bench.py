@@ -112,9 +112,11 @@ DRIVING_CASES = {"intersection": {"name": "intersection"}, "highway-fast": {"nam
 
 def bench_driving(args) -> list[dict]:
     """highway-env with 2 cars: raw highway-env (its multi-agent config, tuple actions) vs the PettingZoo view and
-    DecTL's batched domain in the same process (the adapter's overhead), then a batch of 4 copies in this process,
-    on 1 and 2 worker processes, and through TorchRL's ParallelEnv over PettingZooWrapper with 2 workers."""
+    DecTL's batched domain in the same process (the adapter's overhead; target ≤ 10%), then a batch of 4 copies in
+    this process and on 1 and 2 worker processes (target ≥ 1.7× with 2 workers), and 2 copies on 2 workers beside
+    TorchRL's ParallelEnv over PettingZooWrapper (2 worker processes)."""
     rows, seconds = [], max(args.seconds, 3.0)
+    timing = argparse.Namespace(seconds=seconds, repeats=args.repeats)
     for label, cfg in DRIVING_CASES.items():
         domain = env_config({**cfg, "num_workers": 0})
         view = HighwayParallelEnv(**domain.kwargs())
@@ -128,29 +130,24 @@ def bench_driving(args) -> list[dict]:
                 raw.reset()
 
         base = _timed(raw_step, seconds, 20, args.repeats)
-        view_rate = pettingzoo_rate(view, args.repeats, seconds)
-        cases = [("dectl in process", 1, 0), ("dectl in process", 4, 0), ("dectl 1 worker", 4, 1),
-                 ("dectl 2 workers", 4, 2), ("dectl 2 workers", 2, 2)]
-        found = {}
-        for how, batch, workers in cases:
-            env = make_env({**cfg, "num_workers": workers}, num_envs=batch, seed=0)
-            found[(how, batch)] = rate = random_play_rate(env, argparse.Namespace(seconds=seconds,
-                                                                                  repeats=args.repeats))
-            rows.append({"env": label, "how": how, "batch": batch, "steps_per_s": rate, "raw_steps_per_s": base,
-                         "overhead_vs_raw": base / rate - 1 if batch == 1 else math.nan,
-                         "speedup_vs_1_worker": math.nan})
-        rows.append({"env": label, "how": "pettingzoo view", "batch": 1, "steps_per_s": view_rate,
-                     "raw_steps_per_s": base, "overhead_vs_raw": base / view_rate - 1, "speedup_vs_1_worker": math.nan})
-        one = found[("dectl 1 worker", 4)]
-        rows[-3]["speedup_vs_1_worker"] = found[("dectl 2 workers", 4)] / one
+        rate = {"pettingzoo view": pettingzoo_rate(view, args.repeats, seconds)}
+        view.close()
+        for how, batch, workers in (("dectl in process", 1, 0), ("dectl in process", 4, 0), ("dectl 1 worker", 4, 1),
+                                    ("dectl 2 workers", 4, 2), ("dectl 2 workers", 2, 2)):
+            rate[f"{how} B={batch}"] = random_play_rate(make_env({**cfg, "num_workers": workers}, num_envs=batch,
+                                                                 seed=0), timing)
         torchrl = make_env({"name": "pettingzoo", "factory": "envs.highway.parallel_env:HighwayParallelEnv",
-                            "kwargs": domain.kwargs(), "adapter": "torchrl",
-                            "parallel": True, "probe_steps": 0, "horizon": domain.horizon}, num_envs=2, seed=0)
-        rate = random_play_rate(torchrl, argparse.Namespace(seconds=seconds, repeats=args.repeats))
-        rows.append({"env": label, "how": "torchrl ParallelEnv 2 workers", "batch": 2, "steps_per_s": rate,
-                     "raw_steps_per_s": base, "overhead_vs_raw": math.nan, "speedup_vs_1_worker": math.nan})
-    print_table(rows, ["env", "how", "batch", "steps_per_s", "raw_steps_per_s", "overhead_vs_raw",
-                       "speedup_vs_1_worker"])
+                            "kwargs": domain.kwargs(), "adapter": "torchrl", "parallel": True, "probe_steps": 0,
+                            "horizon": domain.horizon}, num_envs=2, seed=0)
+        rate["torchrl ParallelEnv 2 workers B=2"] = random_play_rate(torchrl, timing)
+        for how, value in rate.items():
+            rows.append({"env": label, "how": how, "steps_per_s": value, "raw_steps_per_s": base,
+                         "vs_raw": value / base})
+        overhead = base / rate["dectl in process B=1"] - 1
+        speedup = rate["dectl 2 workers B=4"] / rate["dectl 1 worker B=4"]
+        print(f"{label}: adapter overhead vs raw {overhead:+.1%} (target ≤ 10%: {'met' if overhead <= 0.1 else 'not met'});"
+              f" 2 vs 1 worker at B=4 {speedup:.2f}× (target ≥ 1.7×: {'met' if speedup >= 1.7 else 'not met'})")
+    print_table(rows, ["env", "how", "steps_per_s", "raw_steps_per_s", "vs_raw"])
     return rows
 
 

@@ -133,12 +133,20 @@ class RerunLogger(Logger):
         root = f"eval/frames_{self._eval}"
         rr.set_time("eval_step", sequence=t)
         if t == 0:
+            env.start_replay(k)
+            self._live = running[:k]
             lanes = env.lane_markings()
             for j in range(k):
                 rr.log(f"{root}/episode_{j}/lanes", rr.LineStrips2D(lanes, colors=[160, 160, 160], radii=0.08),
                        static=True)
-        for j, scene in enumerate(env.road_scene(k)):
-            if not running[j]:  # the slot has moved on to a new episode
+        live, self._live = self._live, running[:k]
+        scenes = env.road_scene(list(range(k)))
+        for j in range(k):
+            if running[j]:
+                scene = scenes[j]
+            elif live[j] and j in env.final_scenes:  # the step that ended it (the slot has restarted since)
+                scene = env.final_scenes.pop(j)
+            else:
                 continue
             boxes, direction = vehicle_boxes(scene)
             colors = [[230, 60, 40] if crashed else [40, 120, 255] if car >= 0 else [140, 140, 140]

@@ -14,6 +14,7 @@ from gymnasium import spaces
 
 from dectl.schema import ConfigError
 from envs import GROUP, make_env, pettingzoo_env
+from envs.external import copy_seed
 from runtime.config import validate
 from runtime.run import run_experiment
 
@@ -163,7 +164,7 @@ def assert_copies_follow_their_own_env(num_workers: int = 0, batch: int = 5, ste
     alone = [pettingzoo_env("mast", grid=3) for _ in range(batch)]
     agents = alone[0].possible_agents
     for b in range(batch):  # the batch resets each copy once when it is built (seeded), then at env.reset()
-        alone[b].reset(seed=7 + b)
+        alone[b].reset(seed=copy_seed(7, b))
     expected = [alone[b].reset()[0] for b in range(batch)]
 
     def flat(observations):

@@ -25,7 +25,7 @@ from dectl.outputs import read_metrics
 from dectl.schema import ConfigError
 from envs import make_env
 from envs.highway.parallel_env import MULTI_VEHICLE, HighwayParallelEnv
-from envs.workers import WorkerError
+from envs.workers import ProcessWorkers, WorkerError
 from runtime.config import validate
 from runtime.run import run_experiment
 
@@ -86,6 +86,16 @@ def test_highway_rewards_reproduce_highway_envs_own_for_the_first_car():
             env.reset()
 
 
+def test_an_episode_lasts_its_duration_in_decisions():
+    env = HighwayParallelEnv("highway-fast", 1, duration=2, policy_frequency=3, traffic={"vehicles_count": 0})
+    env.reset(seed=0)
+    steps = 0
+    while env.agents:
+        _, _, terms, truncs, _ = env.step({"car_0": 1})
+        steps += 1
+    assert steps == env.horizon == 6 and all(truncs.values()) and not any(terms.values())
+
+
 def test_an_arrived_car_earns_once_and_nothing_after():
     env = small_env("intersection")
     env.reset(seed=0)
@@ -125,6 +135,13 @@ def test_the_batched_domain_carries_team_reward_crashes_and_speed():
         assert (nxt["speed"] > 0).all()
         own = [raw[1].vehicle_rewards((1, 1))[i] for i in range(2)]
         assert nxt["agents", "reward"][1, 0, 0].item() == pytest.approx(sum(own) / 2, abs=1e-5)
+        td = env.reset()
+        crash_into_traffic(raw[2], 1)
+        td["agents", "action"] = torch.ones(3, 2, dtype=torch.long)
+        out, td = env.step_and_maybe_reset(td)
+        assert out["next", "crashed"].view(-1).tolist() == [False, False, True]
+        assert td["crashed"].view(-1).tolist() == [False, False, False], "a restarted episode starts uncrashed"
+        assert td["speed"][2].item() == 0.0
     finally:
         env.close()
 
@@ -156,7 +173,52 @@ def test_workers_end_on_close_and_a_workers_exception_reaches_the_parent():
     env.reset()
     with pytest.raises(WorkerError, match=r"worker 1 .*failed:(.|\n)*outside its Discrete\(3\) action space"):
         env._call("step", [[[[0, 0]]], [[[7, 0]]]])
+    with pytest.raises(WorkerError, match=r"worker 0 .*failed"):
+        env._call("step", [[[[7, 0]]], [[[0, 0]]]])
+    results = env._call("step", [[[[0, 0]]], [[[0, 0]]]])  # every answer was read: the pipes are still in step
+    assert [r[0].shape for r in results] == [(1, 2, 35), (1, 2, 35)]
     env.close()
+    assert _alive(pids) == []
+
+
+class _Hangs:
+    def ping(self):
+        return os.getpid()
+
+    def close(self):
+        time.sleep(60)
+
+
+def test_close_ends_a_worker_that_does_not_answer():
+    workers = ProcessWorkers(_Hangs, [()], name="test")
+    pid = workers.call("ping", [()])[0]
+    start = time.time()
+    workers.close(timeout=0.5)
+    assert time.time() - start < 5 and _alive([pid]) == []
+
+
+ORPHAN = """
+import os, sys, time
+sys.path.insert(0, {root!r}); sys.path.insert(0, {tests!r})
+from envs.workers import ProcessWorkers
+from test_highway import _Hangs
+workers = ProcessWorkers(_Hangs, [(), ()], name="orphan")
+print(*workers.call("ping", [(), ()]), flush=True)
+time.sleep(60)
+"""
+
+
+def test_workers_exit_when_their_parent_is_killed(tmp_path):
+    script = tmp_path / "parent.py"
+    script.write_text(ORPHAN.format(root=str(ROOT), tests=str(ROOT / "tests")))
+    proc = subprocess.Popen([sys.executable, str(script)], stdout=subprocess.PIPE, text=True)
+    pids = [int(p) for p in proc.stdout.readline().split()]
+    assert len(_alive(pids)) == 2
+    proc.kill()
+    proc.wait()
+    deadline = time.time() + 10
+    while _alive(pids) and time.time() < deadline:
+        time.sleep(0.2)
     assert _alive(pids) == []
 
 
@@ -196,8 +258,9 @@ def test_sigint_stops_the_run_and_leaves_no_process_behind(tmp_path):
     _wait_for_checkpoint(proc, tmp_path / "run")
     workers = [p for p in _session_processes(proc.pid) if p.pid != proc.pid]
     assert len(workers) >= 4, "two workers for training, two for evaluation"
-    proc.send_signal(signal.SIGINT)
-    proc.wait(timeout=60)
+    os.killpg(proc.pid, signal.SIGINT)  # Ctrl-C: the whole foreground process group
+    output, _ = proc.communicate(timeout=60)
+    assert "Process dectl-" not in output, "a worker was interrupted instead of closed by the run"
     deadline = time.time() + 10
     while _session_processes(proc.pid) and time.time() < deadline:
         time.sleep(0.2)
@@ -240,8 +303,18 @@ def test_resume_restores_the_learner_and_starts_new_seeded_episodes(tmp_path, mo
         load(self, state)
         loaded["state"] = copy.deepcopy(self.algo.state_dict())
 
+    from envs.highway.domain import DrivingBatch
+
+    salts, restart = [], DrivingBatch.restart_episodes
+
+    def restarted(self, salt):
+        salts.append(salt)
+        return restart(self, salt)
+
     monkeypatch.setattr(TrainingLoop, "_load", spy)
+    monkeypatch.setattr(DrivingBatch, "restart_episodes", restarted)
     run_experiment(exp, tmp_path / "a", resume=True)
+    assert salts == [saved["counters"]["frames"]], "new episodes, seeded by the checkpoint"
     for part in ("loss", "buffer", "optimizer", "rngs"):  # the learner, its buffer and generators come back exactly
         assert_same(loaded["state"][part], saved["algo"][part])
     run_experiment(exp, tmp_path / "b", resume=True)
@@ -275,35 +348,38 @@ def test_resumed_episodes_are_new_episodes():
         assert not torch.equal(first, again)
         env.restart_episodes(80)
         assert torch.equal(again, env.reset()["agents", "observation"])
+        env.restart_episodes(120)
+        assert not torch.equal(again, env.reset()["agents", "observation"])
     finally:
         env.close()
 
 
-def test_rerun_replays_the_road_scene(tmp_path, monkeypatch):
+def test_rerun_replays_the_road_scene_to_each_episodes_last_step(tmp_path, monkeypatch):
     import rerun as rr
 
-    from envs.highway.domain import DrivingBatch
+    import runtime.loggers as loggers
 
-    logged, scenes, log, road_scene = [], [], rr.log, DrivingBatch.road_scene
+    logged, boxes, log, vehicle_boxes = [], [], rr.log, loggers.vehicle_boxes
 
-    def recorded(self, episodes):
-        out = road_scene(self, episodes)
-        scenes.append(out[0])
-        return out
+    def boxes_of(scene):
+        boxes.append(scene)
+        return vehicle_boxes(scene)
 
     def spy(path, entity, *args, **kwargs):
-        if path.endswith("episode_0/vehicles"):
-            logged.append((entity.strips.as_arrow_array().to_pylist(), entity.labels.as_arrow_array().to_pylist(),
-                           scenes[-1]))  # the scene of the step being logged
+        if path.endswith("/vehicles"):
+            logged.append((path, entity.strips.as_arrow_array().to_pylist(), entity.labels.as_arrow_array().to_pylist(),
+                           boxes[-1]))
         return log(path, entity, *args, **kwargs)
 
-    monkeypatch.setattr(DrivingBatch, "road_scene", recorded)
+    monkeypatch.setattr(loggers, "vehicle_boxes", boxes_of)
     monkeypatch.setattr(rr, "log", spy)
     cfg = {**smoke_config(INTERSECTION, {"name": "constant", "action": 2, "num_envs": 2}, frames=4, eval_every=4,
-                          eval_episodes=2), "logger": {"name": "rerun"}}
+                          eval_episodes=1), "logger": {"name": "rerun"}}
     run_experiment(validate(cfg), tmp_path)
-    assert len(logged) >= 4, "the vehicles at every decision step of the replayed episodes"
-    for strips, labels, scene in logged:
+    first = read_metrics(tmp_path / "metrics.csv")[0]
+    steps = [entry for entry in logged if entry[0] == "eval/frames_0/episode_0/vehicles"]
+    assert len(steps) == first["eval_length"] + 1, "every decision step, and the state the last one led to"
+    for _, strips, labels, scene in logged:
         assert labels == [f"car_{c}" if c >= 0 else "" for c in scene["car"].tolist()]
         assert {"car_0", "car_1"} <= set(labels)
         corners = np.array(strips)  # [N, 5, 2]: a closed outline per vehicle
@@ -329,10 +405,14 @@ def test_evaluate_records_a_video_of_the_trained_policy(tmp_path):
     run_experiment(validate(cfg), tmp_path / "run")
     (tmp_path / "run" / ".hydra").mkdir()
     OmegaConf.save(cfg, tmp_path / "run" / ".hydra" / "config.yaml")  # what Hydra writes for a CLI run
+    proc = run_cli("evaluate.py", "run", "--video", "policy.gif", "--video-episodes", "2", cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
     suffixes = [".gif"] + ([".mp4"] if shutil.which("ffmpeg") else [])
-    for suffix in suffixes:
-        proc = run_cli("evaluate.py", "run", "--video", f"policy{suffix}", "--video-episodes", "2", cwd=tmp_path)
-        assert proc.returncode == 0, proc.stderr
+    if ".mp4" in suffixes:
+        sys.path.insert(0, str(ROOT / "experiments"))
+        from evaluate import record_video
+
+        record_video(tmp_path / "run", tmp_path / "policy.mp4", episodes=1)
     frames = [np.asarray(f.convert("RGB")) for f in ImageSequence.Iterator(Image.open(tmp_path / "policy.gif"))]
     assert len(frames) >= 4 and all(f.mean() > 20 for f in frames)  # the road, not a blank surface
     assert len({f.tobytes() for f in frames}) == len(frames)  # the cars move
@@ -345,7 +425,10 @@ def test_evaluate_records_a_video_of_the_trained_policy(tmp_path):
     ({"name": "highway", "scenario": "merge"}, "'merge' creates one ego vehicle only.*" + ", ".join(MULTI_VEHICLE)),
     ({"name": "highway", "scenario": "intersection"}, "env=highway drives highway or highway-fast"),
     ({"name": "intersection", "n_agents": 0}, "env.n_agents=0 must be at least 1"),
-    ({"name": "highway", "features": ["presence", "speed"]}, "'speed' is not a Kinematics feature"),
+    ({"name": "highway", "features": ["presence", "speed"]}, "'speed' is not a normalised Kinematics feature"),
+    ({"name": "highway", "features": ["x", "heading"]}, "'heading' is not a normalised Kinematics feature"),
+    ({"name": "intersection", "extra": {"controlled_vehicles": 3}}, "extra.controlled_vehicles is set by the adapter"),
+    ({"name": "highway", "extra": {"lane_count": 3}}, "extra.lane_count is not a highway-env option of 'highway-fast'"),
     ({"name": "intersection", "policy_frequency": 5, "simulation_frequency": 2}, "must be at least"),
 ])
 def test_bad_driving_configs_are_refused_in_one_sentence(env, message):

@@ -26,9 +26,7 @@ import numpy as np
 
 from dectl.schema import ConfigError, param
 from envs.external import CopyGroup, PettingZooBatch, PettingZooConfig
-from envs.highway.parallel_env import check_scenario
-
-KINEMATIC_FEATURES = ("presence", "x", "y", "vx", "vy", "heading", "cos_h", "sin_h", "long_off", "lat_off", "ang_off")
+from envs.highway.parallel_env import NORMALISED_FEATURES, check_extra, check_scenario, scenario_defaults
 
 
 @dataclass
@@ -41,9 +39,10 @@ class DrivingConfig:
     vehicles_observed: int = param(5, "V: vehicles in each car's Kinematics observation (itself first)", ge=1)
     features: list[str] = param(help="Kinematics features per observed vehicle",
                                 factory=lambda: ["presence", "x", "y", "vx", "vy"])
-    duration: float = param(30.0, "episode duration (simulated seconds)", gt=0.0)
+    duration: float | None = param(None, "episode duration (simulated seconds; null: the scenario's own)", gt=0.0)
     policy_frequency: int = param(1, "decisions per simulated second", ge=1)
-    simulation_frequency: int = param(15, "physics steps per simulated second", ge=1)
+    simulation_frequency: int | None = param(None, "physics steps per simulated second (null: the scenario's own)",
+                                             ge=1)
     gamma: float = param(0.95, "discount factor", gt=0.0, le=1.0)
     num_workers: int = param(2, "worker processes stepping the copies (0: the learner's process)", ge=0)
     render: bool = param(False, "render rgb_array frames (rerun replays, evaluation videos)")
@@ -51,18 +50,21 @@ class DrivingConfig:
 
     def check(self, prefix: str) -> None:
         check_scenario(self.scenario, self.n_agents, f"{prefix}.scenario", f"{prefix}.n_agents")
-        unknown = [f for f in self.features if f not in KINEMATIC_FEATURES]
+        unknown = [f for f in self.features if f not in NORMALISED_FEATURES]
         if unknown or not self.features:
-            raise ConfigError(f"{prefix}.features: {unknown[0] if unknown else 'none given'!r} is not a Kinematics "
-                              f"feature (choose from {', '.join(KINEMATIC_FEATURES)}).")
-        if self.simulation_frequency < self.policy_frequency:
-            raise ConfigError(f"{prefix}.simulation_frequency={self.simulation_frequency} must be at least "
+            raise ConfigError(f"{prefix}.features: {unknown[0] if unknown else 'none given'!r} is not a normalised "
+                              f"Kinematics feature (choose from {', '.join(NORMALISED_FEATURES)}).")
+        simulation = self.simulation_frequency or scenario_defaults(self.scenario)["simulation_frequency"]
+        if simulation < self.policy_frequency:
+            raise ConfigError(f"{prefix}.simulation_frequency={simulation} must be at least "
                               f"{prefix}.policy_frequency={self.policy_frequency}.")
+        check_extra(self.scenario, self.extra, f"{prefix}.extra")
 
     @property
     def horizon(self) -> int:
-        """Decisions in one episode (highway-env truncates at ``duration``)."""
-        return int(math.ceil(self.duration * self.policy_frequency - 1e-9))
+        """Decisions in one episode (the episode is truncated at ``duration``)."""
+        duration = self.duration or scenario_defaults(self.scenario)["duration"]
+        return int(math.ceil(duration * self.policy_frequency - 1e-9))
 
     def traffic(self) -> dict[str, Any]:
         return {}
@@ -86,10 +88,9 @@ class HighwayConfig(DrivingConfig):
 
     name: str = param("highway", "environment name")
     scenario: str = param("highway-fast", "highway-fast (coarser physics, 3 lanes by default) or highway")
-    lanes: int = param(3, "lanes", ge=1)
-    vehicles: int = param(20, "other vehicles on the road", ge=0)
+    lanes: int | None = param(None, "lanes (null: the scenario's own: 3 highway-fast, 4 highway)", ge=1)
+    vehicles: int | None = param(None, "other vehicles on the road (null: the scenario's own: 20, 50)", ge=0)
     density: float = param(1.0, "traffic density (highway-env vehicles_density)", gt=0.0)
-    simulation_frequency: int = param(5, "physics steps per simulated second", ge=1)
 
     def check(self, prefix: str) -> None:
         super().check(prefix)
@@ -98,7 +99,8 @@ class HighwayConfig(DrivingConfig):
                               "(env=intersection drives the intersection).")
 
     def traffic(self) -> dict[str, Any]:
-        return {"lanes_count": self.lanes, "vehicles_count": self.vehicles, "vehicles_density": self.density}
+        traffic = {"lanes_count": self.lanes, "vehicles_count": self.vehicles, "vehicles_density": self.density}
+        return {k: v for k, v in traffic.items() if v is not None}
 
 
 @dataclass
@@ -109,7 +111,6 @@ class IntersectionConfig(DrivingConfig):
     scenario: str = param("intersection", "intersection")
     features: list[str] = param(help="Kinematics features per observed vehicle",
                                 factory=lambda: ["presence", "x", "y", "vx", "vy", "cos_h", "sin_h"])
-    duration: float = param(13.0, "episode duration (simulated seconds)", gt=0.0)
     initial_vehicles: int = param(10, "other vehicles at the start", ge=0)
     spawn_probability: float = param(0.6, "probability of a new vehicle per step", ge=0.0, le=1.0)
 
@@ -147,11 +148,22 @@ class DrivingBatch(PettingZooBatch):
         self.driving = config
         super().__init__(config.external(), num_envs=num_envs, device=device, seed=seed)
 
-    def road_scene(self, episodes: int) -> list[dict[str, np.ndarray]]:
-        """The road scene (:meth:`HighwayParallelEnv.scene`) of the first ``episodes`` episodes of the batch."""
-        rows = list(range(min(episodes, self.batch_size[0])))
+    def road_scene(self, rows: list[int]) -> list[dict[str, np.ndarray]]:
+        """The road scene (:meth:`HighwayParallelEnv.scene`) of episodes ``rows`` (ascending) of the batch."""
         args = [[[b - part.start for b in rows if part.start <= b < part.stop]] for part in self.slices]
         return [s for part in self._call("scene", args) for s in part]
+
+    def start_replay(self, episodes: int) -> None:
+        """Keep the last scene of each of the first ``episodes`` episodes that ends (``final_scenes``: row -> scene),
+        taken before its slot restarts: a replay shows how an episode ended."""
+        self._replay, self.final_scenes = episodes, {}
+
+    def _init_state(self, idx):
+        if getattr(self, "_replay", 0) and idx is not None:
+            rows = [b for b in idx.tolist() if b < self._replay]
+            if rows:
+                self.final_scenes.update(zip(rows, self.road_scene(rows), strict=True))
+        super()._init_state(idx)
 
     def lane_markings(self) -> list[np.ndarray]:
         return self._call("lane_markings", [[] for _ in self.slices])[0]

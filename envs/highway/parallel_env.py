@@ -21,6 +21,7 @@ What the adapter adds to highway-env:
 from __future__ import annotations
 
 import functools
+import math
 import os
 import tempfile
 from typing import Any
@@ -30,6 +31,7 @@ import numpy as np
 from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
+from dectl.loading import load_object
 from dectl.schema import ConfigError
 
 SCENARIOS = {"intersection": "intersection-v0", "highway": "highway-v0", "highway-fast": "highway-fast-v0"}
@@ -54,8 +56,33 @@ def check_scenario(scenario: str, n_vehicles: int, scenario_key: str = "scenario
         raise ConfigError(f"{scenario_key}: unknown scenario {scenario!r} (choose from {', '.join(SCENARIOS)}).")
 
 
+NORMALISED_FEATURES = ("presence", "x", "y", "vx", "vy", "cos_h", "sin_h")
+"""The Kinematics features highway-env normalises (or that lie in [−1, 1] by construction)."""
+ADAPTER_KEYS = ("controlled_vehicles", "action", "observation", "offscreen_rendering")
+"""highway-env config keys the adapter sets itself (not to be given as extra keys)."""
+
+
 def _import_highway_env() -> None:
     import highway_env  # noqa: F401  (registers the scenarios with gymnasium)
+
+
+@functools.cache
+def scenario_defaults(scenario: str) -> dict[str, Any]:
+    """highway-env's own default config of ``scenario`` (read from its class, no environment built)."""
+    _import_highway_env()
+    return load_object(gymnasium.spec(SCENARIOS[scenario]).entry_point, "scenario").default_config()
+
+
+def check_extra(scenario: str, extra: dict[str, Any], key: str = "extra") -> None:
+    """Refuse extra highway-env keys that the adapter sets itself or that ``scenario`` does not know."""
+    known = scenario_defaults(scenario)
+    for name in extra:
+        if name in ADAPTER_KEYS:
+            raise ConfigError(f"{key}.{name} is set by the adapter itself (n_agents, features, vehicles_observed, "
+                              "render); give it through those options.")
+        if name not in known:
+            raise ConfigError(f"{key}.{name} is not a highway-env option of {scenario!r} (its options: "
+                              f"{', '.join(sorted(k for k in known if k not in ADAPTER_KEYS))}).")
 
 
 class HighwayParallelEnv(ParallelEnv):
@@ -69,6 +96,7 @@ class HighwayParallelEnv(ParallelEnv):
                  traffic: dict[str, Any] | None = None, extra: dict[str, Any] | None = None,
                  render_mode: str | None = None):
         check_scenario(scenario, n_vehicles)
+        check_extra(scenario, extra or {})
         if render_mode is not None:  # pygame draws offscreen (highway-env's viewer stays blank under SDL's dummy driver)
             os.environ.setdefault("SDL_AUDIODRIVER", "dummy")
             os.environ.setdefault("XDG_RUNTIME_DIR", tempfile.gettempdir())
@@ -94,6 +122,9 @@ class HighwayParallelEnv(ParallelEnv):
             if value is not None:
                 config[key] = value
         u.configure(config)
+        self.horizon = int(math.ceil(u.config["duration"] * u.config["policy_frequency"] - 1e-9))
+        """Decisions per episode: the duration, counted in steps (highway-env's float clock can overshoot it)."""
+        self._t = 0
         self.possible_agents = [f"car_{i}" for i in range(n_vehicles)]
         self.agents: list[str] = []
         self.env.reset(seed=0)  # builds the spaces
@@ -129,20 +160,21 @@ class HighwayParallelEnv(ParallelEnv):
         observations, _ = self.env.reset(seed=seed)
         self.agents = list(self.possible_agents)
         self._arrived[:] = False
+        self._t = 0
         return self._observations(observations), self._infos(np.zeros(len(self.agents)), success=False)
 
     def step(self, actions: dict[str, int]):
         joint = tuple(int(actions.get(a, 0)) for a in self.possible_agents)
-        observations, _, _, truncated, _ = self.env.step(joint)
+        observations, _, _, _, _ = self.env.step(joint)
+        self._t += 1
         rewards = self.vehicle_rewards(joint)
-        u = self.env.unwrapped
         crashed = np.array([v.crashed for v in self.vehicles])
         arrived_now = self._arrived_flags()
         rewards[self._arrived] = 0.0  # arrived before this step: no more reward
         self._arrived |= arrived_now
         all_arrived = self.scenario == "intersection" and bool(self._arrived.all())
         terminated = bool(crashed.any()) or all_arrived
-        truncated = bool(truncated or u.time >= u.config["duration"]) and not terminated
+        truncated = self._t >= self.horizon and not terminated
         success = all_arrived if self.scenario == "intersection" else truncated and not crashed.any()
         obs = self._observations(observations)
         infos = self._infos(rewards, success)
