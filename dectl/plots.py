@@ -20,6 +20,8 @@ class Panel:
     ylabel: str
     groups: Mapping[str, tuple[Sequence[float], np.ndarray]]
     """label -> (x [points], curves [runs, points])."""
+    levels: Mapping[str, float] | None = None
+    """label -> a value drawn as a dashed horizontal line across the panel (e.g. a fixed policy's return)."""
 
 
 def plot_curves(path: Path, panels: Sequence[Panel], title: str = "", xlabel: str = "frames",
@@ -41,13 +43,19 @@ def plot_curves(path: Path, panels: Sequence[Panel], title: str = "", xlabel: st
             else:
                 mean = curves[0, :n]
             ax.plot(x[:n], mean, marker="." if curves.shape[0] == 1 else None, label=label)
+        for i, (label, value) in enumerate((panel.levels or {}).items()):  # colours after the curves'
+            ax.axhline(value, linestyle="--", linewidth=1.2, label=label, color=f"C{(len(panel.groups) + i) % 10}")
         ax.set_xlabel(xlabel)
         ax.set_ylabel(panel.ylabel)
         ax.grid(alpha=0.3)
-        if legend or (legend is None and len(panel.groups) > 1):
-            ax.legend(fontsize=7)
+        labels = [*panel.groups, *(panel.levels or {})]
+        if legend or (legend is None and len(labels) > 1):
+            if max(map(len, labels)) > 40:  # long labels: below the axes, not over the curves
+                ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(0.0, -0.2))
+            else:
+                ax.legend(fontsize=7)
     if title:
         fig.suptitle(title)
     fig.tight_layout()
-    fig.savefig(path, dpi=dpi)
+    fig.savefig(path, dpi=dpi, bbox_inches="tight")  # a legend below the axes stays in the figure
     plt.close(fig)

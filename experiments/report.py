@@ -158,12 +158,19 @@ def write_csv(path: Path, rows: list[dict[str, str]]) -> None:
 
 
 def plot(groups: dict[str, Group], metric: str, path: Path) -> None:
-    curves = {}
+    """The groups' curves; a group evaluated over less than a quarter of the longest runs' frames (a fixed policy's
+    short control run) is drawn as a dashed level at its mean final value instead."""
+    curves, levels = {}, {}
+    longest = max((float(g.frames[0][-1]) for g in groups.values() if g.curves and len(g.frames[0])), default=0.0)
     for g in groups.values():
         if g.curves:
             n = min(len(c) for c in g.curves)
-            curves[f"{g.label} (n={len(g.curves)})"] = (g.frames[0][:n], np.stack([c[:n] for c in g.curves]))
-    plot_curves(path, [Panel(metric.replace("_", " "), curves)], legend=True, dpi=120)
+            label = f"{g.label} (n={len(g.curves)})"
+            if longest > 0 and float(g.frames[0][n - 1]) < 0.25 * longest:
+                levels[f"{label}: final, evaluated to {int(g.frames[0][n - 1])} frames"] = float(np.mean(g.final))
+            else:
+                curves[label] = (g.frames[0][:n], np.stack([c[:n] for c in g.curves]))
+    plot_curves(path, [Panel(metric.replace("_", " "), curves, levels)], legend=True, dpi=120)
 
 
 def report(sweep: Path, metric: str = "eval_return", out: Path | None = None, also: tuple[str, ...] = ()) -> str:
