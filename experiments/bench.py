@@ -465,7 +465,8 @@ def print_table(rows: list[dict], keys: list[str]) -> None:
 
 def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("what", choices=("envs", "external", "memory", "train", "advising", "launchers", "workers"))
+    parser.add_argument("what", choices=("envs", "driving", "external", "memory", "train", "advising", "launchers",
+                                         "workers"))
     parser.add_argument("--json", type=Path, default=None, help="also write the rows as JSON to this path")
     parser.add_argument("--device", default="cpu")
     parser.add_argument("--batches", type=int, nargs="+", default=None,
@@ -493,7 +494,7 @@ def main(argv=None) -> None:
     if args.threads:
         torch.set_num_threads(args.threads)
     print(f"# bench {args.what}: torch {torch.__version__}, {torch.get_num_threads()} threads, device {args.device}")
-    benches = {"envs": bench_envs, "external": bench_external, "memory": bench_memory, "train": bench_train,
+    benches = {"envs": bench_envs, "driving": bench_driving, "external": bench_external, "memory": bench_memory, "train": bench_train,
                "advising": bench_advising, "launchers": bench_launchers, "workers": bench_workers}
     rows = benches[args.what](args)
     if args.json:

@@ -165,9 +165,10 @@ class HighwayParallelEnv(ParallelEnv):
 
     def step(self, actions: dict[str, int]):
         joint = tuple(int(actions.get(a, 0)) for a in self.possible_agents)
-        observations, _, _, _, _ = self.env.step(joint)
+        observations, _, _, _, info = self.env.step(joint)
         self._t += 1
-        rewards = self.vehicle_rewards(joint)
+        rewards = (np.array(info["agents_rewards"], dtype=np.float64) if "agents_rewards" in info  # intersection
+                   else self.vehicle_rewards(joint))
         crashed = np.array([v.crashed for v in self.vehicles])
         arrived_now = self._arrived_flags()
         rewards[self._arrived] = 0.0  # arrived before this step: no more reward
