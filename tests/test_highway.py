@@ -234,19 +234,31 @@ def _session_processes(sid: int) -> list[psutil.Process]:
 
 
 def _start_run(tmp_path, *args):
+    """The CLI run in its own session, its output in ``tmp_path/out.txt`` (a file: waiting for the run is then
+    waiting for its process, not for every process that holds its output open)."""
     env = {**os.environ, "PYTHONPATH": str(ROOT / "tests"), "PYTHONWARNINGS": "ignore"}
+    out = open(tmp_path / "out.txt", "w")  # noqa: SIM115 - the child writes it; read after it ends
     return subprocess.Popen(
         [sys.executable, str(ROOT / "experiments" / "run.py"), "algo=dec_hdrqn", "env=intersection",
          "env.num_workers=2", "env.duration=4", "env.initial_vehicles=3", "algo.num_envs=4",
          "algo.warmup_episodes=2", "algo.batch_size=4", "budget.frames=100000", "budget.eval_episodes=4",
          "budget.eval_every=40", "budget.checkpoint_every=40", "budget.progress=false", "hydra.run.dir=run", *args],
-        cwd=tmp_path, env=env, start_new_session=True, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        cwd=tmp_path, env=env, start_new_session=True, stdout=out, stderr=subprocess.STDOUT, text=True)
+
+
+def _wait_for_exit(proc, tmp_path, timeout: float = 120) -> str:
+    """Wait for the run to exit and for every process of its session to be gone; the run's output."""
+    proc.wait(timeout=timeout)
+    deadline = time.time() + 20
+    while _session_processes(proc.pid) and time.time() < deadline:
+        time.sleep(0.2)
+    return (tmp_path / "out.txt").read_text()
 
 
 def _wait_for_checkpoint(proc, run: Path, timeout: float = 120) -> None:
     deadline = time.time() + timeout
     while not (run / "checkpoints" / "last.pt").is_file():
-        assert proc.poll() is None, proc.stdout.read()
+        assert proc.poll() is None, (run.parent / "out.txt").read_text()
         assert time.time() < deadline, "no checkpoint written"
         time.sleep(0.5)
     time.sleep(0.5)
@@ -259,11 +271,8 @@ def test_sigint_stops_the_run_and_leaves_no_process_behind(tmp_path):
     workers = [p for p in _session_processes(proc.pid) if p.pid != proc.pid]
     assert len(workers) >= 4, "two workers for training, two for evaluation"
     os.killpg(proc.pid, signal.SIGINT)  # Ctrl-C: the whole foreground process group
-    output, _ = proc.communicate(timeout=60)
+    output = _wait_for_exit(proc, tmp_path)
     assert "Process dectl-" not in output, "a worker was interrupted instead of closed by the run"
-    deadline = time.time() + 10
-    while _session_processes(proc.pid) and time.time() < deadline:
-        time.sleep(0.2)
     assert _session_processes(proc.pid) == []
     checkpoint.load(tmp_path / "run" / "checkpoints" / "last.pt")
 
@@ -277,14 +286,11 @@ def test_a_worker_that_dies_stops_the_run_with_its_error_and_the_checkpoint_inta
     workers = parent.children()
     assert workers
     workers[0].kill()
-    output, _ = proc.communicate(timeout=60)
+    output = _wait_for_exit(proc, tmp_path)
     assert proc.returncode != 0
     assert "died (exit code -9)" in output
     state = checkpoint.load(run / "checkpoints" / "last.pt")
     assert state["procedure"]["counters"]["frames"] > 0
-    deadline = time.time() + 10
-    while _session_processes(proc.pid) and time.time() < deadline:
-        time.sleep(0.2)
     assert _session_processes(proc.pid) == []
 
 
