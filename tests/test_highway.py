@@ -243,7 +243,17 @@ def _start_run(tmp_path, *args):
          "env.num_workers=2", "env.duration=4", "env.initial_vehicles=3", "algo.num_envs=4",
          "algo.warmup_episodes=2", "algo.batch_size=4", "budget.frames=100000", "budget.eval_episodes=4",
          "budget.eval_every=40", "budget.checkpoint_every=40", "budget.progress=false", "hydra.run.dir=run", *args],
-        cwd=tmp_path, env=env, start_new_session=True, stdout=out, stderr=subprocess.STDOUT, text=True)
+        cwd=tmp_path, env=env, start_new_session=True, stdout=out, stderr=subprocess.STDOUT, text=True,
+        # a terminal's Ctrl-C handling: a test worker may ignore SIGINT, which its children would inherit
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+
+
+def _kill_session(proc) -> None:
+    """Whatever the test's outcome, nothing of the run outlives it."""
+    try:
+        os.killpg(proc.pid, signal.SIGKILL)
+    except ProcessLookupError:
+        pass
 
 
 def _wait_for_exit(proc, tmp_path, timeout: float = 120) -> str:
@@ -267,13 +277,17 @@ def _wait_for_checkpoint(proc, run: Path, timeout: float = 120) -> None:
 @pytest.mark.slow
 def test_sigint_stops_the_run_and_leaves_no_process_behind(tmp_path):
     proc = _start_run(tmp_path)
-    _wait_for_checkpoint(proc, tmp_path / "run")
-    workers = [p for p in _session_processes(proc.pid) if p.pid != proc.pid]
-    assert len(workers) >= 4, "two workers for training, two for evaluation"
-    os.killpg(proc.pid, signal.SIGINT)  # Ctrl-C: the whole foreground process group
-    output = _wait_for_exit(proc, tmp_path)
-    assert "Process dectl-" not in output, "a worker was interrupted instead of closed by the run"
-    assert _session_processes(proc.pid) == []
+    try:
+        _wait_for_checkpoint(proc, tmp_path / "run")
+        workers = [p for p in _session_processes(proc.pid) if p.pid != proc.pid]
+        assert len(workers) >= 4, "two workers for training, two for evaluation"
+        os.killpg(proc.pid, signal.SIGINT)  # Ctrl-C: the whole foreground process group
+        output = _wait_for_exit(proc, tmp_path)
+        assert "Process dectl-" not in output, "a worker was interrupted instead of closed by the run"
+        assert "KeyboardInterrupt" in output
+        assert _session_processes(proc.pid) == []
+    finally:
+        _kill_session(proc)
     checkpoint.load(tmp_path / "run" / "checkpoints" / "last.pt")
 
 
@@ -281,17 +295,19 @@ def test_sigint_stops_the_run_and_leaves_no_process_behind(tmp_path):
 def test_a_worker_that_dies_stops_the_run_with_its_error_and_the_checkpoint_intact(tmp_path):
     proc = _start_run(tmp_path)
     run = tmp_path / "run"
-    _wait_for_checkpoint(proc, run)
-    parent = psutil.Process(proc.pid)
-    workers = parent.children()
-    assert workers
-    workers[0].kill()
-    output = _wait_for_exit(proc, tmp_path)
-    assert proc.returncode != 0
-    assert "died (exit code -9)" in output
-    state = checkpoint.load(run / "checkpoints" / "last.pt")
-    assert state["procedure"]["counters"]["frames"] > 0
-    assert _session_processes(proc.pid) == []
+    try:
+        _wait_for_checkpoint(proc, run)
+        workers = psutil.Process(proc.pid).children()
+        assert workers
+        workers[0].kill()
+        output = _wait_for_exit(proc, tmp_path)
+        assert proc.returncode != 0
+        assert "died (exit code -9)" in output
+        state = checkpoint.load(run / "checkpoints" / "last.pt")
+        assert state["procedure"]["counters"]["frames"] > 0
+        assert _session_processes(proc.pid) == []
+    finally:
+        _kill_session(proc)
 
 
 def test_resume_restores_the_learner_and_starts_new_seeded_episodes(tmp_path, monkeypatch):
