@@ -166,7 +166,7 @@ class DrivingBatch(PettingZooBatch):
         super()._init_state(idx)
 
     def lane_markings(self) -> list[np.ndarray]:
-        return self._call("lane_markings", [[] for _ in self.slices])[0]
+        return self._call_one(0, "lane_markings", [])  # the same road in every copy
 
     def render_frame(self, episode: int = 0) -> np.ndarray | None:
         """An RGB frame of ``episode`` (None without ``env.render``)."""

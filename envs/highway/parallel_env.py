@@ -129,7 +129,6 @@ class HighwayParallelEnv(ParallelEnv):
         self.agents: list[str] = []
         self.env.reset(seed=0)  # builds the spaces
         obs_space = u.observation_space[0]
-        self.obs_shape = obs_space.shape
         size = int(np.prod(obs_space.shape))
         low = float(np.min(obs_space.low)) if np.isfinite(obs_space.low).all() else -1.0
         self._observation_spaces = {a: spaces.Box(min(low, -1.0), 1.0, (size,), np.float32)
@@ -146,10 +145,6 @@ class HighwayParallelEnv(ParallelEnv):
     @functools.cache  # noqa: B019
     def action_space(self, agent: str) -> spaces.Space:
         return self._action_spaces[agent]
-
-    @property
-    def unwrapped_env(self):
-        return self.env.unwrapped
 
     @property
     def vehicles(self) -> list:
