@@ -17,6 +17,7 @@ from envs.capture import CaptureEnv, MamtConfig, MastConfig
 from envs.external import PettingZooConfig, external_info, make_external
 from envs.goal_games import GoalGameEnv, HallwayConfig, RoomConfig
 from envs.highway import DrivingBatch, HighwayConfig, IntersectionConfig
+from envs.multitask import MultitaskConfig, MultitaskEnv
 from envs.pettingzoo_view import DecPOMDPParallelEnv
 from envs.quadrotor import QuadrotorConfig, QuadrotorEnv
 from envs.repeated_game import RepeatedGameConfig, RepeatedGameEnv
@@ -32,6 +33,7 @@ ENVS: dict[str, tuple[type, Any]] = {
     "pettingzoo": (PettingZooConfig, make_external),
     "highway": (HighwayConfig, DrivingBatch),
     "intersection": (IntersectionConfig, DrivingBatch),
+    "multitask": (MultitaskConfig, MultitaskEnv),
 }
 DRIVING = ("highway", "intersection")
 
@@ -70,8 +72,9 @@ def env_info(config) -> EnvInfo:
 
 def pettingzoo_env(name: str, **options) -> DecPOMDPParallelEnv:
     """A PettingZoo ``ParallelEnv`` view of DecTL environment ``name`` with the given options."""
-    if name not in BATCHED:
-        raise ConfigError(f"pettingzoo_env: {name!r} has no PettingZoo view (choose from {', '.join(BATCHED)}).")
+    if name not in (*BATCHED, "multitask"):
+        raise ConfigError(f"pettingzoo_env: {name!r} has no PettingZoo view (choose from {', '.join(BATCHED)}, "
+                          "multitask).")
     return DecPOMDPParallelEnv(make_env({"name": name, **options}, num_envs=1))
 
 

@@ -28,6 +28,9 @@ class EpisodeStats:
     n_targets: int = 0
     info: dict[str, torch.Tensor] | None = None
     """Per-episode totals [M] of the environment's ``step_info`` entries: flags count once (any step), values sum."""
+    task: torch.Tensor | None = None
+    """[M] the task each episode played (a task family, ``env=multitask``), indexing ``task_labels``."""
+    task_labels: tuple[str, ...] = ()
 
     def split(self, parts: int) -> list[EpisodeStats]:
         """The statistics of ``parts`` equal consecutive blocks of the episodes (one per seed-batched session)."""
@@ -36,7 +39,8 @@ class EpisodeStats:
 
         return [EpisodeStats(block(self.ret, k), block(self.discounted_return, k), block(self.success, k),
                              block(self.length, k), block(self.covered, k), self.n_targets,
-                             {key: block(v, k) for key, v in (self.info or {}).items()}) for k in range(parts)]
+                             {key: block(v, k) for key, v in (self.info or {}).items()}, block(self.task, k),
+                             self.task_labels) for k in range(parts)]
 
     def means(self) -> dict[str, float]:
         out = {
@@ -50,6 +54,10 @@ class EpisodeStats:
         for key, total in (self.info or {}).items():  # flags: fraction of episodes; values: mean per step
             out[f"eval_{key}"] = float(total.float().mean() if total.dtype == torch.bool
                                        else total.sum() / self.length.sum().clamp(min=1))
+        for k, label in enumerate(self.task_labels):  # a task family: each task's own episodes
+            mine = self.task == k
+            out[f"eval_return[{label}]"] = float(self.ret[mine].mean()) if mine.any() else math.nan
+            out[f"eval_success[{label}]"] = float(self.success[mine].float().mean()) if mine.any() else math.nan
         return out
 
 
@@ -82,7 +90,8 @@ def evaluate(policy: Callable, env, gamma: float, seed: int | list[int], on_step
 
     ``on_step(env, t, running)``, if given, sees the environment before each step t and once after the last, with
     the mask [M] of the episodes still running (replays for loggers).
-    Episodes are cut at ``env.horizon`` steps (environments truncate there themselves).
+    Episodes are cut at ``env.horizon`` steps (environments truncate there themselves). A task family
+    (``env.stratify``) plays each of its tasks on an equal share of the M episodes and reports each task's metrics.
     """
     M = env.batch_size[0]
     dev = env.device
@@ -90,7 +99,10 @@ def evaluate(policy: Callable, env, gamma: float, seed: int | list[int], on_step
         env.reseed(seed)
     else:
         env.set_seed(seed)
+    if hasattr(env, "stratify"):
+        env.stratify()
     td = env.reset()
+    task = env.task.clone() if hasattr(env, "task_labels") else None
     ret = torch.zeros(M, device=dev)
     disc = torch.zeros(M, device=dev)
     success = torch.zeros(M, dtype=torch.bool, device=dev)
@@ -125,4 +137,5 @@ def evaluate(policy: Callable, env, gamma: float, seed: int | list[int], on_step
         t += 1
     if on_step is not None:
         on_step(env, t, running)
-    return EpisodeStats(ret, disc, success, length, covered, getattr(env, "k", 0), info)
+    return EpisodeStats(ret, disc, success, length, covered, getattr(env, "k", 0), info, task,
+                        tuple(getattr(env, "task_labels", ())))
