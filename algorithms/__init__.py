@@ -5,6 +5,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 
 from algorithms.base import Algorithm
+from algorithms.distillation import Distill
 from algorithms.random_policy import ConstantPolicy, RandomPolicy
 from algorithms.recurrent.dec_hdrqn import DecDRQN, DecHDRQN
 from algorithms.tabular.iql import TabularQ
@@ -13,7 +14,8 @@ from algorithms.teaching.lectr.procedure import Lectr
 from dectl.schema import ConfigError, build
 
 ALGORITHMS: dict[str, type[Algorithm]] = {
-    cls.name: cls for cls in (TabularQ, RandomPolicy, ConstantPolicy, DecDRQN, DecHDRQN, *TEACHING_ALGORITHMS, Lectr)
+    cls.name: cls for cls in (TabularQ, RandomPolicy, ConstantPolicy, DecDRQN, DecHDRQN, *TEACHING_ALGORITHMS, Lectr,
+                     Distill)
 }
 
 

@@ -114,6 +114,15 @@ class RunContext:
             "procedure": state, "tables": {name: t.rows for name, t in self._tables.items()},
             "wall_time_s": self.wall()})
 
+    @property
+    def saved_state(self) -> dict[str, Any] | None:
+        """The checkpointed procedure state a resume starts from (None: a fresh run)."""
+        return None if self._saved is None else self._saved["procedure"]
+
+    def discard_checkpoint(self) -> None:
+        """Start afresh although resuming (a procedure whose checkpoint marks a phase with nothing to restore)."""
+        self._saved, self.resuming = None, False
+
     def restore(self, load: Callable[[dict[str, Any]], None]) -> bool:
         """On resume, ``load(state)`` with the checkpointed procedure state (True); else nothing (False). A state
         that does not fit (``load`` raises KeyError, RuntimeError, TypeError or ValueError) is a CheckpointError."""

@@ -44,7 +44,7 @@ def load_policy(run: Path):
     """The run's validated config, its sessions and its trained algorithm (None where its checkpoint does not fit
     this version, or its procedure evaluates itself)."""
     exp = validate(OmegaConf.load(run / ".hydra" / "config.yaml"))
-    if exp.algorithm.procedure is not None:
+    if exp.algorithm.procedure is not None and not getattr(exp.algorithm, "replays_policy", False):
         print(f"{run.name}: a run of algo={exp.algo.name}, whose own procedure evaluates its policies (see its "
               "report.md): skipped", file=sys.stderr)
         return exp, [], None

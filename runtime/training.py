@@ -28,6 +28,7 @@ import yaml
 from torchrl.collectors import Collector
 
 from algorithms.base import Procedure, Session
+from algorithms.distillation.store import STORE, record_stores
 from dectl.context import Outcome, RunContext
 from dectl.outputs import Table, versions, write_json, write_text
 from dectl.plots import Panel
@@ -317,7 +318,18 @@ class TrainingLoop(Procedure):
             "frames_per_s": self.c["frames"] / wall if wall > 0 else math.nan,
         }
 
+    def _write_teacher_stores(self) -> None:
+        """The trained policy's episodes as distillation teacher stores (``algo.teacher_store_episodes`` > 0)."""
+        episodes = getattr(self.runs[0].config, "teacher_store_episodes", 0)
+        if not episodes:
+            return
+        stores = record_stores(self.algo, self.exp.env, episodes, self.runs[0].config.store_epsilon,
+                               [r.seed for r in self.runs])
+        for run, store in zip(self.runs, stores, strict=True):
+            self.ctx.save(f"{run.label}/{STORE}" if run.label else STORE, store)
+
     def _finish(self) -> Outcome:
+        self._write_teacher_stores()
         wall = self.ctx.wall()
         if self.K > 1:
             return self._finish_sessions(wall)

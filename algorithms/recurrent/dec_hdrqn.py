@@ -70,6 +70,10 @@ class DecHDRQNConfig:
     backward: str = param("written", "gradients of the network and loss: written (written-out backward passes, "
                                      "fast on CPU) or autograd (plain autograd: edit the network here)",
                           choices=BACKWARDS)
+    teacher_store_episodes: int = param(0, "after training, record this many episodes of the policy as a "
+                                           "distillation teacher store (teacher_store.pt: observations and "
+                                           "Q-vectors, algo=distill); 0: none", ge=0)
+    store_epsilon: float = prob(0.1, "exploration rate of the episodes recorded in the teacher store")
     vary: dict[str, list[Any]] | None = param(None, "seed-batched arms, e.g. {beta:[0.2,1.0]}: option -> values "
                                                     "(beta, beta_end, beta_frames, epsilon_start, epsilon_end, "
                                                     "epsilon_frames, concurrent, lr); the job trains every "
@@ -186,6 +190,16 @@ class DecHDRQN(Algorithm):
 
     @torch.no_grad()
     def act(self, td: TensorDictBase, explore: bool) -> TensorDictBase:
+        q = self.q_values(td)
+        eps = self._epsilons() if explore else [0.0] * self.K
+        action = torch.cat([epsilon_greedy(q[k], self._valid, eps[k], self.rngs[k]) for k in range(self.K)])
+        td.set((GROUP, "action"), action)
+        return td
+
+    @torch.no_grad()
+    def q_values(self, td: TensorDictBase) -> torch.Tensor:
+        """[K, B, n, |A|]: each session's Q-values after this step's observations (from the recurrent state the
+        step carries, zeroed where ``is_init``); writes the new recurrent state into ``td``."""
         obs = td.get((GROUP, "observation"))
         rows = self._to_rows(obs)
         B = rows.shape[0]
@@ -194,13 +208,9 @@ class DecHDRQN(Algorithm):
         is_init = td.get("is_init", None)
         reset = None if is_init is None else self._to_rows(is_init.view(-1, 1).expand(-1, self.n)).unsqueeze(1)
         q, (h, c) = self.net(rows.unsqueeze(1), (h, c), reset)
-        q = self._from_rows(q[:, 0]).view(self.K, B, self.n, -1)
-        eps = self._epsilons() if explore else [0.0] * self.K
-        action = torch.cat([epsilon_greedy(q[k], self._valid, eps[k], self.rngs[k]) for k in range(self.K)])
-        td.set((GROUP, "action"), action)
         td.set((GROUP, "rnn_h"), self._from_rows(h))
         td.set((GROUP, "rnn_c"), self._from_rows(c))
-        return td
+        return self._from_rows(q[:, 0]).view(self.K, B, self.n, -1)
 
     def output_spec(self, batch: int):
         spec = super().output_spec(batch)

@@ -1,0 +1,374 @@
+"""Multitask Dec-HDRQN by policy distillation (docs/SPEC.md §3.3, claim C5): ``algo=distill env=multitask``.
+
+Two phases, both through the one runtime (``runtime/training.py``):
+
+1. **Specialists** (unless ``algo.specialists`` names existing ones): for every task of ``env.tasks`` a Dec-HDRQN
+   job (``algo.specialist`` options, ``algo.specialist_frames`` frames, the job's seeds, seed-batched when
+   ``seeds`` > 1) runs in ``<run>/specialists/<task>/`` and leaves a teacher store (``algorithms/distillation/
+   store.py``) per seed. Task identity is used here only: each specialist trains on its own task.
+2. **Distillation** (the standard training loop with :class:`Distill`): per agent one multitask recurrent network of
+   the specialists' architecture, trained by supervised learning on τ-length traces drawn from every task's store
+   (a uniformly drawn task per trace, then a uniform episode and start step, zero initial state as in CERT training;
+   one draw per trace shared by the team's agents) with the KL loss of ``algorithms/distillation/loss.py`` at
+   ``algo.temperature`` (NLL and MSE as options). The students never see the task: they read only observations,
+   and are evaluated greedily on every task of the family (``eval_return[<task>]`` columns of ``metrics.csv``).
+   The student also plays ``num_envs`` episodes of the family while it learns, ε-greedy with ``algo.epsilon``;
+   those episodes are not learned from (they give the ``train_return`` column) and set the clock: the budget's
+   frames are the student's frames, ``algo.updates_per_frame`` distillation updates each.
+
+Seed-batched (``seeds`` > 1): the students of all seeds are the row blocks of one network, each with its own
+generators, Adam state and stores (session s distils the specialists of seed s), one run directory per seed.
+Resume: a job killed among the specialists continues the unfinished one; killed while distilling, it continues from
+the distillation checkpoint (the stores are re-read from the specialists' directories).
+"""
+
+from __future__ import annotations
+
+import copy
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Any
+
+import torch
+import yaml
+
+from algorithms.base import Algorithm, Procedure, Session
+from algorithms.distillation.loss import LOSSES, distillation_loss
+from algorithms.distillation.store import STORE, load_store
+from algorithms.recurrent.dec_hdrqn import DecHDRQN
+from algorithms.recurrent.network import BACKWARDS, RecurrentQNetwork
+from algorithms.recurrent.sessions import SessionAdam, clip_per_session
+from dectl.schema import ConfigError, param, prob
+from envs import env_config
+from envs.base import EnvInfo
+from envs.multitask import task_configs, task_labels
+
+
+@dataclass
+class DistillConfig:
+    """Policy distillation of per-task specialists into one multitask team."""
+
+    name: str = param("distill", "algorithm name")
+    loss: str = param("kl", "kl (softmax of the teacher at the temperature vs the student's), nll (teacher's "
+                            "argmax as label) or mse (Q-value regression)", choices=LOSSES)
+    temperature: float = param(0.01, "teacher temperature T of the kl loss (the student is at T = 1)", gt=0.0)
+    lr: float = param(1e-3, "Adam learning rate", gt=0.0)
+    trace_length: int = param(4, "τ: steps per sampled trace (as the specialists)", ge=1)
+    batch_size: int = param(32, "traces per minibatch", ge=1)
+    updates_per_frame: float = param(0.1, "distillation updates per student frame (the budget's frames)", gt=0.0)
+    grad_clip: float = param(10.0, "gradient-norm clip (0 = none)", ge=0.0)
+    num_envs: int = param(8, "episodes the student plays while it learns (not learned from)", ge=1)
+    epsilon: float = prob(0.0, "exploration rate of the student's own episodes")
+    backward: str = param("written", "gradients of the network: written or autograd (see algo=dec_hdrqn)",
+                          choices=BACKWARDS)
+    specialists: list[str] | None = param(None, "run directories of trained specialists, one per env.tasks entry "
+                                                "in that order (each a run or a seed-batched job with teacher "
+                                                "stores); null: train them in <run>/specialists/")
+    specialist: dict[str, Any] = param(help="options of the specialists this run trains (an algo config, "
+                                            "name dec_hdrqn or dec_drqn)", factory=lambda: {"name": "dec_hdrqn"})
+    specialist_frames: int | None = param(None, "training frames of each specialist this run trains (null: the "
+                                                "budget's frames / number of tasks, so that the specialists "
+                                                "together see as many frames as the run)", ge=1)
+    store_episodes: int = param(1_000, "episodes of each specialist's teacher store", ge=1)
+    store_epsilon: float = prob(0.1, "exploration rate of the episodes recorded in the teacher stores")
+
+
+def store_run(directory: str | Path, seed: int, key: str) -> Path:
+    """The run directory of seed ``seed`` under ``directory`` (a run, or a seed-batched job) holding a store."""
+    root = Path(directory)
+    if not root.is_dir():
+        raise ConfigError(f"{key}: {root} is not a directory.")
+    found = []
+    for run in [root, *sorted(p for p in root.iterdir() if p.is_dir())]:
+        config = run / ".hydra" / "config.yaml"
+        if config.is_file():
+            cfg = yaml.safe_load(config.read_text()) or {}
+            if int(cfg.get("seed", 0)) == seed and int(cfg.get("seeds", 1)) == 1:
+                found.append(run)
+    if len(found) > 1:
+        raise ConfigError(f"{key}: {root} holds {len(found)} runs of seed {seed} (arms of algo.vary): name one of "
+                          f"them ({', '.join(p.name for p in found)}).")
+    if not found or not (found[0] / STORE).is_file():
+        raise ConfigError(f"{key}: {root} holds no teacher store of seed {seed} ({STORE}); train the specialists "
+                          "with algo.teacher_store_episodes > 0, or leave algo.specialists null to train them here.")
+    return found[0]
+
+
+def check_specialists(dirs: list[str], tasks: list[Any], seeds: list[int]) -> list[list[Path]]:
+    """[session][task] store files of ``dirs``; ConfigError where they do not match the family or its seeds."""
+    if len(dirs) != len(tasks):
+        raise ConfigError(f"algo.specialists lists {len(dirs)} directories for the {len(tasks)} tasks of env.tasks "
+                          "(one per task, in the same order).")
+    labels = task_labels(tasks)
+    paths = [[Path()] * len(tasks) for _ in seeds]
+    for k, (directory, task) in enumerate(zip(dirs, tasks, strict=True)):
+        for s, seed in enumerate(seeds):
+            run = store_run(directory, seed, f"algo.specialists[{k}]")
+            cfg = yaml.safe_load((run / ".hydra" / "config.yaml").read_text())
+            theirs = env_config(cfg["env"])
+            if theirs != task:
+                n_theirs = getattr(theirs, "n_agents", "?")
+                detail = (f"{n_theirs} agents, the family {task.n_agents}"
+                          if n_theirs != getattr(task, "n_agents", n_theirs) else f"{theirs}")
+                raise ConfigError(f"algo.specialists[{k}] ({run}) was trained on another task than env.tasks[{k}] "
+                                  f"({labels[k]}): {detail}; list one specialist per task, in the order of "
+                                  "env.tasks.")
+            paths[s][k] = run / STORE
+    return paths
+
+
+def specialist_frames(exp) -> int:
+    """Each specialist's training frames: ``algo.specialist_frames``, or the budget's frames shared by the tasks."""
+    return exp.algo.specialist_frames or max(1, exp.budget.frames // len(exp.env.tasks))
+
+
+class DistillProcedure(Procedure):
+    """Phase I (specialists, through the runtime) then Phase II (the standard training loop with :class:`Distill`)."""
+
+    MARK = {"phase": "specialists"}
+
+    @classmethod
+    def check(cls, exp) -> None:
+        from runtime.training import TrainingLoop
+
+        TrainingLoop.check(exp)
+        tasks = task_configs(exp.env)
+        seeds = list(range(exp.top.seed, exp.top.seed + exp.top.seeds))
+        if exp.algo.specialists is not None:
+            check_specialists(exp.algo.specialists, tasks, seeds)
+        else:
+            cls._specialist_experiment(exp, 0)  # a bad algo.specialist fails now, not after the first task
+
+    @staticmethod
+    def _specialist_config(exp, k: int) -> dict:
+        algo = exp.algo
+        cfg = copy.deepcopy(exp.raw or {})
+        cfg.update(resume=None, env=copy.deepcopy(exp.raw["env"]["tasks"][k]),
+                   algo={"name": "dec_hdrqn", **algo.specialist, "teacher_store_episodes": algo.store_episodes,
+                         "store_epsilon": algo.store_epsilon},
+                   budget={**cfg["budget"], "frames": specialist_frames(exp)})
+        return cfg
+
+    @classmethod
+    def _specialist_experiment(cls, exp, k: int):
+        from runtime.config import validate
+
+        name = exp.algo.specialist.get("name", "dec_hdrqn")
+        if name not in ("dec_hdrqn", "dec_drqn"):
+            raise ConfigError(f"algo.specialist.name must be dec_hdrqn or dec_drqn (got {name!r}).")
+        try:
+            return validate(cls._specialist_config(exp, k))
+        except ConfigError as err:
+            raise ConfigError(f"algo.specialist (the specialist of env.tasks[{k}]): {err}") from None
+
+    def _train_specialists(self) -> list[str]:
+        from runtime.run import run_experiment
+
+        exp, ctx = self.exp, self.ctx
+        labels = task_labels(task_configs(exp.env))
+        seeds = range(exp.top.seed, exp.top.seed + exp.top.seeds)
+        dirs = []
+        for k, label in enumerate(labels):
+            directory = ctx.run_dir / "specialists" / label
+            dirs.append(str(directory))
+            try:
+                check_specialists([str(directory)], [task_configs(exp.env)[k]], list(seeds))
+                continue  # trained and stored already (a resumed job)
+            except ConfigError:
+                pass
+            sub = self._specialist_experiment(exp, k)
+            hydra = directory / ".hydra"
+            hydra.mkdir(parents=True, exist_ok=True)
+            (hydra / "config.yaml").write_text(yaml.safe_dump(sub.raw, sort_keys=False))
+            task = exp.raw["env"]["tasks"][k]
+            overrides = [f"algo={sub.algo.name}", f"env={task['name']}",
+                         *(f"env.{key}={value}" for key, value in task.items() if key != "name"),
+                         f"budget.frames={specialist_frames(exp)}", f"seed={exp.top.seed}"]
+            (hydra / "overrides.yaml").write_text(yaml.safe_dump(overrides))
+            resume = (directory / "checkpoints" / "last.pt").is_file()
+            run_experiment(sub, directory, f"specialist {label}", resume=resume)
+        return dirs
+
+    def run(self):
+        from runtime.training import TrainingLoop
+
+        ctx = self.ctx
+        if ctx.saved_state == self.MARK:  # killed among the specialists: nothing of the distillation to resume
+            ctx.discard_checkpoint()
+        if not ctx.resuming:
+            ctx.save_checkpoint(dict(self.MARK))
+        dirs = self.exp.algo.specialists or self._train_specialists()
+        exp = replace(self.exp, algo=replace(self.exp.algo, specialists=list(dirs)))
+        if ctx.saved_state == self.MARK:
+            ctx.discard_checkpoint()
+        return TrainingLoop(exp, ctx).run()
+
+
+class Distill(DecHDRQN):
+    """Students of the standard training loop: greedy (``algo.epsilon``) acting as Dec-HDRQN, learning from stores."""
+
+    name = "distill"
+    Config = DistillConfig
+    metric_keys = ("loss", "agreement", "updates")
+    procedure = DistillProcedure
+    replays_policy = True
+    smoke = {"specialist_frames": 400, "store_episodes": 16}
+
+    @classmethod
+    def check_env(cls, info: EnvInfo) -> None:
+        Algorithm.check_env.__func__(cls, info)
+        if info.name != "multitask":
+            raise ConfigError(f"algo=distill distils a family of tasks: use env=multitask (env.tasks lists them), "
+                              f"not env={info.name}.")
+
+    @classmethod
+    def sessions_of(cls, config: DistillConfig, seed: int, seeds: int) -> list[Session]:
+        if seeds == 1:
+            return [Session("", seed, config)]
+        return [Session(f"seed={s}", s, config) for s in range(seed, seed + seeds)]
+
+    def __init__(self, config: DistillConfig, info: EnvInfo, device, seed: int,
+                 sessions: list[Session] | None = None):
+        Algorithm.__init__(self, config, info, device, seed)
+        self.sessions = sessions or [Session("", seed, config)]
+        K, n = self.K, self.n = len(self.sessions), info.n_agents
+        self.configs = [s.config for s in self.sessions]
+        self.rngs = [self.rng] + [torch.Generator(device=self.device) for _ in self.sessions[1:]]
+        self.samplers = [torch.Generator(device=self.device) for _ in self.sessions]
+        for g, sampler, s in zip(self.rngs, self.samplers, self.sessions, strict=True):
+            g.manual_seed(int(s.seed))
+            sampler.manual_seed(int(s.seed) * 7919 + 1)
+        flats = []
+        for s in self.sessions:
+            torch.manual_seed(int(s.seed))
+            flats.append(RecurrentQNetwork(n, info.obs_dim, info.max_actions).flat.data)
+        self.net = RecurrentQNetwork(K * n, info.obs_dim, info.max_actions, backward=config.backward).to(self.device)
+        with torch.no_grad():
+            self.net.flat.copy_(torch.cat(flats))
+        self._valid = self.valid_actions()
+        self.optimizer = SessionAdam(self.net.flat, K, [config.lr] * K)
+        self.updates = [0] * K
+        self._credit = 0.0
+        self.stores = None  # a replayed student acts without its stores
+        if config.specialists is not None:
+            self._load_stores(config.specialists)
+
+    def _load_stores(self, dirs: list[str]) -> None:
+        """Per session: every task's store in one tensor (padded to the longest horizon), and each task's block."""
+        self.stores = []
+        for s in self.sessions:
+            parts = [load_store(store_run(d, s.seed, f"algo.specialists[{k}]") / STORE) for k, d in enumerate(dirs)]
+            for k, part in enumerate(parts):
+                if part["n_agents"] != self.n or part["obs_dim"] != self.info.obs_dim:
+                    raise ConfigError(f"algo.specialists[{k}]: its store holds {part['n_agents']} agents with "
+                                      f"{part['obs_dim']}-dimensional observations; the family has {self.n} with "
+                                      f"{self.info.obs_dim}.")
+            H = max(p["obs"].shape[1] for p in parts)
+
+            def padded(x, H=H):
+                return torch.nn.functional.pad(x, (0, 0, 0, 0, 0, H - x.shape[1]))
+
+            counts = torch.tensor([p["obs"].shape[0] for p in parts])
+            self.stores.append({
+                "obs": torch.cat([padded(p["obs"]) for p in parts]).to(self.device),
+                "q": torch.cat([padded(p["q"]) for p in parts]).to(self.device),
+                "length": torch.cat([p["length"] for p in parts]).to(self.device),
+                "offset": (counts.cumsum(0) - counts).to(self.device), "count": counts.to(self.device),
+            })
+
+    def _sample(self) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """Traces of every session: obs [batch, τ, K·n, d], teacher Q [batch, τ, K·n, |A|], mask [batch, τ, K·n]."""
+        c = self.config
+        batch, trace = c.batch_size, c.trace_length
+        obs, q, mask = [], [], []
+        steps = torch.arange(trace, device=self.device)
+        for store, g in zip(self.stores, self.samplers, strict=True):
+            tasks = len(store["count"])
+            task = torch.randint(0, tasks, (batch,), generator=g, device=self.device)
+            u = torch.rand(2, batch, generator=g, device=self.device)
+            episode = store["offset"][task] + (u[0] * store["count"][task]).long()
+            length = store["length"][episode]
+            start = (u[1] * length).long().clamp(max=length - 1)
+            t = start.unsqueeze(1) + steps  # [batch, τ]
+            valid = t < length.unsqueeze(1)
+            t = t.clamp(max=store["obs"].shape[1] - 1)
+            e = episode.unsqueeze(1).expand_as(t)
+            obs.append(store["obs"][e, t] * valid[..., None, None])
+            q.append(store["q"][e, t])
+            mask.append(valid.unsqueeze(-1).expand(batch, trace, self.n).float())
+        return torch.cat(obs, 2), torch.cat(q, 2), torch.cat(mask, 2)
+
+    def learn(self, td) -> dict[str, float | list[float]]:
+        """The student's step is not learned from; it earns ``updates_per_frame`` distillation updates per frame."""
+        B = int(self.config.num_envs)
+        self.frames += B
+        if self.stores is None:
+            raise RuntimeError("a student without teacher stores cannot learn (algo.specialists is not set)")
+        self._credit += B * self.config.updates_per_frame
+        sums, count = torch.zeros(2, self.K, dtype=torch.float64), 0
+        while self._credit >= 1.0:
+            self._credit -= 1.0
+            sums += self.update()
+            count += 1
+        if not count:
+            return {}
+        means = (sums / count).tolist()
+        return self._per_run({"loss": means[0], "agreement": means[1]})
+
+    def update(self, active=None) -> torch.Tensor:
+        """One supervised step of every session; returns [2, K] (loss, agreement of the student's greedy action
+        with the teacher's) per session."""
+        c, K = self.config, self.K
+        obs, teacher, mask = self._sample()
+        q, _ = self.net(obs)
+        valid = self._valid.repeat(K, 1)
+        rows = distillation_loss(q, teacher, mask, c.loss, c.temperature, valid)  # [K·n]
+        self.net.flat.grad = None
+        rows.sum().backward()
+        if c.grad_clip > 0:
+            clip_per_session(self.net.flat.grad, K, c.grad_clip)
+        self.optimizer.step(torch.ones(K, dtype=torch.bool))
+        self.updates = [u + 1 for u in self.updates]
+        with torch.no_grad():
+            neg = torch.finfo(q.dtype).min
+            same = (q.detach().masked_fill(~valid, neg).argmax(-1) == teacher.masked_fill(~valid, neg).argmax(-1))
+            agree = (same.float() * mask).sum((0, 1)) / mask.sum((0, 1)).clamp(min=1)
+        return torch.stack([rows.detach().view(K, -1).mean(1), agree.view(K, -1).mean(1)]).double().cpu()
+
+    def diagnostics(self) -> dict[str, float | list[float]]:
+        return self._per_run({"updates": [float(u) for u in self.updates]})
+
+    def state_dict(self):
+        return {
+            **Algorithm.state_dict(self),
+            "rngs": [g.get_state() for g in self.rngs],
+            "samplers": [g.get_state() for g in self.samplers],
+            "net": self.net.flat.detach().clone(),
+            "optimizer": self.optimizer.state_dict(),
+            "updates": list(self.updates),
+            "credit": self._credit,
+        }
+
+    def load_state_dict(self, state):
+        Algorithm.load_state_dict(self, state)
+        if len(state["updates"]) != self.K:
+            raise ValueError(f"the checkpoint holds {len(state['updates'])} sessions, this job {self.K}")
+        for g, saved in zip(self.rngs, state["rngs"], strict=True):
+            g.set_state(saved)
+        for g, saved in zip(self.samplers, state["samplers"], strict=True):
+            g.set_state(saved)
+        with torch.no_grad():
+            self.net.flat.copy_(state["net"])
+        self.optimizer.load_state_dict(state["optimizer"])
+        self.updates = [int(u) for u in state["updates"]]
+        self._credit = float(state["credit"])
+
+    def _epsilons(self) -> list[float]:
+        return [float(self.config.epsilon)] * self.K
+
+    @property
+    def beta(self) -> float:
+        return 1.0
+
+    def restart_episodes(self) -> None:
+        pass
