@@ -57,6 +57,8 @@ class EpisodeStats:
         for k, label in enumerate(self.task_labels):  # a task family: each task's own episodes
             mine = self.task == k
             out[f"eval_return[{label}]"] = float(self.ret[mine].mean()) if mine.any() else math.nan
+            out[f"eval_discounted_return[{label}]"] = (float(self.discounted_return[mine].mean()) if mine.any()
+                                                       else math.nan)
             out[f"eval_success[{label}]"] = float(self.success[mine].float().mean()) if mine.any() else math.nan
         return out
 

@@ -9,7 +9,8 @@ The task is hidden from the agents: observations are those of the slot's task, u
 observation shape, e.g. MAST's normalised coordinates, one action set, team size and discount), no task id enters
 the step's TensorDict (``observation_index`` is 0: the tasks' indices would collide and name the task), and
 ``obs_cardinality`` is None, so tabular learners are refused. Evaluation reads the slots' tasks from
-:attr:`MultitaskEnv.task` and splits its metrics by task (``eval_return[<task>]``, ``eval_success[<task>]``);
+:attr:`MultitaskEnv.task` and splits its metrics by task (``eval_return[<task>]``, ``eval_discounted_return[<task>]``,
+``eval_success[<task>]``);
 an evaluation plays every task on an equal share of its episodes (:meth:`MultitaskEnv.stratify`).
 
 Seeds: the family draws tasks from its own generator; task k's domain is seeded with ``copy_seed(seed, k)`` (one
@@ -117,7 +118,8 @@ class MultitaskEnv(BatchedDecPOMDP):
 
     @property
     def eval_metric_keys(self) -> tuple[str, ...]:
-        return tuple(f"eval_{m}[{label}]" for label in self.task_labels for m in ("return", "success"))
+        return tuple(f"eval_{m}[{label}]" for label in self.task_labels
+                     for m in ("return", "discounted_return", "success"))
 
     def stratify(self) -> None:
         """From the next reset on, slot j of each seed's block of b slots always plays task ⌊j·T/b⌋: every task

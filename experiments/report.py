@@ -2,6 +2,7 @@
 
     python experiments/report.py outputs/multirun/2026-12-12/10-00-00 [--metric eval_return] [--also COLUMN ...]
                                                                       [--out DIR]
+    python experiments/report.py outputs/multirun/<date>/<time> --tasks   # task families (env=multitask, C5)
 
 Runs are grouped by their Hydra overrides without ``seed``. A run of several independent sessions (``algo.sessions``
 > 1, e.g. a teaching baseline; or a LeCTR run, which meta-tests sessions on held-out seeds) lists them in its
@@ -11,11 +12,17 @@ directories of its sessions, each with the overrides of the single run it equals
 (``.hydra/overrides.yaml``, ``metrics.csv``, ``summary.json``), so partial sweeps work: a job that is missing or did
 not finish is counted under ``incomplete`` and left out of the statistics. Writes ``report.md``, ``report.csv``,
 ``tests.csv`` and ``curves.png`` into the sweep directory (or ``--out``) and prints the Markdown table.
+
+``--tasks`` reports runs on a task family (``env=multitask``) per task instead: every group's final greedy return and
+success on each task (its ``eval_return[<task>]`` columns) beside the specialists a distill job trained for that task
+(``<job>/specialists/<task>/``, evaluated on their own task), with Welch tests between them (``tasks.md``,
+``tasks.csv``, ``tasks.png``).
 """
 
 from __future__ import annotations
 
 import argparse
+import csv
 import itertools
 import json
 import math
@@ -173,6 +180,101 @@ def plot(groups: dict[str, Group], metric: str, path: Path) -> None:
     plot_curves(path, [Panel(metric.replace("_", " "), curves, levels)], legend=True, dpi=120)
 
 
+SPECIALIST = "specialist (own task)"
+
+
+def task_labels_of(sweep: Path) -> list[str]:
+    """The tasks of the sweep's task-family runs (their ``eval_return[<task>]`` columns), in column order."""
+    labels = []
+    for run in run_dirs(sweep):
+        try:
+            header = (run / "metrics.csv").read_text().splitlines()[0]
+        except (OSError, IndexError):
+            continue
+        for column in next(csv.reader([header])):
+            if column.startswith("eval_return[") and column[12:-1] not in labels:
+                labels.append(column[12:-1])
+    return labels
+
+
+def specialist_runs(sweep: Path) -> dict[str, list[Path]]:
+    """task -> the specialist runs (``<job>/specialists/<task>/``, or its sessions) of the sweep's distill jobs."""
+    out: dict[str, list[Path]] = {}
+    for job in sorted(p for p in sweep.iterdir() if p.is_dir()):
+        root = job / "specialists"
+        if root.is_dir():
+            for task in sorted(p for p in root.iterdir() if p.is_dir()):
+                sessions = [p for p in sorted(task.iterdir()) if p.is_dir() and is_run(p)]
+                out.setdefault(task.name, []).extend(sessions or [task])
+    return out
+
+
+def final_of(run: Path, column: str) -> tuple[float, np.ndarray, np.ndarray] | None:
+    """(final value, frames, curve) of a completed run's column; None when unfinished or without it."""
+    try:
+        summary = json.loads((run / "summary.json").read_text())
+        rows = read_metrics(run / "metrics.csv")
+    except (OSError, ValueError):
+        return None
+    if summary.get("status") != "completed" or not rows or column not in rows[0]:
+        return None
+    curve = np.array([r[column] for r in rows])
+    return curve_final(curve), np.array([r["frames"] for r in rows]), curve
+
+
+def task_report(sweep: Path, out: Path) -> str:
+    """Per task: the specialists (on their own task) and every task-family group (all tasks, task unseen), final
+    greedy return, discounted return and success, mean [95% CI] over seeds, Welch tests of the discounted return
+    between them; ``tasks.png`` of the discounted-return curves."""
+    labels = task_labels_of(sweep)
+    if not labels:
+        raise SystemExit(f"error: {sweep} holds no task-family run (no eval_return[<task>] columns; env=multitask).")
+    specialists = specialist_runs(sweep)
+    rows, tests, panels = [], [], []
+    for task in labels:
+        methods: dict[str, dict[str, list]] = {}
+        for column, key in ((f"eval_return[{task}]", "return"), (f"eval_discounted_return[{task}]", "discounted"),
+                            (f"eval_success[{task}]", "success")):
+            groups, _ = collect(sweep, column)
+            for g in groups.values():
+                if g.curves:
+                    entry = methods.setdefault(g.label, {"return": [], "discounted": [], "success": [], "curves": []})
+                    entry[key] = g.final
+                    if key == "discounted":
+                        entry["curves"] = list(zip(g.frames, g.curves, strict=True))
+            for run in specialists.get(task, []):
+                got = final_of(run, {"discounted": "eval_discounted_return"}.get(key, "eval_" + key))
+                if got is not None:
+                    entry = methods.setdefault(SPECIALIST, {"return": [], "discounted": [], "success": [], "curves": []})
+                    entry[key].append(got[0])
+                    if key == "discounted":
+                        entry["curves"].append(got[1:])
+        rows += [{"task": task, "policy": label, "seeds": str(len(m["return"])), "final return": fmt_ci(m["return"]),
+                  "final discounted return": fmt_ci(m["discounted"]), "final success": fmt_ci(m["success"])} for label, m in methods.items()]
+        for a, b in itertools.combinations(methods, 2):
+            t, p = welch_test(methods[a]["discounted"], methods[b]["discounted"])
+            diff = float(np.mean(methods[a]["discounted"]) - np.mean(methods[b]["discounted"]))
+            verdict = "" if math.isnan(p) else ("A > B" if diff > 0 else "A < B") if p < 0.05 else "n.s."
+            tests.append({"task": task, "A": a, "B": b, "final discounted return diff": f"{diff:+.3f}", "t": f"{t:.2f}",
+                          "p": f"{p:.3g}", "verdict": verdict})
+        curves = {}
+        for label, m in methods.items():
+            if m["curves"]:
+                n = min(len(c) for _, c in m["curves"])
+                frames = m["curves"][0][0][:n]
+                curves[label] = (frames / max(frames[-1], 1), np.stack([c[:n] for _, c in m["curves"]]))
+        panels.append(Panel(f"greedy discounted return, {task}", curves))
+    text = (f"# Per-task report: {sweep}\n\nEvery task-family run is evaluated on every task without being told "
+            "which; a specialist only on its own. Final = mean of the last 10% of evaluations; mean [95% bootstrap "
+            "CI] over seeds.\n\n" + markdown(rows) + "\n## Welch t-tests per task (final discounted return, two-sided)\n\n"
+            + markdown(tests))
+    write_text(out / "tasks.md", text)
+    write_csv(out / "tasks.csv", rows)
+    plot_curves(out / "tasks.png", panels, "per-task greedy discounted return", xlabel="fraction of each run's frames",
+                legend=True, dpi=120)
+    return text
+
+
 def report(sweep: Path, metric: str = "eval_return", out: Path | None = None, also: tuple[str, ...] = ()) -> str:
     out = out or sweep
     out.mkdir(parents=True, exist_ok=True)
@@ -197,9 +299,16 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--also", nargs="*", default=[], metavar="COLUMN",
                         help="further metrics.csv columns whose final values join the table")
     parser.add_argument("--out", type=Path, default=None, help="where to write the report (default: the sweep dir)")
+    parser.add_argument("--tasks", action="store_true",
+                        help="per-task table of task-family runs and their specialists (env=multitask; tasks.md)")
     args = parser.parse_args(argv)
     if not args.sweep.is_dir():
         raise SystemExit(f"error: {args.sweep} is not a directory.")
+    if args.tasks:
+        out = args.out or args.sweep
+        out.mkdir(parents=True, exist_ok=True)
+        print(task_report(args.sweep, out))
+        return
     print(report(args.sweep, args.metric, args.out, tuple(args.also)))
 
 
