@@ -20,6 +20,7 @@ SWEEPS = {  # preset: (env, algo, budget, sweeper params)
     "c3_beta": ("mast", "dec_hdrqn", "paper", {}),
     "c3_beta_schedule": ("mast", "dec_hdrqn", "paper", {}),
     "c4_specialization": ("mamt", "dec_hdrqn", "paper", {"seed": "range(10)"}),
+    "c5_distillation": ("multitask", "distill", "default", {"algo": "distill,dec_hdrqn"}),
     "teaching_baselines": ("hallway", "no_teaching", "teaching", {
         "algo": "no_teaching,ask_important,ask_uncertain,early_advising,importance_advising,early_correcting,"
                 "correct_important,q_teaching,adhoc_visit,adhoc_td",
@@ -39,6 +40,7 @@ SEED_BATCHED = {  # preset: the arms of each job's sessions
     "c1_hysteresis": [{}], "c1_grids": [{"beta": 0.4}, {"beta": 1.0}],
     "c2_cert": [{"concurrent": True}, {"concurrent": False}],
     "c3_beta": [{"beta": b} for b in (0.1, 0.2, 0.4, 0.6, 0.8, 1.0)], "c3_beta_schedule": [{}],
+    "c5_distillation": [{}],
 }
 
 
@@ -77,3 +79,15 @@ def test_the_driving_controls_compose_with_a_constant_action():
         exp = validate(compose("config", overrides=["+experiment=highway_coop_controls", "algo=constant",
                                                      "algo.action=2"]))
     assert (exp.algo.name, exp.algo.action, exp.env.num_workers) == ("constant", 2, 2)
+
+
+def test_the_distillation_preset_gives_specialists_and_baseline_the_same_frames():
+    """C5: four specialists of budget.frames / 4 each, and the simultaneous learner on budget.frames."""
+    from algorithms.distillation.distill import specialist_frames
+
+    with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
+        distill = validate(compose("config", overrides=["+experiment=c5_distillation"]))
+        baseline = validate(compose("config", overrides=["+experiment=c5_distillation", "algo=dec_hdrqn"]))
+    assert [t["grid"] for t in distill.env.tasks] == [3, 4, 5, 6]
+    assert 4 * specialist_frames(distill) == baseline.budget.frames == distill.budget.frames
+    assert (baseline.env, baseline.top.seeds) == (distill.env, 10)

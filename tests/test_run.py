@@ -35,7 +35,9 @@ DRIVING = [{"name": "intersection", "duration": 4, "initial_vehicles": 3, "num_w
            {"name": "highway", "duration": 4, "vehicles": 6, "num_workers": 0}]
 DRIVING_ALGOS = ("random", "iql", "dec_drqn", "dec_hdrqn")
 DRIVING_BUDGET = {"frames": 64, "eval_every": 32, "eval_episodes": 2, "checkpoint_every": 32}  # a simulator's pace
-ENVS = [{"name": n} for n in BATCHED if n != "quadrotor"] + [EXTERNAL]
+# a family of two 3×3 MAST tasks (walls, torus): the simultaneous learners and distillation run on it
+MULTITASK = {"name": "multitask", "tasks": [{"name": "mast", "grid": 3}, {"name": "mast", "grid": 3, "wrap": True}]}
+ENVS = [{"name": n} for n in BATCHED if n != "quadrotor"] + [EXTERNAL, MULTITASK]
 PAIRS = ([(a, e) for a in ALGORITHMS for e in ENVS] + [(a, QUADROTOR) for a in QUADROTOR_ALGOS]
          + [(a, e) for a in DRIVING_ALGOS for e in DRIVING])
 # small learner settings so that a smoke budget exercises learning, not only collection
@@ -44,22 +46,39 @@ SMOKE_ALGO = {name: {"num_envs": 4, "batch_size": 8, "buffer_episodes": 16, "war
 SMOKE_LECTR = {"sessions": 4, "rounds": 1, "session_frames": 60, "test_sessions": 2, "test_frames": 60,
                "eval_every": 20, "eval_episodes": 2}
 SMOKE_ALGO["lectr"] = SMOKE_LECTR
+SMOKE_ALGO["distill"] = {"store_episodes": 8, "specialist": {"name": "dec_hdrqn", **SMOKE_ALGO["dec_hdrqn"]}}
 
 
-def _compatible(algo: str, env: dict) -> bool:
-    return not (ALGORITHMS[algo].needs_discrete_observations and env["name"] in ("pettingzoo", "highway",
-                                                                                 "intersection"))
+def _refusal(algo: str, env: dict) -> str | None:
+    """The start-up error an algorithm × environment pair gets (None: it runs)."""
+    if ALGORITHMS[algo].needs_discrete_observations and env["name"] in ("pettingzoo", "highway", "intersection",
+                                                                        "multitask"):
+        return f"algo={algo} .*needs discrete observations"
+    if algo == "distill" and env["name"] != "multitask":
+        return "algo=distill distils a family of tasks"
+    return None
 
 
 @pytest.mark.parametrize("algo,env", PAIRS, ids=[f"{a}-{e['name']}" for a, e in PAIRS])
 def test_smoke_matrix(algo, env, tmp_path):
     budget = DRIVING_BUDGET if env in DRIVING else {}
     cfg = smoke_config(env, {"name": algo, **SMOKE_ALGO.get(algo, {})}, **budget)
-    if not _compatible(algo, env):
-        with pytest.raises(ConfigError, match=f"algo={algo} .*needs discrete observations"):
+    refusal = _refusal(algo, env)
+    if refusal:
+        with pytest.raises(ConfigError, match=refusal):
             validate(cfg)
         return
     exp = validate(cfg)
+    if algo == "distill":  # a specialist per task with its teacher store, then the students in the standard loop
+        summary = run_experiment(exp, tmp_path).summary
+        rows = read_metrics(tmp_path / "metrics.csv")
+        assert summary["status"] == "completed" and rows[-1]["frames"] >= cfg["budget"]["frames"]
+        assert rows[-1]["updates"] > 0 and {"eval_return[wrap=False]", "eval_success[wrap=True]"} <= set(rows[0])
+        for task in ("wrap=False", "wrap=True"):
+            specialist = tmp_path / "specialists" / task
+            assert (specialist / "teacher_store.pt").is_file() and (specialist / ".hydra" / "config.yaml").is_file()
+            assert read_metrics(specialist / "metrics.csv")[-1]["frames"] >= cfg["budget"]["frames"] // 2
+        return
     if exp.algorithm.procedure is not None:  # LeCTR: meta-training, then meta-testing against no teaching
         summary = run_experiment(exp, tmp_path).summary
         rows = read_metrics(tmp_path / "metrics.csv")
