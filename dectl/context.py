@@ -14,7 +14,10 @@ through the :class:`RunContext` it is given, so run directories, resume and logg
   ``restore(load)`` hands the state to the procedure;
 * ``save(name, obj)`` — an artifact beside the outputs (``advisers.pt``), written atomically;
 * ``finish(summary, report, panels)`` — ``summary.json`` (with the fields every run has: status, algorithm,
-  environment, seed, device, wall-clock, package versions), ``report.md`` and ``curve.png``.
+  environment, seed, device, wall-clock, package versions), ``report.md`` and ``curve.png``;
+* ``train(exp)`` and ``run_child(exp, directory, name, resume)`` — the standard training loop on this directory, and
+  an inner run in a directory of its own (a procedure of several phases: distillation's specialists, then its
+  students); ``saved_state`` / ``discard_checkpoint()`` let such a procedure resume in the right phase.
 """
 
 from __future__ import annotations
@@ -76,6 +79,11 @@ class RunContext:
         self._saved = checkpoint.load(self.checkpoint_path) if resume else None
         self._offset = float(self._saved["wall_time_s"]) if self._saved else 0.0
         self._start = time.perf_counter()
+        self.train: Callable[[Any], Outcome] | None = None
+        """``train(exp)``: the standard training loop of ``exp`` on this run directory (set by the runtime)."""
+        self.run_child: Callable[[Any, Path, str, bool], Outcome] | None = None
+        """``run_child(exp, directory, name, resume)``: ``exp`` as a run of its own in ``directory`` (set by the
+        runtime): the inner phases of a procedure, e.g. distillation's specialists."""
 
     @property
     def checkpoint_path(self) -> Path:

@@ -17,7 +17,7 @@ from envs.capture import CaptureEnv, MamtConfig, MastConfig
 from envs.external import PettingZooConfig, external_info, make_external
 from envs.goal_games import GoalGameEnv, HallwayConfig, RoomConfig
 from envs.highway import DrivingBatch, HighwayConfig, IntersectionConfig
-from envs.multitask import MultitaskConfig, MultitaskEnv
+from envs.multitask import MultitaskConfig, MultitaskEnv, check_family
 from envs.pettingzoo_view import DecPOMDPParallelEnv
 from envs.quadrotor import QuadrotorConfig, QuadrotorEnv
 from envs.repeated_game import RepeatedGameConfig, RepeatedGameEnv
@@ -33,7 +33,7 @@ ENVS: dict[str, tuple[type, Any]] = {
     "pettingzoo": (PettingZooConfig, make_external),
     "highway": (HighwayConfig, DrivingBatch),
     "intersection": (IntersectionConfig, DrivingBatch),
-    "multitask": (MultitaskConfig, MultitaskEnv),
+    "multitask": (MultitaskConfig, None),  # family_env, below (its tasks are built by this registry)
 }
 DRIVING = ("highway", "intersection")
 
@@ -47,7 +47,27 @@ def env_config(values: Mapping | Any) -> Any:
     name = values.get("name")
     if name not in ENVS:
         raise ConfigError(f"env.name {name!r} is not a known environment (known: {', '.join(ENVS)}).")
-    return build(ENVS[name][0], values, "env")
+    config = build(ENVS[name][0], values, "env")
+    if name == "multitask":
+        task_configs(config)
+    return config
+
+
+def task_configs(config, prefix: str = "env") -> list[Any]:
+    """The validated config of every task of a family (``env=multitask``); ConfigError where one is invalid or the
+    tasks cannot share a batch (team, actions, observation shape, discount)."""
+    tasks = [build(ENVS[task["name"]][0], task, f"{prefix}.tasks[{i}]") for i, task in enumerate(config.tasks)]
+    check_family([env_info(task) for task in tasks], prefix)
+    return tasks
+
+
+def family_env(config, num_envs: int = 1, device="cpu", seed=None) -> MultitaskEnv:
+    """A task family (``env=multitask``), its tasks built by this registry."""
+    return MultitaskEnv(config, task_configs(config), make_env, num_envs=num_envs, device=device, seed=seed)
+
+
+family_env.supports_sessions = MultitaskEnv.supports_sessions
+ENVS["multitask"] = (MultitaskConfig, family_env)
 
 
 def make_env(config, num_envs: int = 1, device="cpu", seed: int | None = None):
@@ -80,5 +100,6 @@ def pettingzoo_env(name: str, **options) -> DecPOMDPParallelEnv:
 
 __all__ = [
     "GROUP", "BatchedDecPOMDP", "EnvInfo", "ENVS", "BATCHED", "DRIVING", "env_config", "make_env", "env_info",
+    "task_configs",
     "pettingzoo_env",
 ]

@@ -27,6 +27,7 @@ import torch
 
 from dectl.schema import ConfigError, param
 from envs.base import BatchedDecPOMDP
+from envs.external import copy_seed
 
 FAMILY_DOMAINS = ("mast", "mamt", "hallway", "room", "repeated_game")
 """Domains a family may hold: batched grid domains whose every draw is per episode (exact seed batching)."""
@@ -42,7 +43,14 @@ class MultitaskConfig:
     proportions: list[float] | None = param(None, "probability of each task per training episode (null: uniform)")
 
     def check(self, prefix: str) -> None:
-        task_configs(self, prefix)
+        if not self.tasks:
+            raise ConfigError(f"{prefix}.tasks is empty: list the family's tasks, e.g. [{{name: mast, grid: 3}}, "
+                              "{name: mast, grid: 4}].")
+        for i, task in enumerate(self.tasks):
+            name = task.get("name") if isinstance(task, dict) else None
+            if name not in FAMILY_DOMAINS:
+                raise ConfigError(f"{prefix}.tasks[{i}] has name {name!r}; a task must be one of "
+                                  f"{', '.join(FAMILY_DOMAINS)}.")
         if self.proportions is not None:
             p = self.proportions
             if len(p) != len(self.tasks):
@@ -51,21 +59,8 @@ class MultitaskConfig:
                 raise ConfigError(f"{prefix}.proportions must be non-negative with a positive sum (got {p}).")
 
 
-def task_configs(config: MultitaskConfig, prefix: str = "env") -> list[Any]:
-    """The validated config of every task; ConfigError where the list is empty or the tasks cannot share a batch."""
-    from envs import env_config, env_info  # the registry imports this module
-
-    if not config.tasks:
-        raise ConfigError(f"{prefix}.tasks is empty: list the family's tasks, e.g. [{{name: mast, grid: 3}}, "
-                          "{name: mast, grid: 4}].")
-    configs, infos = [], []
-    for i, task in enumerate(config.tasks):
-        name = task.get("name") if isinstance(task, dict) else None
-        if name not in FAMILY_DOMAINS:
-            raise ConfigError(f"{prefix}.tasks[{i}] has name {name!r}; a task must be one of "
-                              f"{', '.join(FAMILY_DOMAINS)}.")
-        configs.append(env_config(task))
-        infos.append(env_info(configs[-1]))
+def check_family(infos: list[Any], prefix: str = "env") -> None:
+    """ConfigError where the tasks (their ``EnvInfo``) cannot share a batch."""
     first = infos[0]
     for i, info in enumerate(infos[1:], 1):
         for what, a, b in (("agents", info.n_agents, first.n_agents),
@@ -75,7 +70,6 @@ def task_configs(config: MultitaskConfig, prefix: str = "env") -> list[Any]:
             if a != b:
                 raise ConfigError(f"{prefix}.tasks[{i}] has {a} {what} and {prefix}.tasks[0] {b}: the tasks of one "
                                   "family need one team, one action set, one observation shape and one discount.")
-    return configs
 
 
 def task_labels(configs: list[Any]) -> list[str]:
@@ -93,16 +87,16 @@ class MultitaskEnv(BatchedDecPOMDP):
 
     name = "multitask"
 
-    def __init__(self, config: MultitaskConfig, num_envs: int = 1, device="cpu", seed: int | list[int] | None = None):
-        from envs import make_env
-        from envs.external import copy_seed
-
+    def __init__(self, config: MultitaskConfig, tasks: list[Any], make_task, num_envs: int = 1, device="cpu",
+                 seed: int | list[int] | None = None):
+        """``tasks``: the validated config of every task; ``make_task(config, num_envs, device, seed)`` builds one
+        (the registry's ``make_env``)."""
         self.config = config
-        self.task_configs = task_configs(config)
+        self.task_configs = list(tasks)
         self.task_labels = task_labels(self.task_configs)
         seeds = [0 if seed is None else int(seed)] if not isinstance(seed, (list, tuple)) else [int(s) for s in seed]
-        self._sub_seed = lambda s, k: copy_seed(s, k)  # noqa: E731
-        self._tasks = [make_env(c, num_envs=num_envs, device=device,
+        self._sub_seed = copy_seed
+        self._tasks = [make_task(c, num_envs=num_envs, device=device,
                                 seed=[self._sub_seed(s, k) for s in seeds] if len(seeds) > 1 else
                                 self._sub_seed(seeds[0], k)) for k, c in enumerate(self.task_configs)]
         T = len(self._tasks)

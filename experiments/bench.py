@@ -6,6 +6,7 @@
     python experiments/bench.py memory     # MAST state size at B=65536 and resident memory over 10^4 steps
     python experiments/bench.py train      # dec_hdrqn on mast_reference 4x4 and 6x6: speed and time to target
     python experiments/bench.py train --sweep   # the C1 preset's sweep: one run at a time vs seed-batched jobs
+    python experiments/bench.py train --distill # distillation updates/s and traces/s, one session vs ten
     python experiments/bench.py advising   # a training step (act, step, learn) of every teaching baseline vs none
     python experiments/bench.py workers    # env=pettingzoo with its copies on 0, 1 and 2 Ray actors
     python experiments/bench.py launchers  # wall-clock of one small sweep with the basic, joblib and Ray launchers
@@ -17,6 +18,7 @@ auto-reset included) with pre-drawn random actions. Each figure is the median of
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 import statistics
@@ -31,7 +33,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 import torch  # noqa: E402
+import yaml  # noqa: E402
 
+from algorithms.distillation import Distill  # noqa: E402
+from algorithms.distillation.store import STORE  # noqa: E402
 from algorithms.teaching.baselines import TEACHING_ALGORITHMS  # noqa: E402
 from dectl.loading import load_object  # noqa: E402
 from dectl.outputs import read_metrics, resident_mb  # noqa: E402
@@ -357,10 +362,49 @@ def bench_sweep(args) -> list[dict]:
     return rows
 
 
+def synthetic_specialists(root: Path, tasks: list[dict], seeds: int, episodes: int) -> list[str]:
+    """Specialist directories (one per task, a session per seed) holding random teacher stores of MAST's shape."""
+    dirs = []
+    for task in tasks:
+        config = env_config(task)
+        for seed in range(seeds):
+            run = root / f"grid={task['grid']}" / f"seed={seed}"
+            (run / ".hydra").mkdir(parents=True)
+            env = {f: getattr(config, f) for f in config.__dataclass_fields__}
+            (run / ".hydra" / "config.yaml").write_text(yaml.safe_dump({"seed": seed, "seeds": 1, "env": env}))
+            torch.save({"obs": torch.rand(episodes, config.horizon, 2, 4), "q": torch.randn(episodes, config.horizon,
+                        2, 5), "length": torch.randint(5, config.horizon + 1, (episodes,)), "env": env,
+                        "n_agents": 2, "n_actions": [5, 5], "obs_dim": 4}, run / STORE)
+        dirs.append(str(root / f"grid={task['grid']}"))
+    return dirs
+
+
+def bench_distill(args) -> list[dict]:
+    """Distillation updates of MAST-shaped students (4 tasks, random stores): updates/s and traces/s, one session
+    and seed-batched."""
+    tasks = [{"name": "mast", "grid": g} for g in (3, 4, 5, 6)]
+    rows = []
+    for sessions in args.distill_sessions:
+        with tempfile.TemporaryDirectory() as root:
+            dirs = synthetic_specialists(Path(root), tasks, sessions, episodes=200)
+            exp = validate(compose(["algo=distill", "env=multitask", f"seeds={sessions}"]))
+            config = dataclasses.replace(exp.algo, specialists=dirs)
+            algo = Distill(config, exp.info, args.device, 0, sessions=Distill.sessions_of(config, 0, sessions))
+            seconds = 1 / _timed(algo.update, args.seconds, 20, args.repeats)
+        traces = exp.algo.batch_size
+        rows.append({"sessions": sessions, "trace_length": exp.algo.trace_length, "batch_size": traces,
+                     "ms_per_update": 1e3 * seconds, "updates_per_s": 1 / seconds,
+                     "traces_per_s_per_session": traces / seconds, "traces_per_s_total": sessions * traces / seconds})
+    print_table(rows, list(rows[0]))
+    return rows
+
+
 def bench_train(args) -> list[dict]:
     """Greedy discounted return Σγᵗrₜ (200 episodes per evaluation) over wall-clock time, median over seeds."""
     if args.sweep:
         return bench_sweep(args)
+    if args.distill:
+        return bench_distill(args)
     for item in args.algo:
         if "=" not in item:
             raise SystemExit(f"--algo takes KEY=VALUE pairs of dec_hdrqn's config, got {item!r}")
@@ -487,6 +531,9 @@ def main(argv=None) -> None:
     parser.add_argument("--sweep-grids", type=int, nargs="+", default=[3, 4, 5, 6], help="train --sweep: grids")
     parser.add_argument("--sweep-seeds", type=int, default=10, help="train --sweep: seeds per cell")
     parser.add_argument("--sweep-frames", type=int, default=5_000, help="train --sweep: frames per run")
+    parser.add_argument("--distill", action="store_true", help="train: distillation updates (algo=distill)")
+    parser.add_argument("--distill-sessions", type=int, nargs="+", default=[1, 10],
+                        help="train --distill: sessions (seeds) per job")
     parser.add_argument("--sweep-sample", type=int, default=2,
                         help="train --sweep: seeds per cell timed alone (scaled to --sweep-seeds)")
     args = parser.parse_args(argv)

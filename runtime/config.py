@@ -85,6 +85,10 @@ class Experiment:
         """What runs this experiment: the algorithm's own outer loop, or the standard training loop."""
         return self.algorithm.procedure or TrainingLoop
 
+    def child(self, cfg: Mapping) -> Experiment:
+        """Another composed config (a plain mapping), validated: an inner run of a procedure (a specialist)."""
+        return validate(cfg)
+
     def device(self) -> torch.device:
         if self.top.device == "auto":
             return torch.device("cuda" if torch.cuda.is_available() else "cpu")
@@ -121,6 +125,8 @@ def validate(cfg: DictConfig | Mapping) -> Experiment:
     if getattr(env, "num_workers", 0) and exp.algorithm.procedure is not None:
         raise ConfigError(f"env.num_workers serves the standard training loop; algo={algo.name} builds many short "
                           "session environments of its own: use env.num_workers=0.")
+    if getattr(exp.procedure, "runs_training_loop", False):
+        TrainingLoop.check(exp)
     exp.procedure.check(exp)
     return exp
 

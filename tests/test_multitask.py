@@ -137,7 +137,7 @@ def test_the_family_is_a_pettingzoo_environment():
      r"env.tasks\[1\] has 32 observation dimensions and env.tasks\[0\] 18"),
     ({"tasks": [{"name": "mast"}, {"name": "mast", "n_agents": 3}]}, r"env.tasks\[1\] has 3 agents"),
     ({"tasks": [{"name": "mast"}, {"name": "hallway"}]}, r"env.tasks\[1\] has \(3, 3\) actions per agent"),
-    ({"tasks": [{"name": "mast", "grid": 1}]}, "env.grid must be ≥ 2"),
+    ({"tasks": [{"name": "mast", "grid": 1}]}, r"env.tasks\[0\].grid must be ≥ 2"),
     ({"tasks": WALLS_TORUS, "proportions": [1.0]}, "env.proportions has 1 values for 2 tasks"),
     ({"tasks": WALLS_TORUS, "proportions": [1.0, -1.0]}, "env.proportions must be non-negative"),
 ])

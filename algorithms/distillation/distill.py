@@ -39,9 +39,9 @@ from algorithms.recurrent.dec_hdrqn import DecHDRQN
 from algorithms.recurrent.network import BACKWARDS, RecurrentQNetwork
 from algorithms.recurrent.sessions import SessionAdam, clip_per_session
 from dectl.schema import ConfigError, param, prob
-from envs import env_config
+from envs import env_config, task_configs
 from envs.base import EnvInfo
-from envs.multitask import task_configs, task_labels
+from envs.multitask import task_labels
 
 
 @dataclass
@@ -126,12 +126,11 @@ class DistillProcedure(Procedure):
     """Phase I (specialists, through the runtime) then Phase II (the standard training loop with :class:`Distill`)."""
 
     MARK = {"phase": "specialists"}
+    runs_training_loop = True
+    """Phase II is the standard training loop: the runtime checks the experiment for it too."""
 
     @classmethod
     def check(cls, exp) -> None:
-        from runtime.training import TrainingLoop
-
-        TrainingLoop.check(exp)
         tasks = task_configs(exp.env)
         seeds = list(range(exp.top.seed, exp.top.seed + exp.top.seeds))
         if exp.algo.specialists is not None:
@@ -151,19 +150,15 @@ class DistillProcedure(Procedure):
 
     @classmethod
     def _specialist_experiment(cls, exp, k: int):
-        from runtime.config import validate
-
         name = exp.algo.specialist.get("name", "dec_hdrqn")
         if name not in ("dec_hdrqn", "dec_drqn"):
             raise ConfigError(f"algo.specialist.name must be dec_hdrqn or dec_drqn (got {name!r}).")
         try:
-            return validate(cls._specialist_config(exp, k))
+            return exp.child(cls._specialist_config(exp, k))
         except ConfigError as err:
             raise ConfigError(f"algo.specialist (the specialist of env.tasks[{k}]): {err}") from None
 
     def _train_specialists(self) -> list[str]:
-        from runtime.run import run_experiment
-
         exp, ctx = self.exp, self.ctx
         labels = task_labels(task_configs(exp.env))
         seeds = range(exp.top.seed, exp.top.seed + exp.top.seeds)
@@ -186,12 +181,10 @@ class DistillProcedure(Procedure):
                          f"budget.frames={specialist_frames(exp)}", f"seed={exp.top.seed}"]
             (hydra / "overrides.yaml").write_text(yaml.safe_dump(overrides))
             resume = (directory / "checkpoints" / "last.pt").is_file()
-            run_experiment(sub, directory, f"specialist {label}", resume=resume)
+            ctx.run_child(sub, directory, f"specialist {label}", resume)
         return dirs
 
     def run(self):
-        from runtime.training import TrainingLoop
-
         ctx = self.ctx
         if ctx.saved_state == self.MARK:  # killed among the specialists: nothing of the distillation to resume
             ctx.discard_checkpoint()
@@ -201,7 +194,7 @@ class DistillProcedure(Procedure):
         exp = replace(self.exp, algo=replace(self.exp.algo, specialists=list(dirs)))
         if ctx.saved_state == self.MARK:
             ctx.discard_checkpoint()
-        return TrainingLoop(exp, ctx).run()
+        return ctx.train(exp)
 
 
 class Distill(DecHDRQN):
