@@ -15,6 +15,8 @@ CONFIGS = [{"name": n} for n in BATCHED] + [
     {"name": "mamt", "n_agents": 3, "grid": 5},
     {"name": "repeated_game", "preset": "climbing"},
     {"name": "room", "n_agents": 4},
+    {"name": "multitask", "tasks": [{"name": "mast", "grid": 3}, {"name": "mast", "grid": 5, "horizon": 20}],
+     "proportions": [2, 1]},
 ]
 IDS = [str(sorted(c.items())) for c in CONFIGS]
 
