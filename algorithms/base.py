@@ -165,6 +165,11 @@ class Algorithm:
         self.frames += td.batch_size[0]
         return {}
 
+    def artifacts(self, env_config: Any) -> list[tuple[str, Any]]:
+        """Files the trained algorithm leaves in its run directory at the end of training: (path relative to the
+        job's directory, object saved with ``torch.save``); e.g. a specialist's teacher store."""
+        return []
+
     def diagnostics(self) -> dict[str, float]:
         """Scalars of the current state (e.g. the exploration rate), logged with every evaluation."""
         return {}

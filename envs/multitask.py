@@ -117,7 +117,7 @@ class MultitaskEnv(BatchedDecPOMDP):
 
     def stratify(self) -> None:
         """From the next reset on, slot j of each seed's block of b slots always plays task ⌊j·T/b⌋: every task
-        gets an equal share of an evaluation's episodes."""
+        gets an equal share of an evaluation's episodes (shares differ by one where T does not divide b)."""
         per, T = self.batch_size[0] // self.sessions, len(self._tasks)
         self._fixed = (torch.arange(per, device=self.device) * T // per).repeat(self.sessions)
 

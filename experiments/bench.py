@@ -36,7 +36,7 @@ import torch  # noqa: E402
 import yaml  # noqa: E402
 
 from algorithms.distillation import Distill  # noqa: E402
-from algorithms.distillation.store import STORE  # noqa: E402
+from algorithms.recurrent.teacher_store import STORE  # noqa: E402
 from algorithms.teaching.baselines import TEACHING_ALGORITHMS  # noqa: E402
 from dectl.loading import load_object  # noqa: E402
 from dectl.outputs import read_metrics, resident_mb  # noqa: E402

@@ -197,15 +197,28 @@ def task_labels_of(sweep: Path) -> list[str]:
     return labels
 
 
+def specialist_key(run: Path) -> str:
+    """What makes two specialist runs the same run: their task, learner, frames and seed."""
+    cfg = yaml.safe_load((run / ".hydra" / "config.yaml").read_text()) or {}
+    return json.dumps([cfg.get("env"), cfg.get("algo"), (cfg.get("budget") or {}).get("frames"), cfg.get("seed")],
+                      sort_keys=True, default=str)
+
+
 def specialist_runs(sweep: Path) -> dict[str, list[Path]]:
-    """task -> the specialist runs (``<job>/specialists/<task>/``, or its sessions) of the sweep's distill jobs."""
+    """task -> the specialist runs (``<job>/specialists/<task>/``, or its sessions) of the sweep's distill jobs; a
+    specialist that several jobs trained alike (the arms of a sweep over distillation options) counts once."""
     out: dict[str, list[Path]] = {}
+    seen: set[str] = set()
     for job in sorted(p for p in sweep.iterdir() if p.is_dir()):
         root = job / "specialists"
         if root.is_dir():
             for task in sorted(p for p in root.iterdir() if p.is_dir()):
                 sessions = [p for p in sorted(task.iterdir()) if p.is_dir() and is_run(p)]
-                out.setdefault(task.name, []).extend(sessions or [task])
+                for run in sessions or [task]:
+                    key = specialist_key(run) if (run / ".hydra" / "config.yaml").is_file() else str(run)
+                    if key not in seen:
+                        seen.add(key)
+                        out.setdefault(task.name, []).append(run)
     return out
 
 

@@ -28,7 +28,6 @@ import yaml
 from torchrl.collectors import Collector
 
 from algorithms.base import Procedure, Session
-from algorithms.distillation.store import STORE, record_stores
 from dectl.context import Outcome, RunContext
 from dectl.outputs import Table, versions, write_json, write_text
 from dectl.plots import Panel
@@ -95,6 +94,10 @@ class TrainingLoop(Procedure):
             raise ConfigError(f"env={exp.info.name} cannot hold several runs' episodes in one batch "
                               f"({len(sessions)} sessions from seeds={exp.top.seeds}{arms}); run them as "
                               "separate jobs (-m seed=...).")
+        tasks = len(getattr(exp.env, "tasks", None) or [])
+        if exp.budget.eval_episodes < tasks:
+            raise ConfigError(f"budget.eval_episodes ({exp.budget.eval_episodes}) must be at least the number of "
+                              f"tasks of env.tasks ({tasks}): each evaluation plays every task.")
         sessions = getattr(exp.algo, "sessions", 1)
         if exp.budget.eval_episodes % sessions:
             raise ConfigError(f"budget.eval_episodes ({exp.budget.eval_episodes}) must be a multiple of algo.sessions "
@@ -318,18 +321,9 @@ class TrainingLoop(Procedure):
             "frames_per_s": self.c["frames"] / wall if wall > 0 else math.nan,
         }
 
-    def _write_teacher_stores(self) -> None:
-        """The trained policy's episodes as distillation teacher stores (``algo.teacher_store_episodes`` > 0)."""
-        episodes = getattr(self.runs[0].config, "teacher_store_episodes", 0)
-        if not episodes:
-            return
-        stores = record_stores(self.algo, self.exp.env, episodes, self.runs[0].config.store_epsilon,
-                               [r.seed for r in self.runs])
-        for run, store in zip(self.runs, stores, strict=True):
-            self.ctx.save(f"{run.label}/{STORE}" if run.label else STORE, store)
-
     def _finish(self) -> Outcome:
-        self._write_teacher_stores()
+        for name, obj in self.algo.artifacts(self.exp.env):  # e.g. a specialist's teacher store
+            self.ctx.save(name, obj)
         wall = self.ctx.wall()
         if self.K > 1:
             return self._finish_sessions(wall)

@@ -13,7 +13,7 @@ from conftest import ROOT, run_killed_in_checkpoint, smoke_config
 
 from algorithms.distillation import Distill, distillation_loss
 from algorithms.distillation.loss import step_losses
-from algorithms.distillation.store import STORE, load_store
+from algorithms.recurrent.teacher_store import STORE, load_store
 from dectl.outputs import read_metrics
 from dectl.schema import ConfigError
 from envs import make_env
@@ -160,7 +160,7 @@ def test_a_distilled_student_transfers_what_each_specialist_knows(transfer_run):
 @pytest.mark.parametrize("algo, message", [
     ({"temperature": 0.0}, "algo.temperature must be > 0.0"),
     ({"loss": "l1"}, "algo.loss must be one of kl, nll, mse"),
-    ({"specialists": ["a"]}, "algo.specialists lists 1 directories for the 2 tasks"),
+    ({"specialists": ["a"]}, "algo.specialists lists 1 directory for the 2 tasks"),
     ({"specialist": {"name": "iql"}}, "algo.specialist.name must be dec_hdrqn or dec_drqn"),
     ({"specialist": {"name": "dec_hdrqn", "beta": 2.0}}, r"algo.specialist \(the specialist of env.tasks\[0\]\): "
                                                          "algo.beta must be > 0.0 and ≤ 1.0"),
@@ -181,12 +181,12 @@ def test_specialists_that_do_not_match_the_family_are_refused(tmp_path):
     ok = validate(distill_config(specialists=[walls, torus]))
     assert ok.algo.specialists == [walls, torus]
     with pytest.raises(ConfigError, match=r"algo.specialists\[0\] .* was trained on another task than "
-                                          r"env.tasks\[0\] \(wrap=False\)"):
+                                          r"env.tasks\[0\] \(wrap=False\): wrap True ≠ False; list"):
         validate(distill_config(specialists=[torus, walls]))
-    with pytest.raises(ConfigError, match=r"algo.specialists\[0\]: .* holds no teacher store of seed 3"):
+    with pytest.raises(ConfigError, match=r"algo.specialists\[0\]: .* holds runs of seeds \[0\], none of seed 3"):
         validate({**distill_config(specialists=[walls, torus]), "seed": 3})
     three = {**FAMILY, "tasks": [{**t, "n_agents": 3} for t in FAMILY["tasks"]]}
-    with pytest.raises(ConfigError, match="2 agents, the family 3"):
+    with pytest.raises(ConfigError, match="n_agents 2 ≠ 3"):
         validate({**distill_config(specialists=[walls, torus]), "env": three})
     with pytest.raises(ConfigError, match="is not a directory"):
         validate(distill_config(specialists=[walls, str(tmp_path / "nowhere")]))
@@ -213,10 +213,12 @@ def test_seed_batched_students_equal_their_own_runs(tmp_path):
                     assert a[key] == pytest.approx(b[key], rel=1e-5, abs=1e-7), key
 
 
-@pytest.mark.parametrize("which", [2, 5], ids=["among the specialists", "while distilling"])
+@pytest.mark.parametrize("which", [3, 4, 7], ids=["inside a specialist", "between specialists", "while distilling"])
 def test_a_killed_distillation_resumes_to_the_uninterrupted_rows(which, tmp_path, monkeypatch):
-    """Checkpoint saves 1-3 belong to the first specialist (its 2nd save is killed); save 5 is the distillation's
-    second (the specialists are then complete, with their stores)."""
+    """Checkpoint saves: 1 the job's mark of the specialists' phase, 2-3 the first specialist's (3 its last, before
+    its store), 4-5 the second's, 6-9 the distillation's. Killed at 3, the first specialist continues from its
+    checkpoint; at 4, the finished first is kept and the second starts anew; at 7, the distillation continues from
+    its checkpoint (network, Adam, generators of acting and of trace sampling)."""
     cfg = distill_config(frames=400)
     run_experiment(validate(cfg), tmp_path / "whole")
     run_killed_in_checkpoint(validate(cfg), tmp_path / "killed", monkeypatch, which=which)
@@ -233,3 +235,31 @@ def test_a_killed_distillation_resumes_to_the_uninterrupted_rows(which, tmp_path
     for task in ("wrap=False", "wrap=True"):
         a, b = (load_store(tmp_path / d / "specialists" / task / STORE) for d in ("whole", "killed"))
         assert torch.equal(a["q"], b["q"])
+
+
+def test_each_sessions_gradient_is_clipped_to_its_own_norm(tmp_path):
+    run_experiment(validate(distill_config()), tmp_path / "job")
+    dirs = [str(tmp_path / "job" / "specialists" / t) for t in ("wrap=False", "wrap=True")]
+    exp = validate(distill_config(specialists=dirs, grad_clip=1e-3))
+    student = Distill(exp.algo, exp.info, "cpu", 0, sessions=Distill.sessions_of(exp.algo, 0, 2)[:1])
+    student.update()
+    assert float(torch.linalg.vector_norm(student.net.flat.grad)) == pytest.approx(1e-3, rel=1e-3)
+
+
+def test_a_store_is_played_at_its_exploration_rate(transfer_run):
+    """The same specialist's store at ε = 0 plays its greedy policy, at ε = 1 a random one."""
+    sys.path.insert(0, str(ROOT / "experiments"))
+    from evaluate import load_policy
+
+    from algorithms.recurrent.teacher_store import record_stores
+
+    exp, _, algo = load_policy(transfer_run / "specialists" / "wrap=True")
+    greedy, random = (record_stores(algo, exp.env, 300, eps, [5])[0] for eps in (0.0, 1.0))
+    assert (greedy["epsilon"], random["epsilon"]) == (0.0, 1.0)
+    assert greedy["success"] > random["success"] + 0.2
+    assert greedy["length"].float().mean() < random["length"].float().mean()
+
+
+def test_a_family_with_fewer_evaluation_episodes_than_tasks_is_refused():
+    with pytest.raises(ConfigError, match=r"budget.eval_episodes \(1\) must be at least the number of tasks"):
+        validate({**distill_config(), "budget": {**distill_config()["budget"], "eval_episodes": 1}})

@@ -144,3 +144,24 @@ def test_the_family_is_a_pettingzoo_environment():
 def test_bad_families_are_refused_in_one_sentence(env, message):
     with pytest.raises(ConfigError, match=message):
         validate(smoke_config({"name": "multitask", **env}, {"name": "dec_hdrqn"}))
+
+
+def test_a_seeds_block_of_a_family_steps_as_its_own_family():
+    """A family batch of 2 seeds' blocks: block k steps (task draws, auto-resets) exactly as an 8-episode family
+    seeded with seed k, given the same actions."""
+    seeds, tasks = (3, 5), [{"name": "mast", "grid": 3}, {"name": "mast", "grid": 4, "horizon": 7}]
+    batched = family(tasks, num_envs=16, seed=list(seeds), proportions=[1, 2])
+    singles = [family(tasks, num_envs=8, seed=s, proportions=[1, 2]) for s in seeds]
+    tds, td = [e.reset() for e in singles], batched.reset()
+    gen = torch.Generator().manual_seed(0)
+    for _ in range(40):
+        actions = [torch.randint(0, 5, (8, 2), generator=gen) for _ in seeds]
+        td.set((GROUP, "action"), torch.cat(actions))
+        out, td = batched.step_and_maybe_reset(td)
+        for k, (env, a) in enumerate(zip(singles, actions, strict=True)):
+            tds[k].set((GROUP, "action"), a)
+            own, tds[k] = env.step_and_maybe_reset(tds[k])
+            block = slice(8 * k, 8 * k + 8)
+            assert torch.equal(td[GROUP, "observation"][block], tds[k][GROUP, "observation"])
+            assert torch.equal(out["next", "done"][block], own["next", "done"])
+            assert torch.equal(batched.task[block], env.task)

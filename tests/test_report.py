@@ -2,11 +2,12 @@
 
 from __future__ import annotations
 
+import csv
 import json
 
 import numpy as np
 import pytest
-from conftest import run_cli
+from conftest import run_cli, smoke_config
 
 from dectl.stats import bootstrap_ci, curve_auc, curve_final, welch_test
 
@@ -106,3 +107,32 @@ def test_lectr_runs_count_every_meta_test_session_as_a_sample(tmp_path):
     assert free[header.index("advice exchanged")].startswith("100.000")
     assert costly[header.index("advice exchanged")].startswith("10.000")
     assert free[header.index("auc")].startswith("0.500")  # the per-session AUCs, not the one seed's curve
+
+
+def test_the_task_report_sets_family_runs_beside_their_specialists(tmp_path):
+    """Two distill jobs with the same specialists (arms of a sweep) and a simultaneous learner: per task one row per
+    policy, each specialist counted once, and the per-task figure."""
+    import shutil
+
+    from runtime.config import validate
+    from runtime.run import run_experiment
+
+    family = {"name": "multitask", "tasks": [{"name": "mast", "grid": 3}, {"name": "mast", "grid": 3, "wrap": True}]}
+    small = {"num_envs": 4, "batch_size": 8, "buffer_episodes": 16, "warmup_episodes": 2}
+    sweep = tmp_path / "sweep"
+    for job, algo in (("0", {"name": "distill", "store_episodes": 4, "specialist": {"name": "dec_hdrqn", **small}}),
+                      ("1", {"name": "dec_hdrqn", **small})):
+        run_experiment(validate(smoke_config(family, algo)), sweep / job)
+        (sweep / job / ".hydra").mkdir(exist_ok=True)
+        (sweep / job / ".hydra" / "overrides.yaml").write_text(f"- algo={algo['name']}\n")
+    shutil.copytree(sweep / "0", sweep / "2")
+    (sweep / "2" / ".hydra" / "overrides.yaml").write_text("- algo=distill\n- algo.loss=nll\n")
+    proc = run_cli("report.py", str(sweep), "--tasks", "--out", str(tmp_path), cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    text = proc.stdout
+    rows = list(csv.DictReader(open(tmp_path / "tasks.csv")))
+    assert [(r["task"], r["policy"]) for r in rows][:4] == [
+        ("wrap=False", "algo=distill"), ("wrap=False", "algo=dec_hdrqn"), ("wrap=False", "algo.loss=nll algo=distill"),
+        ("wrap=False", "specialist (own task)")]
+    assert {r["seeds"] for r in rows} == {"1"}, "the specialists of the two distill arms are one run each"
+    assert "Welch t-tests per task" in text and (tmp_path / "tasks.png").stat().st_size > 0

@@ -4,8 +4,8 @@ Two phases, both through the one runtime (``runtime/training.py``):
 
 1. **Specialists** (unless ``algo.specialists`` names existing ones): for every task of ``env.tasks`` a Dec-HDRQN
    job (``algo.specialist`` options, ``algo.specialist_frames`` frames, the job's seeds, seed-batched when
-   ``seeds`` > 1) runs in ``<run>/specialists/<task>/`` and leaves a teacher store (``algorithms/distillation/
-   store.py``) per seed. Task identity is used here only: each specialist trains on its own task.
+   ``seeds`` > 1) runs in ``<run>/specialists/<task>/`` and leaves a teacher store (``algorithms/recurrent/
+   teacher_store.py``) per seed. Task identity is used here only: each specialist trains on its own task.
 2. **Distillation** (the standard training loop with :class:`Distill`): per agent one multitask recurrent network of
    the specialists' architecture, trained by supervised learning on τ-length traces drawn from every task's store
    (a uniformly drawn task per trace, then a uniform episode and start step, zero initial state as in CERT training;
@@ -25,6 +25,7 @@ the distillation checkpoint (the stores are re-read from the specialists' direct
 from __future__ import annotations
 
 import copy
+import dataclasses
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
@@ -34,10 +35,10 @@ import yaml
 
 from algorithms.base import Algorithm, Procedure, Session
 from algorithms.distillation.loss import LOSSES, distillation_loss
-from algorithms.distillation.store import STORE, load_store
 from algorithms.recurrent.dec_hdrqn import DecHDRQN
 from algorithms.recurrent.network import BACKWARDS, RecurrentQNetwork
 from algorithms.recurrent.sessions import SessionAdam, clip_per_session
+from algorithms.recurrent.teacher_store import STORE, load_store
 from dectl.schema import ConfigError, param, prob
 from envs import env_config, task_configs
 from envs.base import EnvInfo
@@ -78,27 +79,34 @@ def store_run(directory: str | Path, seed: int, key: str) -> Path:
     root = Path(directory)
     if not root.is_dir():
         raise ConfigError(f"{key}: {root} is not a directory.")
-    found = []
+    found, seeds = [], set()
     for run in [root, *sorted(p for p in root.iterdir() if p.is_dir())]:
         config = run / ".hydra" / "config.yaml"
         if config.is_file():
             cfg = yaml.safe_load(config.read_text()) or {}
-            if int(cfg.get("seed", 0)) == seed and int(cfg.get("seeds", 1)) == 1:
-                found.append(run)
+            if int(cfg.get("seeds", 1)) == 1:
+                seeds.add(int(cfg.get("seed", 0)))
+                if int(cfg.get("seed", 0)) == seed:
+                    found.append(run)
     if len(found) > 1:
-        raise ConfigError(f"{key}: {root} holds {len(found)} runs of seed {seed} (arms of algo.vary): name one of "
-                          f"them ({', '.join(p.name for p in found)}).")
-    if not found or not (found[0] / STORE).is_file():
-        raise ConfigError(f"{key}: {root} holds no teacher store of seed {seed} ({STORE}); train the specialists "
-                          "with algo.teacher_store_episodes > 0, or leave algo.specialists null to train them here.")
+        raise ConfigError(f"{key}: {root} holds {len(found)} runs of seed {seed} ({', '.join(p.name for p in found)})"
+                          "; name the specialist's own run or job directory.")
+    if not found:
+        held = f"runs of seeds {sorted(seeds)}" if seeds else "no run directory"
+        raise ConfigError(f"{key}: {root} holds {held}, none of seed {seed}: the specialists must include every seed "
+                          "of this job.")
+    if not (found[0] / STORE).is_file():
+        raise ConfigError(f"{key}: {found[0]} holds no teacher store ({STORE}); train the specialists with "
+                          "algo.teacher_store_episodes > 0, or leave algo.specialists null to train them here.")
     return found[0]
 
 
 def check_specialists(dirs: list[str], tasks: list[Any], seeds: list[int]) -> list[list[Path]]:
     """[session][task] store files of ``dirs``; ConfigError where they do not match the family or its seeds."""
     if len(dirs) != len(tasks):
-        raise ConfigError(f"algo.specialists lists {len(dirs)} directories for the {len(tasks)} tasks of env.tasks "
-                          "(one per task, in the same order).")
+        listed = f"{len(dirs)} director{'y' if len(dirs) == 1 else 'ies'}"
+        raise ConfigError(f"algo.specialists lists {listed} for the {len(tasks)} tasks of env.tasks (one per task, "
+                          "in the same order).")
     labels = task_labels(tasks)
     paths = [[Path()] * len(tasks) for _ in seeds]
     for k, (directory, task) in enumerate(zip(dirs, tasks, strict=True)):
@@ -107,9 +115,9 @@ def check_specialists(dirs: list[str], tasks: list[Any], seeds: list[int]) -> li
             cfg = yaml.safe_load((run / ".hydra" / "config.yaml").read_text())
             theirs = env_config(cfg["env"])
             if theirs != task:
-                n_theirs = getattr(theirs, "n_agents", "?")
-                detail = (f"{n_theirs} agents, the family {task.n_agents}"
-                          if n_theirs != getattr(task, "n_agents", n_theirs) else f"{theirs}")
+                mine, other = dataclasses.asdict(task), dataclasses.asdict(theirs)
+                detail = ", ".join(f"{f} {other.get(f)!r} ≠ {mine.get(f)!r}"
+                                   for f in dict.fromkeys([*other, *mine]) if other.get(f) != mine.get(f))
                 raise ConfigError(f"algo.specialists[{k}] ({run}) was trained on another task than env.tasks[{k}] "
                                   f"({labels[k]}): {detail}; list one specialist per task, in the order of "
                                   "env.tasks.")
@@ -158,7 +166,9 @@ class DistillProcedure(Procedure):
         except ConfigError as err:
             raise ConfigError(f"algo.specialist (the specialist of env.tasks[{k}]): {err}") from None
 
-    def _train_specialists(self) -> list[str]:
+    def _train_specialists(self, resumed: bool) -> list[str]:
+        """Train every task's specialist (a resumed job: those not finished yet, the interrupted one from its
+        checkpoint) in ``<run>/specialists/<task>/``; their directories."""
         exp, ctx = self.exp, self.ctx
         labels = task_labels(task_configs(exp.env))
         seeds = range(exp.top.seed, exp.top.seed + exp.top.seeds)
@@ -166,11 +176,12 @@ class DistillProcedure(Procedure):
         for k, label in enumerate(labels):
             directory = ctx.run_dir / "specialists" / label
             dirs.append(str(directory))
-            try:
-                check_specialists([str(directory)], [task_configs(exp.env)[k]], list(seeds))
-                continue  # trained and stored already (a resumed job)
-            except ConfigError:
-                pass
+            if resumed:
+                try:
+                    check_specialists([str(directory)], [task_configs(exp.env)[k]], list(seeds))
+                    continue  # trained and stored before the job was interrupted
+                except ConfigError:
+                    pass
             sub = self._specialist_experiment(exp, k)
             hydra = directory / ".hydra"
             hydra.mkdir(parents=True, exist_ok=True)
@@ -180,21 +191,19 @@ class DistillProcedure(Procedure):
                          *(f"env.{key}={value}" for key, value in task.items() if key != "name"),
                          f"budget.frames={specialist_frames(exp)}", f"seed={exp.top.seed}"]
             (hydra / "overrides.yaml").write_text(yaml.safe_dump(overrides))
-            resume = (directory / "checkpoints" / "last.pt").is_file()
-            ctx.run_child(sub, directory, f"specialist {label}", resume)
+            again = resumed and (directory / "checkpoints" / "last.pt").is_file()
+            ctx.run_child(sub, directory, f"specialist {label}", again)
         return dirs
 
     def run(self):
         ctx = self.ctx
+        resumed = ctx.resuming
         if ctx.saved_state == self.MARK:  # killed among the specialists: nothing of the distillation to resume
             ctx.discard_checkpoint()
         if not ctx.resuming:
             ctx.save_checkpoint(dict(self.MARK))
-        dirs = self.exp.algo.specialists or self._train_specialists()
-        exp = replace(self.exp, algo=replace(self.exp.algo, specialists=list(dirs)))
-        if ctx.saved_state == self.MARK:
-            ctx.discard_checkpoint()
-        return ctx.train(exp)
+        dirs = self.exp.algo.specialists or self._train_specialists(resumed)
+        return ctx.train(replace(self.exp, algo=replace(self.exp.algo, specialists=list(dirs))))
 
 
 class Distill(DecHDRQN):
@@ -358,6 +367,9 @@ class Distill(DecHDRQN):
 
     def _epsilons(self) -> list[float]:
         return [float(self.config.epsilon)] * self.K
+
+    def artifacts(self, env_config) -> list:
+        return []
 
     @property
     def beta(self) -> float:

@@ -35,6 +35,7 @@ from algorithms.recurrent.cert import CERTBuffer
 from algorithms.recurrent.hysteretic_loss import HystereticDQNLoss
 from algorithms.recurrent.network import BACKWARDS, RecurrentQNetwork
 from algorithms.recurrent.sessions import SessionAdam, SessionHardUpdate, clip_per_session
+from algorithms.recurrent.teacher_store import STORE, record_stores
 from dectl.schema import ConfigError, check_ranges, param, prob
 from envs.base import GROUP, EnvInfo
 
@@ -277,6 +278,15 @@ class DecHDRQN(Algorithm):
         self.target_updater.step(active)
         self.updates = [u + int(on) for u, on in zip(self.updates, active, strict=True)]
         return torch.stack([out["loss_value"], out["td_error"], out["q"]]).double().cpu()
+
+    def artifacts(self, env_config) -> list[tuple[str, Any]]:
+        """With ``teacher_store_episodes`` > 0: every session's teacher store (``teacher_store.py``)."""
+        episodes = self.config.teacher_store_episodes
+        if not episodes:
+            return []
+        stores = record_stores(self, env_config, episodes, self.config.store_epsilon, [s.seed for s in self.sessions])
+        return [(f"{s.label}/{STORE}" if s.label else STORE, store)
+                for s, store in zip(self.sessions, stores, strict=True)]
 
     def diagnostics(self) -> dict[str, float | list[float]]:
         return self._per_run({"epsilon": self._epsilons(), "beta": self._betas(),
