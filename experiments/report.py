@@ -198,9 +198,10 @@ def task_labels_of(sweep: Path) -> list[str]:
 
 
 def specialist_key(run: Path) -> str:
-    """What makes two specialist runs the same run: their task, learner, frames and seed."""
+    """What makes two specialist runs the same run: their task, learner (not the store it records), frames, seed."""
     cfg = yaml.safe_load((run / ".hydra" / "config.yaml").read_text()) or {}
-    return json.dumps([cfg.get("env"), cfg.get("algo"), (cfg.get("budget") or {}).get("frames"), cfg.get("seed")],
+    learner = {k: v for k, v in (cfg.get("algo") or {}).items() if k not in ("teacher_store_episodes", "store_epsilon")}
+    return json.dumps([cfg.get("env"), learner, (cfg.get("budget") or {}).get("frames"), cfg.get("seed")],
                       sort_keys=True, default=str)
 
 

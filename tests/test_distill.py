@@ -181,12 +181,12 @@ def test_specialists_that_do_not_match_the_family_are_refused(tmp_path):
     ok = validate(distill_config(specialists=[walls, torus]))
     assert ok.algo.specialists == [walls, torus]
     with pytest.raises(ConfigError, match=r"algo.specialists\[0\] .* was trained on another task than "
-                                          r"env.tasks\[0\] \(wrap=False\): wrap True ≠ False; list"):
+                                          r"env.tasks\[0\] \(wrap=False\): wrap True \(the task's: False\); list"):
         validate(distill_config(specialists=[torus, walls]))
     with pytest.raises(ConfigError, match=r"algo.specialists\[0\]: .* holds runs of seeds \[0\], none of seed 3"):
         validate({**distill_config(specialists=[walls, torus]), "seed": 3})
     three = {**FAMILY, "tasks": [{**t, "n_agents": 3} for t in FAMILY["tasks"]]}
-    with pytest.raises(ConfigError, match="n_agents 2 ≠ 3"):
+    with pytest.raises(ConfigError, match="n_agents 2 \\(the task's: 3\\)"):
         validate({**distill_config(specialists=[walls, torus]), "env": three})
     with pytest.raises(ConfigError, match="is not a directory"):
         validate(distill_config(specialists=[walls, str(tmp_path / "nowhere")]))
@@ -223,7 +223,18 @@ def test_a_killed_distillation_resumes_to_the_uninterrupted_rows(which, tmp_path
     run_experiment(validate(cfg), tmp_path / "whole")
     run_killed_in_checkpoint(validate(cfg), tmp_path / "killed", monkeypatch, which=which)
     monkeypatch.undo()
+    first = tmp_path / "killed" / "specialists" / "wrap=False" / STORE
+    written = first.stat().st_mtime_ns if first.is_file() else None
+    from runtime.training import TrainingLoop
+
+    restored, load = [], TrainingLoop._load
+    monkeypatch.setattr(TrainingLoop, "_load", lambda self, state: (restored.append(self.exp.algo.name),
+                                                                   load(self, state))[1])
     run_experiment(validate(cfg), tmp_path / "killed", resume=True)
+    monkeypatch.undo()
+    assert restored == {3: ["dec_hdrqn"], 4: [], 7: ["distill"]}[which], "continued from its checkpoint"
+    if which != 3:  # the finished first specialist is kept, not trained again
+        assert first.stat().st_mtime_ns == written
 
     def table(path):
         return [{k: v for k, v in r.items() if k != "wall_time_s"} for r in read_metrics(path)]
@@ -238,12 +249,14 @@ def test_a_killed_distillation_resumes_to_the_uninterrupted_rows(which, tmp_path
 
 
 def test_each_sessions_gradient_is_clipped_to_its_own_norm(tmp_path):
-    run_experiment(validate(distill_config()), tmp_path / "job")
+    run_experiment(validate(distill_config(seeds=2)), tmp_path / "job")
     dirs = [str(tmp_path / "job" / "specialists" / t) for t in ("wrap=False", "wrap=True")]
-    exp = validate(distill_config(specialists=dirs, grad_clip=1e-3))
-    student = Distill(exp.algo, exp.info, "cpu", 0, sessions=Distill.sessions_of(exp.algo, 0, 2)[:1])
+    exp = validate(distill_config(specialists=dirs, grad_clip=1e-3, seeds=2))
+    student = Distill(exp.algo, exp.info, "cpu", 0, sessions=Distill.sessions_of(exp.algo, 0, 2))
     student.update()
-    assert float(torch.linalg.vector_norm(student.net.flat.grad)) == pytest.approx(1e-3, rel=1e-3)
+    grad, n = student.net.flat.grad, exp.info.n_agents
+    norms = [float(torch.linalg.vector_norm(grad[k * n : (k + 1) * n])) for k in range(2)]
+    assert norms == pytest.approx([1e-3, 1e-3], rel=1e-3), "each session's rows clipped to the norm on their own"
 
 
 def test_a_store_is_played_at_its_exploration_rate(transfer_run):

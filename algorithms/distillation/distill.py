@@ -91,10 +91,11 @@ def store_run(directory: str | Path, seed: int, key: str) -> Path:
     if len(found) > 1:
         raise ConfigError(f"{key}: {root} holds {len(found)} runs of seed {seed} ({', '.join(p.name for p in found)})"
                           "; name the specialist's own run or job directory.")
+    if not seeds:
+        raise ConfigError(f"{key}: {root} holds no run directory (no .hydra/config.yaml in it or its subdirectories).")
     if not found:
-        held = f"runs of seeds {sorted(seeds)}" if seeds else "no run directory"
-        raise ConfigError(f"{key}: {root} holds {held}, none of seed {seed}: the specialists must include every seed "
-                          "of this job.")
+        raise ConfigError(f"{key}: {root} holds runs of seeds {sorted(seeds)}, none of seed {seed}: the specialists "
+                          "must include every seed of this job.")
     if not (found[0] / STORE).is_file():
         raise ConfigError(f"{key}: {found[0]} holds no teacher store ({STORE}); train the specialists with "
                           "algo.teacher_store_episodes > 0, or leave algo.specialists null to train them here.")
@@ -116,7 +117,7 @@ def check_specialists(dirs: list[str], tasks: list[Any], seeds: list[int]) -> li
             theirs = env_config(cfg["env"])
             if theirs != task:
                 mine, other = dataclasses.asdict(task), dataclasses.asdict(theirs)
-                detail = ", ".join(f"{f} {other.get(f)!r} ≠ {mine.get(f)!r}"
+                detail = ", ".join(f"{f} {other.get(f)!r} (the task's: {mine.get(f)!r})"
                                    for f in dict.fromkeys([*other, *mine]) if other.get(f) != mine.get(f))
                 raise ConfigError(f"algo.specialists[{k}] ({run}) was trained on another task than env.tasks[{k}] "
                                   f"({labels[k]}): {detail}; list one specialist per task, in the order of "
