@@ -95,10 +95,9 @@ class MultitaskEnv(BatchedDecPOMDP):
         self.task_configs = list(tasks)
         self.task_labels = task_labels(self.task_configs)
         seeds = [0 if seed is None else int(seed)] if not isinstance(seed, (list, tuple)) else [int(s) for s in seed]
-        self._sub_seed = copy_seed
         self._tasks = [make_task(c, num_envs=num_envs, device=device,
-                                seed=[self._sub_seed(s, k) for s in seeds] if len(seeds) > 1 else
-                                self._sub_seed(seeds[0], k)) for k, c in enumerate(self.task_configs)]
+                                 seed=[copy_seed(s, k) for s in seeds] if len(seeds) > 1 else copy_seed(seeds[0], k))
+                       for k, c in enumerate(self.task_configs)]
         T = len(self._tasks)
         p = torch.tensor(config.proportions or [1.0] * T, dtype=torch.float64)
         self._cumulative = (p.cumsum(0) / p.sum()).float().to(device)
@@ -125,13 +124,13 @@ class MultitaskEnv(BatchedDecPOMDP):
     def reseed(self, seeds: int | list[int]) -> None:
         super().reseed(seeds)
         listed = [seeds] if isinstance(seeds, int) else list(seeds)
-        for k, env in enumerate(getattr(self, "_tasks", [])):
-            env.reseed([self._sub_seed(s, k) for s in listed])
+        for k, env in enumerate(self._tasks):
+            env.reseed([copy_seed(s, k) for s in listed])
 
     def _set_seed(self, seed: int | None) -> None:
         super()._set_seed(seed)
         for k, env in enumerate(self._tasks):
-            env._set_seed(self._sub_seed(0 if seed is None else seed, k))
+            env._set_seed(copy_seed(0 if seed is None else seed, k))
 
     def state_tensors(self):
         return {"t": self.t, "task": self.task}

@@ -223,17 +223,14 @@ def specialist_runs(sweep: Path) -> dict[str, list[Path]]:
     return out
 
 
-def final_of(run: Path, column: str) -> tuple[float, np.ndarray, np.ndarray] | None:
-    """(final value, frames, curve) of a completed run's column; None when unfinished or without it."""
+def completed_rows(run: Path) -> list[dict[str, float]] | None:
+    """The metrics of a completed run; None when it is unfinished or unreadable."""
     try:
         summary = json.loads((run / "summary.json").read_text())
         rows = read_metrics(run / "metrics.csv")
     except (OSError, ValueError):
         return None
-    if summary.get("status") != "completed" or not rows or column not in rows[0]:
-        return None
-    curve = np.array([r[column] for r in rows])
-    return curve_final(curve), np.array([r["frames"] for r in rows]), curve
+    return rows if summary.get("status") == "completed" and rows else None
 
 
 def task_report(sweep: Path, out: Path) -> str:
@@ -256,13 +253,15 @@ def task_report(sweep: Path, out: Path) -> str:
                     entry[key] = g.final
                     if key == "discounted":
                         entry["curves"] = list(zip(g.frames, g.curves, strict=True))
-            for run in specialists.get(task, []):
-                got = final_of(run, {"discounted": "eval_discounted_return"}.get(key, "eval_" + key))
-                if got is not None:
-                    entry = methods.setdefault(SPECIALIST, {"return": [], "discounted": [], "success": [], "curves": []})
-                    entry[key].append(got[0])
-                    if key == "discounted":
-                        entry["curves"].append(got[1:])
+        for run in specialists.get(task, []):  # on their own task: the plain columns
+            own = completed_rows(run)
+            if own is not None:
+                entry = methods.setdefault(SPECIALIST, {"return": [], "discounted": [], "success": [], "curves": []})
+                for key, column in (("return", "eval_return"), ("discounted", "eval_discounted_return"),
+                                    ("success", "eval_success")):
+                    entry[key].append(curve_final([r[column] for r in own]))
+                entry["curves"].append((np.array([r["frames"] for r in own]),
+                                        np.array([r["eval_discounted_return"] for r in own])))
         rows += [{"task": task, "policy": label, "seeds": str(len(m["return"])), "final return": fmt_ci(m["return"]),
                   "final discounted return": fmt_ci(m["discounted"]), "final success": fmt_ci(m["success"])} for label, m in methods.items()]
         for a, b in itertools.combinations(methods, 2):

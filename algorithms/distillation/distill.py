@@ -102,16 +102,15 @@ def store_run(directory: str | Path, seed: int, key: str) -> Path:
     return found[0]
 
 
-def check_specialists(dirs: list[str], tasks: list[Any], seeds: list[int]) -> list[list[Path]]:
-    """[session][task] store files of ``dirs``; ConfigError where they do not match the family or its seeds."""
+def check_specialists(dirs: list[str], tasks: list[Any], seeds: list[int]) -> None:
+    """ConfigError where the specialists ``dirs`` do not match the family's tasks or the job's seeds."""
     if len(dirs) != len(tasks):
         listed = f"{len(dirs)} director{'y' if len(dirs) == 1 else 'ies'}"
         raise ConfigError(f"algo.specialists lists {listed} for the {len(tasks)} tasks of env.tasks (one per task, "
                           "in the same order).")
     labels = task_labels(tasks)
-    paths = [[Path()] * len(tasks) for _ in seeds]
     for k, (directory, task) in enumerate(zip(dirs, tasks, strict=True)):
-        for s, seed in enumerate(seeds):
+        for seed in seeds:
             run = store_run(directory, seed, f"algo.specialists[{k}]")
             cfg = yaml.safe_load((run / ".hydra" / "config.yaml").read_text())
             theirs = env_config(cfg["env"])
@@ -122,8 +121,6 @@ def check_specialists(dirs: list[str], tasks: list[Any], seeds: list[int]) -> li
                 raise ConfigError(f"algo.specialists[{k}] ({run}) was trained on another task than env.tasks[{k}] "
                                   f"({labels[k]}): {detail}; list one specialist per task, in the order of "
                                   "env.tasks.")
-            paths[s][k] = run / STORE
-    return paths
 
 
 def specialist_frames(exp) -> int:
@@ -171,15 +168,15 @@ class DistillProcedure(Procedure):
         """Train every task's specialist (a resumed job: those not finished yet, the interrupted one from its
         checkpoint) in ``<run>/specialists/<task>/``; their directories."""
         exp, ctx = self.exp, self.ctx
-        labels = task_labels(task_configs(exp.env))
-        seeds = range(exp.top.seed, exp.top.seed + exp.top.seeds)
+        tasks = task_configs(exp.env)
+        seeds = list(range(exp.top.seed, exp.top.seed + exp.top.seeds))
         dirs = []
-        for k, label in enumerate(labels):
+        for k, label in enumerate(task_labels(tasks)):
             directory = ctx.run_dir / "specialists" / label
             dirs.append(str(directory))
             if resumed:
                 try:
-                    check_specialists([str(directory)], [task_configs(exp.env)[k]], list(seeds))
+                    check_specialists([str(directory)], [tasks[k]], seeds)
                     continue  # trained and stored before the job was interrupted
                 except ConfigError:
                     pass
@@ -235,7 +232,6 @@ class Distill(DecHDRQN):
         Algorithm.__init__(self, config, info, device, seed)
         self.sessions = sessions or [Session("", seed, config)]
         K, n = self.K, self.n = len(self.sessions), info.n_agents
-        self.configs = [s.config for s in self.sessions]
         self.rngs = [self.rng] + [torch.Generator(device=self.device) for _ in self.sessions[1:]]
         self.samplers = [torch.Generator(device=self.device) for _ in self.sessions]
         for g, sampler, s in zip(self.rngs, self.samplers, self.sessions, strict=True):
@@ -371,10 +367,6 @@ class Distill(DecHDRQN):
 
     def artifacts(self, env_config) -> list:
         return []
-
-    @property
-    def beta(self) -> float:
-        return 1.0
 
     def restart_episodes(self) -> None:
         pass
