@@ -8,12 +8,13 @@ matrix may be rectangular, which gives the two agents different action counts.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, ClassVar
 
 import torch
 
-from dectl.schema import ConfigError, param
+from dectl.schema import ConfigError, check_ranges, param
 from envs.base import BatchedDecPOMDP
+from envs.task_family import FamilyConfig, TaskFamily, actions_to_labels, check_family, labels_to_actions
 
 PRESETS = {
     "coordination": [[1.0, 0.0], [0.0, 0.5]],
@@ -36,6 +37,9 @@ class RepeatedGameConfig:
     penalty_k: float = param(-10.0, "miscoordination penalty k of the penalty preset")
     n_agents: int = param(2, "number of agents (the game is defined for two)", ge=2, le=2)
     gamma: float = param(0.95, "discount factor (episodes have one step)", gt=0.0, le=1.0)
+    MIRRORS: ClassVar[bool] = False
+    family: FamilyConfig = param(help="per-session task family: permuted action labels (one permutation of rows "
+                                      "and columns; envs/task_family.py)", factory=FamilyConfig)
 
     def matrix(self) -> list[list[float]]:
         if self.preset == "custom":
@@ -51,6 +55,9 @@ class RepeatedGameConfig:
             raise ConfigError(f"{prefix}.payoff must be a rectangular matrix (a list of equal-length rows).")
         if not all(isinstance(v, int | float) and not isinstance(v, bool) for r in rows for v in r):
             raise ConfigError(f"{prefix}.payoff must hold numbers only.")
+        check_ranges(self.family, f"{prefix}.family")
+        check_family(self.family, prefix, min_size=1, unit="size", can_mirror=False, can_resize=False,
+                     n_actions=(len(rows), len(rows[0])))
 
 
 class RepeatedGameEnv(BatchedDecPOMDP):
@@ -60,6 +67,8 @@ class RepeatedGameEnv(BatchedDecPOMDP):
         self.payoff = torch.tensor(config.matrix(), dtype=torch.float32, device=device)
         rows, cols = self.payoff.shape
         self.best = self.payoff.max()
+        self.family = TaskFamily(config.family, max(rows, cols), 1, 1)
+        self.task = {"perm": torch.arange(max(rows, cols), device=device).expand(num_envs, -1).clone()}
         super().__init__(
             n_agents=2,
             n_actions=(rows, cols),
@@ -71,12 +80,32 @@ class RepeatedGameEnv(BatchedDecPOMDP):
             device=device,
             seed=seed,
         )
+        if config.family.active:
+            self.assign_tasks(self.family.draw(self))
+
+    def assign_tasks(self, task: dict[str, torch.Tensor]) -> None:
+        """Give the slots these permutations (``envs/task_family.py``)."""
+        self.task["perm"].copy_(task["perm"])
+
+    def state_tensors(self):
+        return {"t": self.t, "task_perm": self.task["perm"]}
 
     def _init_state(self, idx):
         pass
 
+    def optimal_actions(self) -> torch.Tensor:
+        """[B, 2, A] bool, by label: each agent's part of a joint action with the matrix's maximum payoff."""
+        rows, cols = self.payoff.shape
+        A = max(rows, cols)
+        best = self.payoff == self.best
+        mask = torch.zeros(2, A, dtype=torch.bool, device=self.device)
+        mask[0, :rows], mask[1, :cols] = best.any(1), best.any(0)
+        B = self.batch_size[0]
+        return actions_to_labels(self.task["perm"], mask.expand(B, 2, A))
+
     def _transition(self, action):
         rows, cols = self.payoff.shape
+        action = labels_to_actions(self.task["perm"], action)
         reward = self.payoff[action[:, 0].clamp(max=rows - 1), action[:, 1].clamp(max=cols - 1)]
         done = torch.ones_like(reward, dtype=torch.bool)
         return reward, done, reward >= self.best
