@@ -11,6 +11,9 @@ loop; a run of an algorithm with a procedure of its own (LeCTR) evaluates its po
 and is skipped with a note. A seed-batched job (``seeds`` > 1, ``algo.vary``) replays all its sessions in one batch
 and writes each session's ``final_eval.json`` into that session's run directory.
 
+``--probe`` reads a LeCTR run's ``advisers.pt`` and prints how its request and advice depend on the student's
+observation, its own values and the teacher's (``algorithms/teaching/lectr/probe.py``; also ``probe.json``).
+
 ``--video`` records the greedy policy of one run (of a seed-batched job: its first session) on fresh episodes as a
 GIF or MP4, for a domain that renders frames (the driving domains, rendered by highway-env; the quadrotors, where
 MuJoCo's offscreen rendering works).
@@ -29,6 +32,9 @@ import torch  # noqa: E402
 from omegaconf import OmegaConf  # noqa: E402
 from torchrl.envs.utils import step_mdp  # noqa: E402
 
+from algorithms.teaching.lectr.policies import make_policies  # noqa: E402
+from algorithms.teaching.lectr.probe import probe, probe_table  # noqa: E402
+from algorithms.teaching.lectr.procedure import load_advisers  # noqa: E402
 from dectl import checkpoint  # noqa: E402
 from dectl.outputs import write_json  # noqa: E402
 from dectl.stats import bootstrap_ci  # noqa: E402
@@ -120,6 +126,18 @@ def record_video(run: Path, path: Path, episodes: int = 1, fps: float = 4.0) -> 
         env.close()
 
 
+def probe_run(run: Path) -> str:
+    """The probe table of a LeCTR run's advisers (written to ``probe.json`` beside them)."""
+    if not (run / ".hydra").is_dir() or not (run / "advisers.pt").is_file():
+        raise SystemExit(f"error: --probe reads one LeCTR run; {run} holds no .hydra/ and advisers.pt.")
+    exp = validate(OmegaConf.load(run / ".hydra" / "config.yaml"))
+    policies = make_policies(exp.algo, exp.info, torch.device("cpu"))
+    load_advisers(run, policies)
+    rows = probe(policies, exp.info.n_actions)
+    write_json(run / "probe.json", {"pairs": rows})
+    return probe_table(rows)
+
+
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("path", type=Path, help="a run directory or a sweep directory")
@@ -127,7 +145,11 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--video", type=Path, default=None, help="record the greedy policy to this .gif or .mp4")
     parser.add_argument("--video-episodes", type=int, default=1)
     parser.add_argument("--fps", type=float, default=4.0)
+    parser.add_argument("--probe", action="store_true", help="probe a LeCTR run's advising policies")
     args = parser.parse_args(argv)
+    if args.probe:
+        print(probe_run(args.path))
+        return
     if args.video is not None:
         if not (args.path / ".hydra").is_dir():
             raise SystemExit(f"error: --video records one run; {args.path} is not a run directory.")

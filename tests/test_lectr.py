@@ -120,7 +120,8 @@ def test_learners_reset_every_session_while_advisers_persist_and_learn(tmp_path,
 
     monkeypatch.setattr(LectrProcedure, "_meta_train_round", round_spy)
     run.run()
-    assert len(starts) == 3 + 2 and all(s == 0 for s in starts)  # 3 rounds + 2 meta-test batches, all fresh
+    # 3 rounds + a meta-test batch for LeCTR and each compared method, all fresh
+    assert len(starts) == 3 + 1 + len(exp.algo.compare) and all(s == 0 for s in starts)
     changed = [any(not torch.equal(a[k], b[k]) for k in a) for a, b in
                zip([initial, *policies_seen[:-1]], policies_seen, strict=True)]
     assert all(changed), "the advising policies keep learning across rounds"
@@ -201,7 +202,7 @@ def test_bad_lectr_configs_are_refused(tmp_path):
 
 
 def test_transfer_starts_every_session_from_the_pretrained_learner(tmp_path):
-    exp = experiment(pretrain_agent=1, pretrain_env={"length": 5}, pretrain_frames=400)
+    exp = experiment(pretrain_agent=1, pretrain_env={"length": 5}, pretrain_frames=400, randomize=False)
     run = procedure(exp, tmp_path)
     source, visits = run.pretrained["q"][0], run.pretrained["visits"][0]  # the longer hallway: 5 cells
     assert source.shape == (5, 3) and visits.sum() == 400

@@ -4,3 +4,4 @@ algo:
   pretrain_agent: 1
   pretrain_env: {length: 8}
   pretrain_frames: 6000
+  randomize: false  # the pre-trained learner knows one task: the sessions keep it

@@ -2,16 +2,18 @@
 
 Each meta-reward is a pair of measurements around the task-level learners' update on the step's experience —
 ``before(step)`` ahead of it, ``after(step, before)`` once it is done — and neither updates a learner (JVG keeps its
-last estimate of the team's return to difference against):
+last estimate of the team's return to difference against). The teachers are credited only with the progress the
+advised experience caused: a student's term counts only when it was advised at that step (d_i = 1), and a step
+without any advice earns no progress credit. Per session, with students i:
 
-* ``veg`` — value estimation gain, 1[V̂_S after − V̂_S before > τ] with V̂_S(o) = max_a Q_S(o, a) at the student's
-  observation, summed over students;
-* ``jvg`` — joint value gain: the change of the team's greedy discounted return over the step, estimated by greedy
-  rollouts from initial states (``rollout()`` [B]);
-* ``qtr`` — Q-teaching reward: I_T(o_S, â) of every executed advice, with the teachers' values before the update;
-* ``tdg`` — TD gain: |δ| before − |δ| after the update on that transition, summed over students.
+* ``veg`` — value estimation gain, Σ_i d_i · 1[V̂_i after − V̂_i before > τ] with V̂_i(o) = max_a Q_i(o, a) at the
+  student's observation;
+* ``jvg`` — joint value gain over the update, 1[Σ_i d_i > 0] · (Ĵ after − Ĵ before), Ĵ the team's greedy
+  discounted return estimated by greedy rollouts from initial states (``rollout()`` [B]);
+* ``qtr`` — Q-teaching reward when it advises: Σ_i d_i · I_T(o_i, â_i), with the teachers' values before the update;
+* ``tdg`` — TD gain on the advised transition: Σ_i d_i · (|δ_i| before − |δ_i| after).
 
-The communication cost is subtracted by the caller.
+The communication cost c per advice is subtracted by the caller: r̃ = (meta-reward) − c · Σ_i d_i.
 """
 
 from __future__ import annotations
@@ -55,6 +57,12 @@ def qtr_reward(q_teacher: torch.Tensor, intended: torch.Tensor, advised: torch.T
     return imp * advised
 
 
+def _advised_sum(step: StepExperience, per_student: list[torch.Tensor]) -> torch.Tensor:
+    """Σ_i d_i · x_i: each student's progress counted where it was advised."""
+    advised = step.advice.advised.float()
+    return sum(x * advised[:, i] for i, x in enumerate(per_student))
+
+
 def _values(step: StepExperience) -> list[torch.Tensor]:
     return [lrn.q_values(step.obs[:, i]).max(-1).values for i, lrn in enumerate(step.learners)]
 
@@ -67,7 +75,8 @@ class ValueEstimationGain:
         return _values(step)
 
     def after(self, step: StepExperience, before: list[torch.Tensor]) -> torch.Tensor:
-        return sum(veg_reward(b, a, self.threshold) for b, a in zip(before, _values(step), strict=True))
+        gains = [veg_reward(b, a, self.threshold) for b, a in zip(before, _values(step), strict=True)]
+        return _advised_sum(step, gains)
 
 
 class TDGain:
@@ -79,7 +88,7 @@ class TDGain:
         return self._td(step)
 
     def after(self, step: StepExperience, before: list[torch.Tensor]) -> torch.Tensor:
-        return sum(tdg_reward(b, a) for b, a in zip(before, self._td(step), strict=True))
+        return _advised_sum(step, [tdg_reward(b, a) for b, a in zip(before, self._td(step), strict=True)])
 
 
 class QTeachingReward:
@@ -111,4 +120,4 @@ class JointValueGain:
     def after(self, step: StepExperience, before: None) -> torch.Tensor:
         value = self.rollout()
         gain, self.value = value - self.value, value
-        return gain
+        return gain * step.advice.advised.any(1).float()

@@ -29,7 +29,8 @@ from torchrl.objectives import LossModule, SoftUpdate
 from algorithms.tabular.learners import LearnerConfig, check_team
 from algorithms.teaching.advising import Adviser
 from algorithms.teaching.baselines import HEURISTICS
-from dectl.schema import ConfigError, check_ranges, param
+from algorithms.teaching.controls import CONTROLS
+from dectl.schema import ConfigError, check_ranges, param, prob
 from envs.base import EnvInfo
 
 META_REWARDS = ("veg", "jvg", "qtr", "tdg")
@@ -62,24 +63,44 @@ class LectrConfig:
     actor_lr: float = param(3e-4, "learning rate of the advising actors", gt=0.0)
     critic_lr: float = param(1e-3, "learning rate of the centralized critic", gt=0.0)
     meta_gamma: float = param(0.9, "discount γ̃ of the advising level", ge=0.0, lt=1.0)
-    entropy: float = param(0.01, "entropy bonus of the advising actors", ge=0.0)
+    entropy: float = param(0.05, "entropy bonus of the advising actors in the first round", ge=0.0)
+    entropy_end: float = param(0.01, "entropy bonus from round entropy_rounds on (linear in between)", ge=0.0)
+    entropy_rounds: int = param(4, "rounds over which the entropy bonus moves from entropy to entropy_end", ge=0)
+    meta_epsilon: float = prob(0.2, "meta-exploration: share of meta-actions drawn uniformly in the first round")
+    explore_rounds: int = param(4, "rounds over which meta_epsilon falls linearly to 0", ge=0)
+    randomize: bool = param(True, "meta-train and meta-test on the domain's task family: per-session permuted "
+                                  "action labels (where the agents share one action space) and mirrored layouts "
+                                  "(Hallway, Room), on top of env.family; the held-out tasks are the meta-test's")
     target_tau: float = param(0.01, "Polyak rate of the critic's target copy", gt=0.0, le=1.0)
+    actor_gradient: str = param("expected", "expected: each actor ascends Σ_a π(a) A(a) over all its meta-actions "
+                                            "(the counterfactual values are computed for each anyway); sampled: "
+                                            "COMA's log π(ã) A(ã) of the taken meta-action",
+                                choices=("expected", "sampled"))
+    normalize_advantages: bool = param(True, "divide each actor group's counterfactual advantages by their standard "
+                                             "deviation over the update's batch (the entropy bonus keeps its scale)")
     advisors: str | None = param(None, "a LeCTR run directory whose advisers.pt initialises the advising policies")
     pretrain_agent: int | None = param(None, "transfer: this agent's learner starts every session pre-trained", ge=0)
     pretrain_env: dict = param(help="transfer: env options of the related task it is pre-trained on (e.g. length)",
                                factory=dict)
     pretrain_frames: int = param(3000, "transfer: steps of pre-training (a team without teaching)", ge=1)
-    compare: list[str] = param(help="teaching baselines meta-tested on the same seeds, learners and budget",
-                               factory=lambda: ["no_teaching"])
+    compare: list[str] = param(help="teaching baselines and controls (fixed_advice, teacher_greedy, random_advice) "
+                                    "meta-tested on the same seeds, learners and budget",
+                               factory=lambda: ["no_teaching", *CONTROLS])
 
     def check(self, prefix: str) -> None:
         check_ranges(self.learner, f"{prefix}.learner")
         check_team(self.team, prefix)
-        unknown = [k for k in self.compare if k not in HEURISTICS]
+        unknown = [k for k in self.compare if k not in HEURISTICS and k not in CONTROLS]
         if unknown:
-            raise ConfigError(f"{prefix}.compare has unknown baselines {unknown} (known: {', '.join(HEURISTICS)}).")
+            raise ConfigError(f"{prefix}.compare has unknown baselines {unknown} (known: "
+                              f"{', '.join([*HEURISTICS, *CONTROLS])}).")
         if "no_teaching" not in self.compare:
             raise ConfigError(f"{prefix}.compare must include no_teaching (the reference of every comparison).")
+
+
+def linear(start: float, end: float, rounds: int, r: int) -> float:
+    """A schedule over meta-training rounds: ``start`` at round 0, ``end`` from round ``rounds`` on."""
+    return end if r >= rounds else start + (end - start) * r / rounds
 
 
 class MetaActions(Adviser):
@@ -131,8 +152,9 @@ class CentralizedCriticTD(LossModule):
 class AdvisingPolicies(nn.Module):
     def __init__(self, n_agents: int, obs_dim: int, n_actions: tuple[int, ...], hidden: int = 64,
                  actor_lr: float = 3e-4, critic_lr: float = 1e-3, meta_gamma: float = 0.9, entropy: float = 0.01,
-                 target_tau: float = 0.01):
+                 target_tau: float = 0.01, normalize_advantages: bool = True, actor_gradient: str = "expected"):
         super().__init__()
+        self.normalize_advantages, self.actor_gradient = normalize_advantages, actor_gradient
         n, A = n_agents, max(n_actions)
         self.n, self.A, self.obs_dim = n, A, obs_dim
         self.pairs = [(i, j) for i in range(n) for j in range(n) if i != j]
@@ -170,10 +192,16 @@ class AdvisingPolicies(nn.Module):
         return s, t.masked_fill(~self.advice_valid, -1e9)
 
     @torch.no_grad()
-    def sample(self, student_obs, pair_obs, generator: torch.Generator | None = None):
+    def sample(self, student_obs, pair_obs, generator: torch.Generator | None = None, epsilon: float = 0.0):
+        """Meta-actions from the actors, each drawn uniformly (among the valid ones) with probability ε."""
         s, t = self.logits(student_obs, pair_obs)
-        request = torch.multinomial(torch.softmax(s, -1).flatten(0, 1), 1, generator=generator).view(s.shape[:2])
-        advice = torch.multinomial(torch.softmax(t, -1).flatten(0, 1), 1, generator=generator).view(t.shape[:2])
+        p_s, p_t = torch.softmax(s, -1), torch.softmax(t, -1)
+        if epsilon > 0:
+            valid = self.advice_valid.float()
+            p_s = (1 - epsilon) * p_s + epsilon / 2
+            p_t = (1 - epsilon) * p_t + epsilon * valid / valid.sum(-1, keepdim=True)
+        request = torch.multinomial(p_s.flatten(0, 1), 1, generator=generator).view(s.shape[:2])
+        advice = torch.multinomial(p_t.flatten(0, 1), 1, generator=generator).view(t.shape[:2])
         return request, advice
 
     # ---------------------------------------------------------------- critic
@@ -223,21 +251,30 @@ class AdvisingPolicies(nn.Module):
         with torch.no_grad():
             q_students, q_teachers = self._counterfactual_q(pair_obs, request, advice)
         s_logits, t_logits = self.logits(student_obs, pair_obs)
-        loss, entropy = 0.0, 0.0
-        for logits, q_alt, taken in ((s_logits, q_students, request), (t_logits, q_teachers, advice)):
+        loss, entropies = 0.0, []
+        valid_students = torch.ones(2, dtype=torch.bool, device=s_logits.device)
+        for logits, q_alt, taken, valid in ((s_logits, q_students, request, valid_students),
+                                            (t_logits, q_teachers, advice, self.advice_valid)):
             logp = torch.log_softmax(logits, -1)
             probs = logp.exp()
-            q_taken = q_alt.gather(-1, taken.unsqueeze(-1)).squeeze(-1)
-            advantage = q_taken - (probs * q_alt).sum(-1)
-            h = -(probs * logp).sum(-1)
-            loss = loss - (logp.gather(-1, taken.unsqueeze(-1)).squeeze(-1) * advantage).mean() \
-                - self.entropy * h.mean()
-            entropy = entropy + float(h.mean().detach())
+            baseline = (probs.detach() * q_alt).sum(-1, keepdim=True)
+            advantage = (q_alt - baseline).masked_fill(~valid, 0.0)  # [B, k, actions]: every alternative's
+            if self.normalize_advantages:
+                advantage = advantage / advantage[valid.expand_as(advantage)].std().clamp_min(1e-6)
+            if self.actor_gradient == "expected":  # Σ_a π(a|õ_k) A_k(a): COMA's estimator in expectation
+                objective = (probs * advantage).sum(-1)
+            else:  # COMA's sampled estimator, log π(ã_k|õ_k) A_k(ã_k)
+                objective = logp.gather(-1, taken.unsqueeze(-1)).squeeze(-1) * advantage.gather(
+                    -1, taken.unsqueeze(-1)).squeeze(-1)
+            h = -(probs * logp.masked_fill(~valid, 0.0)).sum(-1)
+            loss = loss - objective.mean() - self.entropy * h.mean()
+            entropies.append(float(h.mean().detach()))
         self.actor_opt.zero_grad(set_to_none=True)
         loss.backward()
         self.actor_opt.step()
         self.target_updater.step()
-        return {"critic_loss": float(critic_loss.detach()), "actor_entropy": entropy / 2}
+        return {"critic_loss": float(critic_loss.detach()), "actor_entropy": sum(entropies) / 2,
+                "student_entropy": entropies[0], "teacher_entropy": entropies[1]}
 
     def optim_state(self) -> dict:
         return {"actor_opt": self.actor_opt.state_dict(), "critic_opt": self.critic_opt.state_dict()}
@@ -249,4 +286,5 @@ class AdvisingPolicies(nn.Module):
 
 def make_policies(cfg: LectrConfig, info: EnvInfo, device) -> AdvisingPolicies:
     return AdvisingPolicies(info.n_agents, info.obs_dim, info.n_actions, cfg.hidden, cfg.actor_lr, cfg.critic_lr,
-                            cfg.meta_gamma, cfg.entropy, cfg.target_tau).to(device)
+                            cfg.meta_gamma, cfg.entropy, cfg.target_tau, cfg.normalize_advantages,
+                            cfg.actor_gradient).to(device)

@@ -8,11 +8,17 @@
    task-level updates. Per round a row of ``meta_train.csv``, then ``advisers.pt`` (the policies) and a checkpoint
    (resume continues at the next round).
 2. **Meta-testing**: the advising policies frozen, ``test_sessions`` fresh teams on held-out seeds train for
-   ``test_frames`` steps with LeCTR advising, and the same number with each baseline of ``compare`` on the same
-   seeds; the greedy task-level team of every session is evaluated every ``eval_every`` frames on ``eval_episodes``
-   episodes. ``metrics.csv`` holds LeCTR's curve (means over test sessions) with the baselines' curves beside it;
-   the run ends with a table of LeCTR vs each baseline (AUC, final return, advice exchanged; 95% bootstrap CI over
-   test sessions, Welch tests) in ``report.md`` and ``curve.png``.
+   ``test_frames`` steps with LeCTR advising, and the same number with each baseline and control of ``compare``
+   (``controls.py``) on the same seeds; the greedy task-level team of every session is evaluated every
+   ``eval_every`` frames on ``eval_episodes`` episodes. ``metrics.csv`` holds LeCTR's curve (means over test
+   sessions) with the baselines' curves beside it; the run ends with a table of LeCTR vs each baseline (AUC, final
+   return, advice exchanged, the share of advice that was optimal / the teacher's greedy action; 95% bootstrap CI
+   over test sessions, Welch tests) in ``report.md``, ``curve.png`` and ``meta_train.png`` (the per-round
+   diagnostics).
+
+With ``randomize`` (default) every session draws a task of the domain's family (``envs/task_family.py``):
+meta-training from its training tasks, meta-testing from the held-out ones, so that a memorized answer does not
+carry over. The entropy bonus and the meta-exploration ε follow their schedules over the rounds.
 
 ``advisors=<run dir>`` loads a previous run's ``advisers.pt`` before meta-training (``rounds=0``: meta-test only).
 The budget group is not used except for its ``progress`` flag and ``budget=smoke``, which sets the lengths to
@@ -22,26 +28,30 @@ The budget group is not used except for its ``progress`` flag and ``budget=smoke
 
 from __future__ import annotations
 
+import csv
 import math
 import time
 from dataclasses import asdict
 from pathlib import Path
 
+import numpy as np
 import torch
 
 from algorithms.base import Algorithm, Procedure
 from algorithms.tabular.learners import team_kinds
 from algorithms.teaching.baselines import make_heuristic
+from algorithms.teaching.controls import CONTROLS, best_fixed_action, make_control
 from algorithms.teaching.heuristics import NoTeaching
-from algorithms.teaching.lectr.policies import AdvisingPolicies, LectrConfig, make_policies
+from algorithms.teaching.lectr.policies import AdvisingPolicies, LectrConfig, linear, make_policies
 from algorithms.teaching.lectr.sessions import SessionBatch
 from dectl.context import Outcome
 from dectl.outputs import resident_mb
-from dectl.plots import Panel
+from dectl.plots import Panel, plot_curves
 from dectl.schema import ConfigError
 from dectl.stats import bootstrap_ci, curve_auc, curve_final, welch_test
 from envs import env_config, env_info
 from envs.base import EnvInfo
+from envs.task_family import randomized, with_split
 
 TEST_SEED_OFFSET = 500_000
 EVAL_KEYS = ("eval_return", "eval_discounted_return", "eval_success", "eval_length")
@@ -71,10 +81,18 @@ class LectrProcedure(Procedure):
         self.policies = make_policies(self.cfg, self.info, self.device)
         if self.cfg.advisors:
             load_advisers(Path(self.cfg.advisors), self.policies)
+        self.train_env, self.test_env, self.family_note = task_splits(exp.env, self.cfg, self.info)
         self.pretrained = self._pretrain() if self.cfg.pretrain_agent is not None else None
+        self.compare, self.fixed_action, self.notes = list(self.cfg.compare), None, []
+        if "fixed_advice" in self.compare:
+            try:
+                self.fixed_action = best_fixed_action(self.train_env, seed=self.seed)
+            except ConfigError as err:
+                self.compare.remove("fixed_advice")
+                self.notes.append(f"fixed_advice left out: {err}")
         self.meta_train = ctx.table("meta_train.csv")
         self.metrics = ctx.table("metrics.csv", ["frames", *EVAL_KEYS, *ADVICE_KEYS, *(
-            f"{m}_{k}" for m in self.cfg.compare for k in (*EVAL_KEYS, "advice_given"))])
+            f"{m}_{k}" for m in self.compare for k in (*EVAL_KEYS, "advice_given"))])
         self.round = 0
         self.meta_train_seconds = 0.0
 
@@ -93,9 +111,10 @@ class LectrProcedure(Procedure):
         return batch.learners[cfg.pretrain_agent].state_dict()
 
     def batch(self, sessions: int, seed: int, measure: bool = False) -> SessionBatch:
-        """Fresh sessions; ``measure``: with the meta-reward (meta-training)."""
-        return SessionBatch(self.cfg, self.exp.env, self.info, sessions, seed, self.device, self.pretrained,
-                            measure)
+        """Fresh sessions, each on a task of its phase's split; ``measure``: meta-training (with the meta-reward, on
+        the meta-training tasks), else meta-testing (on the held-out tasks)."""
+        env = self.train_env if measure else self.test_env
+        return SessionBatch(self.cfg, env, self.info, sessions, seed, self.device, self.pretrained, measure)
 
     # ------------------------------------------------------------------ checkpoints
     def _advisers(self) -> dict:
@@ -141,6 +160,8 @@ class LectrProcedure(Procedure):
     def _meta_train_round(self, r: int, bar) -> dict:
         cfg = self.cfg
         batch = self.batch(cfg.sessions, self.seed * 1000 + r, measure=True)
+        self.policies.entropy = linear(cfg.entropy, cfg.entropy_end, cfg.entropy_rounds, r)
+        batch.meta_epsilon = linear(cfg.meta_epsilon, 0.0, cfg.explore_rounds, r)
         sums: dict[str, float] = {}
         counts: dict[str, int] = {}
         for _ in range(cfg.session_frames):
@@ -150,7 +171,8 @@ class LectrProcedure(Procedure):
             bar.update(1)
         end = batch.evaluate()
         return {"round": r, "frames": (r + 1) * cfg.session_frames, "rss_mb": resident_mb(),
-                **{k: v / counts[k] for k, v in sums.items()},
+                "entropy_bonus": self.policies.entropy, "meta_epsilon": batch.meta_epsilon,
+                **{k: v / counts[k] for k, v in sums.items()}, **batch.diagnostics(),
                 "end_success": float(end["eval_success"].mean()), "end_return": float(end["eval_return"].mean()),
                 **batch.protocol.metrics()}
 
@@ -158,10 +180,14 @@ class LectrProcedure(Procedure):
         """Curves [evaluations, test sessions] per method and metric, and the advice accounting."""
         cfg, out = self.cfg, {}
         seed = TEST_SEED_OFFSET + self.seed * 1000
-        for method in ("lectr", *cfg.compare):
+        for method in ("lectr", *self.compare):
             batch = self.batch(cfg.test_sessions, seed)
-            policies = self.policies if method == "lectr" else make_heuristic(
-                method, None, self.info, cfg.test_sessions, batch.rng, self.device)
+            if method == "lectr":
+                policies = self.policies
+            elif method in CONTROLS:
+                policies = make_control(method, self.fixed_action, batch.rng)
+            else:
+                policies = make_heuristic(method, None, self.info, cfg.test_sessions, batch.rng, self.device)
             frames, rows = [0], [batch.evaluate()]
             advice = [batch.protocol.metrics()]
             for t in range(1, cfg.test_frames + 1):
@@ -172,7 +198,8 @@ class LectrProcedure(Procedure):
                     rows.append(batch.evaluate())
                     advice.append(batch.protocol.metrics())
             out[method] = {"frames": frames, **{k: torch.stack([r[k] for r in rows]) for k in rows[0]},
-                           "advice": advice, "given": batch.protocol.counts["given"].sum(1)}
+                           "advice": advice, "given": batch.protocol.counts["given"].sum(1),
+                           "diagnostics": batch.diagnostics()}
         return out
 
     def _finish(self, curves: dict) -> Outcome:
@@ -192,7 +219,9 @@ class LectrProcedure(Procedure):
                                    "final_return": [curve_final(x) for x in ret],
                                    "final_success": [curve_final(x) for x in c["eval_success"].T.tolist()],
                                    "advice_given": c["given"].tolist()}
-        summary = {"meta_reward": cfg.meta_reward, "per_session": per_session,
+        summary = {"meta_reward": cfg.meta_reward, "per_session": per_session, "task_family": self.family_note,
+                   "fixed_advice_action": self.fixed_action, "notes": self.notes,
+                   "advice_diagnostics": {m: c["diagnostics"] for m, c in curves.items()},
                    **{name: float(sum(v) / len(v)) for name, v in per_session["lectr"].items()}}
         for key in ("discounted_return", "success"):
             mean_curve = le[f"eval_{key}"].mean(1).tolist()
@@ -212,19 +241,28 @@ class LectrProcedure(Procedure):
         summary["wall_time_s"] = self.ctx.wall()
         panels = [Panel(label, {m: (c["frames"], c[key].T.numpy()) for m, c in curves.items()})
                   for key, label in (("eval_return", "greedy return"), ("eval_success", "greedy success"))]
-        return self.ctx.finish(summary, report=comparison_table(per_session), panels=panels,
+        report = [f"Tasks: {self.family_note}.", *self.notes, "", comparison_table(per_session, summary[
+            "advice_diagnostics"])]
+        if self.round and plot_meta_training(self.ctx.run_dir / "meta_train.png", self.ctx.run_dir / "meta_train.csv"):
+            report += ["Meta-training (per round):", "", "![meta-training](meta_train.png)", ""]
+        return self.ctx.finish(summary, report="\n".join(report), panels=panels,
                                title=f"LeCTR vs baselines on {self.info.name} (meta-test)",
                                xlabel="frames per session", headline=f"{headline} | run {summary['wall_time_s']:.1f} s")
 
 
-def comparison_table(per_session: dict) -> str:
-    """Markdown: LeCTR vs each baseline, mean [95% bootstrap CI] over the meta-test sessions, and Welch tests."""
-    lines = ["| method | AUC return | final return | advice exchanged |", "|---|---|---|---|"]
+def comparison_table(per_session: dict, diagnostics: dict | None = None) -> str:
+    """Markdown: LeCTR vs each baseline, mean [95% bootstrap CI] over the meta-test sessions, the share of advice
+    that was an optimal action / the teacher's greedy action, and Welch tests."""
+    lines = ["| method | AUC return | final return | advice exchanged | advice optimal | advice = argmax Q_T |",
+             "|---|---|---|---|---|---|"]
     for method, v in per_session.items():
         cells = []
         for key in ("auc_return", "final_return", "advice_given"):
             m, lo, hi = bootstrap_ci(v[key])
             cells.append(f"{m:.3f} [{lo:.3f}, {hi:.3f}]" if key != "advice_given" else f"{m:.0f} [{lo:.0f}, {hi:.0f}]")
+        d = (diagnostics or {}).get(method, {})
+        cells += [f"{d[k]:.2f}" if math.isfinite(d.get(k, math.nan)) else "—"
+                  for k in ("agree_optimal", "agree_teacher_greedy")]
         lines.append(f"| {method} | " + " | ".join(cells) + " |")
     lines += ["", "Welch tests, LeCTR vs each baseline (two-sided; over meta-test sessions):", "",
               "| baseline | AUC diff | p (AUC) | final diff | p (final) |", "|---|---|---|---|---|"]
@@ -236,6 +274,40 @@ def comparison_table(per_session: dict) -> str:
             cells += [f"{sum(a) / len(a) - sum(b) / len(b):+.3f}", f"{p:.3g}" if math.isfinite(p) else "—"]
         lines.append(f"| {method} | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
+
+
+def task_splits(env_cfg, cfg: LectrConfig, info: EnvInfo):
+    """The env configs of meta-training and meta-testing (the family's train and held-out tasks) and a line saying
+    what the sessions' tasks are."""
+    family_cfg = randomized(env_cfg, info.n_actions) if cfg.randomize else env_cfg
+    family = getattr(family_cfg, "family", None)
+    if family is None or not family.active:
+        return env_cfg, env_cfg, "one fixed task (meta-test sessions differ from meta-training only in their seeds)"
+    if cfg.pretrain_agent is not None:
+        raise ConfigError("algo.pretrain_agent pre-trains on one fixed task: set algo.randomize=false (and no "
+                          "env.family) for the transfer scenario.")
+    parts = [name for name, on in (("permuted action labels", family.permute_actions), ("mirrored layouts",
+             family.mirror), (f"sizes {family.sizes} (held out: {family.test_sizes})", family.sizes)) if on]
+    held = f"{family.held_out:.0%} of the permutations held out" if family.permute_actions else "no permutations"
+    return (with_split(family_cfg, "train"), with_split(family_cfg, "test"),
+            f"a task per session: {', '.join(parts)}; meta-test on held-out tasks ({held})")
+
+
+def plot_meta_training(path: Path, table: Path) -> bool:
+    """Request and advice rates, advice agreement and actor entropy over the meta-training rounds."""
+    with open(table, newline="") as f:
+        rows = list(csv.DictReader(f))
+    if not rows:
+        return False
+    x = [float(r["round"]) for r in rows]
+    col = lambda k: np.array([[float(r.get(k) or "nan") for r in rows]])  # noqa: E731
+    panels = [Panel("rate per student and step", {k: (x, col(k)) for k in ("request_rate", "advice_rate")}),
+              Panel("share of advice", {k: (x, col(k)) for k in ("agree_optimal", "agree_teacher_greedy",
+                                                                 "agree_student_greedy")}),
+              Panel("actor entropy", {k: (x, col(k)) for k in ("student_entropy", "teacher_entropy")}),
+              Panel("greedy success at round end", {"end_success": (x, col("end_success"))})]
+    plot_curves(path, panels, "LeCTR meta-training", "round")
+    return True
 
 
 class Lectr(Algorithm):

@@ -4,7 +4,10 @@ fresh task-level learners and its own advising accounting, all stepped as tensor
 ``step(policies, learn_advisers)`` acts (each learner's intended action, then advising by LeCTR's policies or a
 heuristic adviser), steps the environment and updates the task-level learners; with ``learn_advisers`` it also
 measures the step's meta-reward around that update (``meta_rewards.py``), stores one meta-transition per session and
-trains the advising policies every ``update_every`` steps.
+trains the advising policies every ``update_every`` steps. Where the domain draws a task per session
+(``envs/task_family.py``), the evaluation and rollout batches play each session's own task. ``diagnostics()``: what
+the advising did since the batch began (rates per student and step; agreement of advice with the teacher's greedy
+action, the student's greedy action and, where the domain knows it, an optimal action).
 """
 
 from __future__ import annotations
@@ -26,6 +29,14 @@ from envs import make_env
 from envs.base import GROUP, EnvInfo
 from envs.evaluation import evaluate
 
+DIAGNOSTICS = ("student_steps", "requested", "advised", "teacher_told", "agree_teacher", "student_told",
+               "agree_student", "agree_optimal", "knows_optimal")
+
+
+def _value_of(q: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
+    """q [B, A] at ``action`` [B] (clamped to the actions q has)."""
+    return q.gather(-1, action.clamp(max=q.shape[-1] - 1).unsqueeze(-1)).squeeze(-1)
+
 
 class SessionBatch:
     """B independent sessions: one environment slot, a team of fresh learners and advising accounting each."""
@@ -43,8 +54,10 @@ class SessionBatch:
         self.protocol = AdvisingProtocol(self.learners, sessions, cfg.budget, cfg.cost, cfg.priority, True, None,
                                          device)
         self.env = make_env(env_cfg, num_envs=sessions, device=device, seed=seed)
-        self.eval_env = make_env(env_cfg, num_envs=sessions * cfg.eval_episodes, device=device, seed=seed + 1)
+        self.eval_env = self._session_env(env_cfg, cfg.eval_episodes, seed + 1)
         self.seed = seed
+        self.meta_epsilon = 0.0  # meta-exploration of LeCTR's policies (set per round by the procedure)
+        self.counts = {k: torch.zeros((), device=device) for k in DIAGNOSTICS}
         self.pending: list[tuple[torch.Tensor, ...]] = []  # meta-transitions since the last adviser update
         self.td = self.env.reset()
         self.meta_reward = self._make_meta_reward(env_cfg) if measure else None  # what step(learn_advisers) needs
@@ -57,8 +70,16 @@ class SessionBatch:
             return TDGain()
         if cfg.meta_reward == "qtr":
             return QTeachingReward()
-        rollouts = make_env(env_cfg, num_envs=self.B * cfg.jvg_episodes, device=self.device, seed=self.seed + 2)
+        rollouts = self._session_env(env_cfg, cfg.jvg_episodes, self.seed + 2)
         return JointValueGain(lambda: self.greedy_return(rollouts, self.seed + 2))
+
+    def _session_env(self, env_cfg, per_session: int, seed: int):
+        """``per_session`` episodes for each session, consecutive, on that session's task."""
+        env = make_env(env_cfg, num_envs=self.B * per_session, device=self.device, seed=seed)
+        family = getattr(self.env, "family", None)
+        if family is not None and family.config.active:
+            env.assign_tasks({k: v.repeat_interleave(per_session, 0) for k, v in self.env.task.items()})
+        return env
 
     # ------------------------------------------------------------------ values
     def values(self, obs_index: torch.Tensor, pairs) -> tuple[torch.Tensor, torch.Tensor]:
@@ -100,11 +121,12 @@ class SessionBatch:
         if isinstance(policies, AdvisingPolicies):
             own, teach = self.values(obs, policies.pairs)
             s_obs, p_obs = policies.meta_obs(td.get((GROUP, "observation")), own, teach)
-            request, advice = policies.sample(s_obs, p_obs, self.rng)
+            request, advice = policies.sample(s_obs, p_obs, self.rng, self.meta_epsilon)
             adviser = MetaActions(request, advice, policies.pairs, policies.A)
         else:
             adviser = policies
         step = self.protocol.step(adviser, obs, intended)
+        self._count(obs, step)
         td.set((GROUP, "action"), step.action)
         out, self.td = self.env.step_and_maybe_reset(td)
         transitions = learner_transitions(out, self.info.n_agents)
@@ -128,6 +150,41 @@ class SessionBatch:
             self.pending.clear()
             logs.update(policies.update(*batch, generator=self.rng))
         return logs
+
+    def _count(self, obs: torch.Tensor, step) -> None:
+        """Accumulate the advising diagnostics of this step (before the environment moves)."""
+        c, advised = self.counts, step.advised
+        c["student_steps"] += advised.numel()
+        c["requested"] += step.requested.sum()
+        c["advised"] += advised.sum()
+        optimal = self.env.optimal_actions() if hasattr(self.env, "optimal_actions") else None
+        for i, student in enumerate(self.learners):
+            a = step.action[:, i]
+            own = student.q_values(obs[:, i])
+            told = advised[:, i] & (own.max(-1).values > own.min(-1).values)  # a greedy action to agree with
+            c["student_told"] += told.sum()
+            c["agree_student"] += (told & (_value_of(own, a) == own.max(-1).values)).sum()
+            for j, teacher in enumerate(self.learners):
+                if j != i:
+                    q = teacher.q_values(obs[:, i])[:, : min(student.n_actions, teacher.n_actions)]
+                    told = advised[:, i] & (step.teacher[:, i] == j) & (q.max(-1).values > q.min(-1).values)
+                    c["teacher_told"] += told.sum()
+                    c["agree_teacher"] += (told & (_value_of(q, a) == q.max(-1).values)).sum()
+            if optimal is not None:
+                c["agree_optimal"] += (advised[:, i] & optimal[:, i].gather(-1, a.unsqueeze(-1)).squeeze(-1)).sum()
+        c["knows_optimal"] += float(optimal is not None)
+
+    def diagnostics(self) -> dict[str, float]:
+        """Request and advice rates per student and step; the share of advice that is an optimal action (NaN where
+        the domain does not know them), and that is a greedy action of the teacher / of the student, counted where
+        those values are not all equal (an untrained table has no greedy action to follow)."""
+        c = {k: float(v) for k, v in self.counts.items()}
+        steps = max(c["student_steps"], 1.0)
+        share = lambda k, of: c[k] / c[of] if c[of] else float("nan")  # noqa: E731
+        return {"request_rate": c["requested"] / steps, "advice_rate": c["advised"] / steps,
+                "agree_teacher_greedy": share("agree_teacher", "teacher_told"),
+                "agree_student_greedy": share("agree_student", "student_told"),
+                "agree_optimal": share("agree_optimal", "advised") if c["knows_optimal"] else float("nan")}
 
     def _update_learners(self, transitions) -> None:
         for lrn, t in zip(self.learners, transitions, strict=True):

@@ -1,0 +1,85 @@
+"""Controls of every LeCTR comparison (docs/SPEC.md §3.5): advisers that rule out the trivial explanations of a
+learned teaching result.
+
+=================  =====================================================================================
+fixed_advice       every student requests at every step; the teacher always advises one fixed action — the
+                   action that is optimal most often over the meta-training tasks (the constant a memorizing
+                   adviser finds; :func:`best_fixed_action`)
+teacher_greedy     every student requests at every step; the teacher always advises argmax Q_T(o_S)
+random_advice      request and advice uniformly at random over LeCTR's meta-actions (request or not; each
+                   action both agents have, or no advice) — an untrained, uniform advising policy
+=================  =====================================================================================
+"""
+
+from __future__ import annotations
+
+import torch
+
+from algorithms.exploration import random_valid
+from algorithms.teaching.advising import Adviser, PairView, StudentView, teacher_action
+from dectl.schema import ConfigError
+from envs import make_env
+from envs.base import GROUP
+
+CONTROLS = ("fixed_advice", "teacher_greedy", "random_advice")
+
+
+class TeacherGreedy(Adviser):
+    def __init__(self, generator: torch.Generator):
+        self.rng = generator
+
+    def request(self, view: StudentView) -> torch.Tensor:
+        return torch.ones_like(view.intended, dtype=torch.bool)
+
+    def advise(self, view: PairView):
+        return torch.ones_like(view.student.intended, dtype=torch.bool), teacher_action(view, self.rng)
+
+
+class FixedAdvice(TeacherGreedy):
+    def __init__(self, action: int):
+        self.action = action
+
+    def advise(self, view: PairView):
+        give = torch.ones_like(view.student.intended, dtype=torch.bool)
+        return give, torch.full_like(view.student.intended, self.action)
+
+
+class RandomAdvice(Adviser):
+    def __init__(self, generator: torch.Generator):
+        self.rng = generator
+
+    def request(self, view: StudentView) -> torch.Tensor:
+        return torch.rand(view.intended.shape, generator=self.rng, device=view.intended.device) < 0.5
+
+    def advise(self, view: PairView):
+        common = view.q.shape[-1]
+        valid = torch.ones(common + 1, dtype=torch.bool, device=view.q.device)
+        choice = random_valid(valid, view.student.intended.shape, self.rng)
+        return choice < common, choice.clamp(max=common - 1)
+
+
+def best_fixed_action(env_cfg, episodes: int = 256, seed: int = 0) -> int:
+    """The action label optimal most often over the states that uniformly random play visits in ``episodes`` slots
+    of ``env_cfg`` (its meta-training tasks), among the labels every agent has."""
+    env = make_env(env_cfg, num_envs=episodes, seed=seed)
+    if not hasattr(env, "optimal_actions"):
+        raise ConfigError(f"fixed_advice needs a domain that knows its optimal actions (env={env.info.name} does not; "
+                          "hallway, room and repeated_game do).")
+    common = min(env.info.n_actions)
+    counts = torch.zeros(common)
+    generator = torch.Generator().manual_seed(seed)
+    td = env.reset()
+    for _ in range(2 * env.info.horizon):
+        counts += env.optimal_actions()[..., :common].float().sum((0, 1))
+        action = torch.randint(0, common, (episodes, env.info.n_agents), generator=generator)
+        td.set((GROUP, "action"), action)
+        _, td = env.step_and_maybe_reset(td)
+    return int(counts.argmax())
+
+
+def make_control(name: str, fixed_action: int | None, generator: torch.Generator) -> Adviser:
+    if name == "fixed_advice":
+        if fixed_action is None:
+            raise ValueError("fixed_advice needs its action (best_fixed_action)")
+        return FixedAdvice(fixed_action)
+    return TeacherGreedy(generator) if name == "teacher_greedy" else RandomAdvice(generator)

@@ -1,0 +1,197 @@
+"""LeCTR must teach, not memorize: task splits of meta-training and meta-testing, the controls, credit only for
+advised experience, the entropy and meta-exploration schedules, the advising diagnostics and the adviser probe."""
+
+from __future__ import annotations
+
+import csv
+import math
+
+import pytest
+import torch
+from conftest import smoke_config
+from torch import nn
+
+from algorithms.tabular.learners import LearnerConfig, TabularQLearner
+from algorithms.teaching.advising import AdviceStep
+from algorithms.teaching.controls import FixedAdvice, RandomAdvice, TeacherGreedy, best_fixed_action
+from algorithms.teaching.lectr.meta_rewards import StepExperience, TDGain, ValueEstimationGain
+from algorithms.teaching.lectr.policies import AdvisingPolicies
+from algorithms.teaching.lectr.probe import probe
+from algorithms.teaching.lectr.procedure import LectrProcedure
+from algorithms.teaching.lectr.sessions import SessionBatch
+from dectl.context import RunContext
+from dectl.schema import ConfigError
+from envs import env_config
+from runtime.config import validate
+from runtime.run import run_experiment
+
+TINY = {"name": "lectr", "sessions": 8, "rounds": 1, "session_frames": 60, "test_sessions": 4, "test_frames": 60,
+        "eval_every": 20, "eval_episodes": 4}
+
+
+def experiment(env=None, **algo):
+    return validate(smoke_config(env or {"name": "hallway", "length": 4}, {**TINY, **algo}))
+
+
+def procedure(exp, run_dir) -> LectrProcedure:
+    return LectrProcedure(exp, RunContext(run_dir, progress=False))
+
+
+def task_keys(env) -> set:
+    t = env.task
+    return {(tuple(p), m, s) for p, m, s in zip(t["perm"].tolist(), t["mirror"].tolist(), t["size"].tolist(),
+                                                 strict=True)}
+
+
+def test_meta_training_and_meta_testing_draw_disjoint_tasks_and_evaluate_each_sessions_own(tmp_path):
+    exp = experiment({"name": "hallway", "family": {"sizes": [3, 6], "test_sizes": [5]}}, sessions=64,
+                     test_sessions=64)
+    run = procedure(exp, tmp_path)
+    train, test = run.batch(64, 0, measure=True), run.batch(64, 1)
+    assert train.env.family.config.permute_actions and train.env.family.config.mirror  # algo.randomize's default
+    assert task_keys(train.env) and not task_keys(train.env) & task_keys(test.env)
+    for batch in (train, test):
+        for key, value in batch.env.task.items():
+            assert torch.equal(batch.eval_env.task[key], value.repeat_interleave(exp.algo.eval_episodes, 0))
+    fixed = procedure(experiment(randomize=False), tmp_path / "fixed")
+    assert task_keys(fixed.batch(4, 0, measure=True).env) == {((0, 1, 2), 0, 4)}
+    assert "fixed task" in fixed.family_note and "held-out tasks" in run.family_note
+
+
+def test_fixed_advice_is_the_action_most_often_optimal_on_the_meta_training_tasks():
+    assert best_fixed_action(env_config({"name": "hallway"})) == 2  # "right": the constant of a fixed hallway
+    mirrored = env_config({"name": "hallway", "family": {"mirror": True, "split": "train"}})
+    assert best_fixed_action(mirrored) in (0, 2)
+    with pytest.raises(ConfigError, match="knows its optimal actions"):
+        best_fixed_action(env_config({"name": "mast", "grid": 3}))
+
+
+def run_control(adviser, steps=60, env=None):
+    exp = experiment(env)
+    batch = SessionBatch(exp.algo, exp.env, exp.info, 16, 0, "cpu")
+    for _ in range(steps):
+        batch.step(adviser, learn_advisers=False)
+    return batch
+
+
+def test_the_controls_do_what_they_say():
+    g = torch.Generator().manual_seed(0)
+    fixed = run_control(FixedAdvice(2)).diagnostics()
+    assert fixed["request_rate"] == 1.0 and fixed["advice_rate"] == 1.0 and fixed["agree_optimal"] == 1.0
+    greedy = run_control(TeacherGreedy(g)).diagnostics()
+    assert greedy["advice_rate"] == 1.0 and greedy["agree_teacher_greedy"] == 1.0
+    wrong = run_control(FixedAdvice(0)).diagnostics()  # "left" is never optimal in a fixed hallway
+    assert wrong["agree_optimal"] == 0.0
+    batch = run_control(RandomAdvice(g), steps=400)
+    d = batch.diagnostics()
+    assert abs(d["request_rate"] - 0.5) < 0.03  # requests ~ Bernoulli(1/2) over 12,800 student-steps
+    assert abs(d["advice_rate"] - 0.5 * 3 / 4) < 0.03  # then advice with probability 3/4 (3 actions + none)
+
+
+def step_experience(advised: list[bool], learners) -> StepExperience:
+    B = len(advised)
+    advised_t = torch.tensor(advised).view(B, 1).expand(B, 2)
+    zeros = torch.zeros(B, 2, dtype=torch.long)
+    step = AdviceStep(zeros, zeros, advised_t, advised_t, torch.where(advised_t, 1 - torch.arange(2), -1))
+    trans = [(torch.zeros(B, dtype=torch.long), torch.ones(B, dtype=torch.long), torch.ones(B),
+              torch.ones(B, dtype=torch.long), torch.ones(B, dtype=torch.bool)) for _ in learners]
+    return StepExperience(learners, torch.zeros(B, 2, dtype=torch.long), zeros, step, trans)
+
+
+@pytest.mark.parametrize("reward", [ValueEstimationGain(0.0), TDGain()])
+def test_progress_is_credited_only_where_advice_was_exchanged(reward):
+    """The same value-raising update earns progress credit in the advised session and none in the other."""
+    learners = [TabularQLearner(LearnerConfig(lr=0.5), 3, 3, 0.9, sessions=2, generator=torch.Generator())
+                for _ in range(2)]
+    experience = step_experience([True, False], learners)
+    before = reward.before(experience)
+    for lrn, t in zip(learners, experience.transitions, strict=True):
+        lrn.update(*t)
+    credit = reward.after(experience, before)
+    assert credit[0] > 0 and credit[1] == 0
+
+
+def test_the_entropy_and_meta_exploration_schedules_reach_the_policies(tmp_path, monkeypatch):
+    seen = []
+    original = AdvisingPolicies.sample
+
+    def spy(self, *args, **kwargs):
+        if len(args) > 3:  # the sessions' meta-actions (the update samples next meta-actions without ε)
+            seen.append((self.entropy, args[3]))
+        return original(self, *args, **kwargs)
+
+    monkeypatch.setattr(AdvisingPolicies, "sample", spy)
+    exp = experiment(rounds=3, session_frames=8, entropy=0.1, entropy_end=0.0, entropy_rounds=2,
+                     meta_epsilon=0.5, explore_rounds=2, compare=["no_teaching"], test_frames=8, eval_every=4)
+    run_experiment(exp, tmp_path)
+    rows = list(csv.DictReader(open(tmp_path / "meta_train.csv")))
+    assert [float(r["entropy_bonus"]) for r in rows] == [0.1, 0.05, 0.0]
+    assert [float(r["meta_epsilon"]) for r in rows] == [0.5, 0.25, 0.0]
+    per_round = [seen[r * 8][0:2] for r in range(3)]
+    assert [round(e, 3) for e, _ in per_round] == [0.1, 0.05, 0.0] and [x for _, x in per_round] == [0.5, 0.25, 0.0]
+    assert all(eps == 0.0 for _, eps in seen[3 * 8:])  # meta-testing samples the actors alone
+
+
+def test_meta_exploration_mixes_uniform_meta_actions_into_the_actors():
+    pol = AdvisingPolicies(2, 3, (3, 3), hidden=8)
+    with torch.no_grad():  # actors certain of "no request" and "advise action 0"
+        for net in (*pol.students, *pol.teachers):
+            net[-1].weight.zero_()
+            net[-1].bias.copy_(torch.tensor([50.0, -50.0, -50.0, -50.0][: net[-1].bias.numel()]))
+    s, p = torch.zeros(4000, 2, pol.student_dim), torch.zeros(4000, 2, pol.pair_dim)
+    g = torch.Generator().manual_seed(0)
+    request, advice = pol.sample(s, p, g, epsilon=0.0)
+    assert request.sum() == 0 and advice.sum() == 0
+    request, advice = pol.sample(s, p, g, epsilon=0.4)
+    assert abs(request.float().mean() - 0.2) < 0.02  # ε/2 of the requests flip
+    assert abs((advice == 3).float().mean() - 0.1) < 0.015  # ε/4 on each of the 4 valid answers
+
+
+class FollowsTeacher(nn.Module):
+    """A hand-built teacher actor: advice logits 50 · Q_T(o_S), never "no advice"."""
+
+    def __init__(self, obs_dim: int, A: int):
+        super().__init__()
+        self.start, self.A = obs_dim + A, A
+
+    def forward(self, x):
+        q = x[..., self.start: self.start + self.A]
+        return torch.cat([50 * q, torch.full_like(q[..., :1], -50.0)], -1)
+
+
+def test_the_probe_tells_an_adviser_that_reads_q_teacher_from_a_constant_one():
+    pol = AdvisingPolicies(2, 4, (3, 3), hidden=8)
+    pol.teachers = nn.ModuleList(FollowsTeacher(4, 3) for _ in range(2))
+    for row in probe(pol, (3, 3)):
+        assert row["follows_q_teacher"] > 0.9 and row["follows_permuted"] > 0.9 and row["advise"] > 0.99
+        assert row["advice_tv_q_teacher"] > 0.3 and row["advice_tv_obs"] < 1e-6 and row["fixed_share"] < 0.5
+    constant = AdvisingPolicies(2, 4, (3, 3), hidden=8)
+    with torch.no_grad():
+        for net in constant.teachers:
+            net[-1].weight.zero_()
+            net[-1].bias.copy_(torch.tensor([-50.0, -50.0, 50.0, -50.0]))
+    for row in probe(constant, (3, 3)):
+        assert row["fixed_action"] == 2 and row["fixed_share"] > 0.99
+        assert abs(row["follows_q_teacher"] - 1 / 3) < 0.05 and abs(row["follows_permuted"] - 1 / 3) < 0.05
+        assert row["advice_tv_q_teacher"] < 1e-6
+
+
+def test_meta_training_logs_the_advising_diagnostics_and_plots_them(tmp_path):
+    summary = run_experiment(experiment(rounds=2), tmp_path).summary
+    rows = list(csv.DictReader(open(tmp_path / "meta_train.csv")))
+    for key in ("request_rate", "advice_rate", "agree_teacher_greedy", "agree_student_greedy", "agree_optimal",
+                "student_entropy", "teacher_entropy"):
+        values = [float(r[key]) for r in rows]
+        assert all(math.isfinite(v) for v in values), key
+    assert 0 < float(rows[0]["advice_rate"]) <= 1
+    assert (tmp_path / "meta_train.png").stat().st_size > 0 and "meta_train.png" in (tmp_path / "report.md").read_text()
+    assert set(summary["advice_diagnostics"]) == {"lectr", "no_teaching", "fixed_advice", "teacher_greedy",
+                                                  "random_advice"}
+    assert summary["advice_diagnostics"]["teacher_greedy"]["advice_rate"] == 1.0
+
+
+def test_bad_teaching_configs_are_refused_in_one_sentence():
+    with pytest.raises(ConfigError, match="algo.compare has unknown baselines \\['teacher_greed'\\]"):
+        experiment(compare=["no_teaching", "teacher_greed"])
+    with pytest.raises(ConfigError, match="set algo.randomize=false"):
+        procedure(experiment(pretrain_agent=1, pretrain_env={"length": 5}, pretrain_frames=50), "/tmp/unused")
