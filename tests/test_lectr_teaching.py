@@ -121,12 +121,13 @@ def test_the_entropy_and_meta_exploration_schedules_reach_the_policies(tmp_path,
         return original(self, *args, **kwargs)
 
     monkeypatch.setattr(AdvisingPolicies, "sample", spy)
-    exp = experiment(rounds=3, session_frames=8, entropy=0.1, entropy_end=0.0, entropy_rounds=2,
+    exp = experiment(rounds=3, session_frames=8, entropy=0.1, entropy_end=0.0, entropy_rounds=2, target_entropy=0.4,
                      meta_epsilon=0.5, explore_rounds=2, compare=["no_teaching"], test_frames=8, eval_every=4)
     run_experiment(exp, tmp_path)
     rows = list(csv.DictReader(open(tmp_path / "meta_train.csv")))
     assert [float(r["entropy_bonus"]) for r in rows] == [0.1, 0.05, 0.0]
     assert [float(r["meta_epsilon"]) for r in rows] == [0.5, 0.25, 0.0]
+    assert [float(r["target_entropy"]) for r in rows] == [0.4, 0.2, 0.0]
     per_round = [seen[r * 8][0:2] for r in range(3)]
     assert [round(e, 3) for e, _ in per_round] == [0.1, 0.05, 0.0] and [x for _, x in per_round] == [0.5, 0.25, 0.0]
     assert all(eps == 0.0 for _, eps in seen[3 * 8:])  # meta-testing samples the actors alone
@@ -195,3 +196,25 @@ def test_bad_teaching_configs_are_refused_in_one_sentence():
         experiment(compare=["no_teaching", "teacher_greed"])
     with pytest.raises(ConfigError, match="set algo.randomize=false"):
         procedure(experiment(pretrain_agent=1, pretrain_env={"length": 5}, pretrain_frames=50), "/tmp/unused")
+
+
+def test_a_target_entropy_keeps_the_actors_from_collapsing():
+    """The same meta-transitions, rewarding one fixed answer: without a target the teachers' entropy collapses; with
+    a target of 60% of the largest entropy the adapted bonus holds it near the target."""
+    def teacher_entropy(target):
+        torch.manual_seed(0)
+        pol = AdvisingPolicies(2, 3, (3, 3), hidden=16, actor_lr=0.01, entropy=0.0)
+        pol.target_entropy = target
+        g = torch.Generator().manual_seed(0)
+        for _ in range(400):
+            s, p = torch.rand(32, 2, pol.student_dim, generator=g), torch.rand(32, 2, pol.pair_dim, generator=g)
+            request, advice = pol.sample(s, p, g, epsilon=0.5)
+            reward = (advice == 0).float().sum(1)
+            logs = pol.update(s, p, request, advice, reward, s, p, generator=g)
+        return logs["teacher_entropy"], logs["teacher_entropy_bonus"]
+
+    largest = math.log(4)
+    free, free_bonus = teacher_entropy(0.0)
+    held, held_bonus = teacher_entropy(0.6)
+    assert free < 0.2 * largest and free_bonus == 0.0
+    assert abs(held - 0.6 * largest) < 0.15 * largest and held_bonus > 0

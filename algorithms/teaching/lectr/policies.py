@@ -65,7 +65,10 @@ class LectrConfig:
     meta_gamma: float = param(0.9, "discount γ̃ of the advising level", ge=0.0, lt=1.0)
     entropy: float = param(0.05, "entropy bonus of the advising actors in the first round", ge=0.0)
     entropy_end: float = param(0.01, "entropy bonus from round entropy_rounds on (linear in between)", ge=0.0)
-    entropy_rounds: int = param(4, "rounds over which the entropy bonus moves from entropy to entropy_end", ge=0)
+    target_entropy: float = prob(0.5, "in the first round, each actor group keeps at least this fraction of its "
+                                      "largest entropy (an extra bonus adapted by dual ascent); the target falls "
+                                      "linearly to 0 over entropy_rounds")
+    entropy_rounds: int = param(4, "rounds over which the entropy bonus and target move to their end values", ge=0)
     meta_epsilon: float = prob(0.2, "meta-exploration: share of meta-actions drawn uniformly in the first round")
     explore_rounds: int = param(4, "rounds over which meta_epsilon falls linearly to 0", ge=0)
     randomize: bool = param(True, "meta-train and meta-test on the domain's task family: per-session permuted "
@@ -160,6 +163,9 @@ class AdvisingPolicies(nn.Module):
         self.pairs = [(i, j) for i in range(n) for j in range(n) if i != j]
         P = len(self.pairs)
         self.entropy = entropy
+        self.target_entropy = 0.0  # fraction of each actor group's largest entropy to keep (set per round)
+        self.register_buffer("entropy_dual", torch.zeros(2))  # the adapted extra bonus of students, teachers
+        self.dual_lr = 0.01
         self.student_dim, self.pair_dim = obs_dim + A, obs_dim + 2 * A + n
         self.students = nn.ModuleList(mlp(self.student_dim, hidden, 2) for _ in range(n))
         self.teachers = nn.ModuleList(mlp(self.pair_dim, hidden, A + 1) for _ in range(n))  # one per teacher
@@ -253,8 +259,8 @@ class AdvisingPolicies(nn.Module):
         s_logits, t_logits = self.logits(student_obs, pair_obs)
         loss, entropies = 0.0, []
         valid_students = torch.ones(2, dtype=torch.bool, device=s_logits.device)
-        for logits, q_alt, taken, valid in ((s_logits, q_students, request, valid_students),
-                                            (t_logits, q_teachers, advice, self.advice_valid)):
+        for g, (logits, q_alt, taken, valid) in enumerate(((s_logits, q_students, request, valid_students),
+                                                           (t_logits, q_teachers, advice, self.advice_valid))):
             logp = torch.log_softmax(logits, -1)
             probs = logp.exp()
             baseline = (probs.detach() * q_alt).sum(-1, keepdim=True)
@@ -267,14 +273,19 @@ class AdvisingPolicies(nn.Module):
                 objective = logp.gather(-1, taken.unsqueeze(-1)).squeeze(-1) * advantage.gather(
                     -1, taken.unsqueeze(-1)).squeeze(-1)
             h = -(probs * logp.masked_fill(~valid, 0.0)).sum(-1)
-            loss = loss - objective.mean() - self.entropy * h.mean()
+            loss = loss - objective.mean() - (self.entropy + self.entropy_dual[g]) * h.mean()
             entropies.append(float(h.mean().detach()))
+            largest = float(valid.float().sum(-1).log().mean())  # log of the valid meta-actions' count
+            step = self.dual_lr * (self.target_entropy * largest - entropies[-1])
+            self.entropy_dual[g] = (self.entropy_dual[g] + step).clamp_min(0.0)  # grows while below the target
         self.actor_opt.zero_grad(set_to_none=True)
         loss.backward()
         self.actor_opt.step()
         self.target_updater.step()
         return {"critic_loss": float(critic_loss.detach()), "actor_entropy": sum(entropies) / 2,
-                "student_entropy": entropies[0], "teacher_entropy": entropies[1]}
+                "student_entropy": entropies[0], "teacher_entropy": entropies[1],
+                "student_entropy_bonus": float(self.entropy + self.entropy_dual[0]),
+                "teacher_entropy_bonus": float(self.entropy + self.entropy_dual[1])}
 
     def optim_state(self) -> dict:
         return {"actor_opt": self.actor_opt.state_dict(), "critic_opt": self.critic_opt.state_dict()}

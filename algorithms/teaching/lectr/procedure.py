@@ -161,6 +161,7 @@ class LectrProcedure(Procedure):
         cfg = self.cfg
         batch = self.batch(cfg.sessions, self.seed * 1000 + r, measure=True)
         self.policies.entropy = linear(cfg.entropy, cfg.entropy_end, cfg.entropy_rounds, r)
+        self.policies.target_entropy = linear(cfg.target_entropy, 0.0, cfg.entropy_rounds, r)
         batch.meta_epsilon = linear(cfg.meta_epsilon, 0.0, cfg.explore_rounds, r)
         sums: dict[str, float] = {}
         counts: dict[str, int] = {}
@@ -171,7 +172,8 @@ class LectrProcedure(Procedure):
             bar.update(1)
         end = batch.evaluate()
         return {"round": r, "frames": (r + 1) * cfg.session_frames, "rss_mb": resident_mb(),
-                "entropy_bonus": self.policies.entropy, "meta_epsilon": batch.meta_epsilon,
+                "entropy_bonus": self.policies.entropy, "target_entropy": self.policies.target_entropy,
+                "meta_epsilon": batch.meta_epsilon,
                 **{k: v / counts[k] for k, v in sums.items()}, **batch.diagnostics(),
                 "end_success": float(end["eval_success"].mean()), "end_return": float(end["eval_return"].mean()),
                 **batch.protocol.metrics()}
