@@ -20,7 +20,7 @@ from runtime.config import validate
 from runtime.run import run_experiment
 
 TINY = {"name": "lectr", "sessions": 8, "rounds": 1, "session_frames": 60, "test_sessions": 4, "test_frames": 60,
-        "eval_every": 20, "eval_episodes": 4}
+        "eval_every": 20, "eval_episodes": 4, "compare": ["no_teaching"]}  # the controls: test_lectr_teaching.py
 HALLWAY = {"name": "hallway", "length": 3}
 
 
