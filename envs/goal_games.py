@@ -140,7 +140,8 @@ class GoalGameEnv(BatchedDecPOMDP):
         return {"t": self.t, "agents": self.agents, **{f"task_{k}": v for k, v in self.task.items()}}
 
     def load_episode_state(self, state: dict) -> None:
-        super().load_episode_state(state)
+        # a checkpoint from before task families holds no task: the slots keep their (fixed) one
+        super().load_episode_state({**{f"task_{k}": v for k, v in self.task.items()}, **state})
         self._layout()
 
     def _init_state(self, idx):

@@ -90,6 +90,10 @@ class RepeatedGameEnv(BatchedDecPOMDP):
     def state_tensors(self):
         return {"t": self.t, "task_perm": self.task["perm"]}
 
+    def load_episode_state(self, state: dict) -> None:
+        # a checkpoint from before task families holds no task: the slots keep their (fixed) one
+        super().load_episode_state({"task_perm": self.task["perm"], **state})
+
     def _init_state(self, idx):
         pass
 

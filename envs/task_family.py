@@ -11,7 +11,8 @@ A task is (permutation, mirror, size):
 ``split`` names the part of the family a slot draws from. The held-out tasks are those with a held-out permutation
 (the last ⌊held_out · A!⌋ permutations of an order shuffled with ``split_seed``) or a size of ``test_sizes``; ``train``
 draws from the rest, ``test`` only from the held-out tasks (``all``: from every task). Without held-out
-permutations or sizes, train and test are the same tasks.
+permutations or sizes (``TaskFamily.held_out_tasks`` = 0, e.g. a team whose action spaces differ, or
+⌊held_out · A!⌋ = 0), train and test are the same tasks.
 """
 
 from __future__ import annotations
@@ -94,10 +95,12 @@ class TaskFamily:
         order = torch.randperm(len(perms), generator=torch.Generator().manual_seed(family.split_seed)).tolist()
         k = math.floor(family.held_out * len(perms)) if family.permute_actions else 0
         held_perms = set(order[len(perms) - k:]) if k else set()
+        self.held_permutations = k
         sizes = range(family.sizes[0], family.sizes[1] + 1) if family.sizes is not None else [default_size]
         mirrors = range(n_mirrors) if family.mirror else [0]
         tasks = [(p, m, s) for p in range(len(perms)) for m in mirrors for s in sizes]
         held = [p in held_perms or s in family.test_sizes for p, _, s in tasks]
+        self.held_out_tasks = sum(held)  # tasks only the test split draws (0: it draws the training tasks)
         chosen = {"all": tasks, "train": [t for t, h in zip(tasks, held, strict=True) if not h],
                   "test": [t for t, h in zip(tasks, held, strict=True) if h] or tasks}[family.split]
         self.perms = torch.tensor(perms, dtype=torch.long)

@@ -37,6 +37,7 @@ from algorithms.teaching.lectr.probe import probe, probe_table  # noqa: E402
 from algorithms.teaching.lectr.procedure import load_advisers  # noqa: E402
 from dectl import checkpoint  # noqa: E402
 from dectl.outputs import write_json  # noqa: E402
+from dectl.schema import ConfigError  # noqa: E402
 from dectl.stats import bootstrap_ci  # noqa: E402
 from dectl.video import write_video  # noqa: E402
 from envs import make_env  # noqa: E402
@@ -132,7 +133,10 @@ def probe_run(run: Path) -> str:
         raise SystemExit(f"error: --probe reads one LeCTR run; {run} holds no .hydra/ and advisers.pt.")
     exp = validate(OmegaConf.load(run / ".hydra" / "config.yaml"))
     policies = make_policies(exp.algo, exp.info, torch.device("cpu"))
-    load_advisers(run, policies)
+    try:
+        load_advisers(run, policies, option="--probe")
+    except ConfigError as err:
+        raise SystemExit(f"error: {err}") from None
     rows = probe(policies, exp.info.n_actions)
     write_json(run / "probe.json", {"pairs": rows})
     return probe_table(rows)

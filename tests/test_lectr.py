@@ -140,6 +140,10 @@ def test_advisers_save_and_load_round_trip(tmp_path):
     assert (tmp_path / "a" / "metrics.csv").read_text() == (tmp_path / "b" / "metrics.csv").read_text()
     with pytest.raises(ConfigError, match="holds no advisers.pt"):
         procedure(experiment(advisors=str(tmp_path)), tmp_path / "c")
+    older = torch.load(tmp_path / "a" / "advisers.pt", weights_only=True)  # saved before the adapted bonus
+    del older["policies"]["entropy_dual"]
+    torch.save(older, tmp_path / "old.pt")
+    assert procedure(experiment(rounds=0, advisors=str(tmp_path / "old.pt")), tmp_path / "d").policies.entropy_dual.eq(0).all()
 
 
 def test_a_large_communication_cost_lowers_the_learned_advising_rate(tmp_path):
@@ -177,7 +181,8 @@ def _rows(path, drop=("wall_time_s", "rss_mb")):
 def test_resume_after_a_crash_reproduces_the_uninterrupted_run_exactly(tmp_path, monkeypatch):
     """A run killed while checkpointing its second round — its second meta_train.csv row already written — resumes
     from the first round's checkpoint, drops that row, and ends with the uninterrupted run's every output."""
-    exp = experiment(rounds=3, session_frames=40, meta_reward="tdg")
+    exp = experiment(rounds=3, session_frames=40, meta_reward="tdg", target_entropy=1.0, entropy_rounds=1000,
+                     actor_lr=0.1, entropy=0.0, entropy_end=0.0)  # sharp actors: the adapted bonus grows
     run_experiment(exp, tmp_path / "whole")
     run_killed_in_checkpoint(exp, tmp_path / "split", monkeypatch)
     assert len(_rows(tmp_path / "split" / "meta_train.csv")) == 2  # the row checkpointing did not cover
@@ -186,6 +191,7 @@ def test_resume_after_a_crash_reproduces_the_uninterrupted_run_exactly(tmp_path,
         assert _rows(tmp_path / "split" / name) == _rows(tmp_path / "whole" / name), name
     advisers = [torch.load(tmp_path / d / "advisers.pt", weights_only=True)["policies"] for d in ("split", "whole")]
     assert all(torch.equal(advisers[0][k], advisers[1][k]) for k in advisers[1])
+    assert (advisers[1]["entropy_dual"] > 0).all()  # the adapted bonus is part of what resume restores
 
 
 def test_bad_lectr_configs_are_refused(tmp_path):

@@ -13,15 +13,21 @@ from torch import nn
 
 from algorithms.tabular.learners import LearnerConfig, TabularQLearner
 from algorithms.teaching.advising import AdviceStep
-from algorithms.teaching.controls import FixedAdvice, RandomAdvice, TeacherGreedy, best_fixed_action
-from algorithms.teaching.lectr.meta_rewards import StepExperience, TDGain, ValueEstimationGain
+from algorithms.teaching.controls import (
+    FixedAdvice,
+    RandomAdvice,
+    TeacherGreedy,
+    best_fixed_action,
+    constant_success,
+)
+from algorithms.teaching.lectr.meta_rewards import JointValueGain, StepExperience, TDGain, ValueEstimationGain
 from algorithms.teaching.lectr.policies import AdvisingPolicies
 from algorithms.teaching.lectr.probe import probe
 from algorithms.teaching.lectr.procedure import LectrProcedure
 from algorithms.teaching.lectr.sessions import SessionBatch
 from dectl.context import RunContext
 from dectl.schema import ConfigError
-from envs import env_config
+from envs import env_config, make_env
 from runtime.config import validate
 from runtime.run import run_experiment
 
@@ -58,10 +64,17 @@ def test_meta_training_and_meta_testing_draw_disjoint_tasks_and_evaluate_each_se
     assert "fixed task" in fixed.family_note and "held-out tasks" in run.family_note
 
 
-def test_fixed_advice_is_the_action_most_often_optimal_on_the_meta_training_tasks():
+def test_fixed_advice_is_the_label_whose_constant_play_succeeds_most_on_the_meta_training_tasks():
     assert best_fixed_action(env_config({"name": "hallway"})) == 2  # "right": the constant of a fixed hallway
     mirrored = env_config({"name": "hallway", "family": {"mirror": True, "split": "train"}})
     assert best_fixed_action(mirrored) in (0, 2)
+    family = env_config({"name": "hallway", "family": {"permute_actions": True, "mirror": True, "split": "train"}})
+    env = make_env(family, num_envs=256)
+    success = [constant_success(env, k) for k in range(3)]
+    assert best_fixed_action(family) == max(range(3), key=success.__getitem__)
+    for k, share in enumerate(success):  # a label succeeds exactly where it means "toward the goal"
+        forward = torch.where(env.task["mirror"] == 1, 0, 2)
+        assert share == float((env.task["perm"][:, k] == forward).float().mean())
     with pytest.raises(ConfigError, match="knows its optimal actions"):
         best_fixed_action(env_config({"name": "mast", "grid": 3}))
 
@@ -109,6 +122,21 @@ def test_progress_is_credited_only_where_advice_was_exchanged(reward):
         lrn.update(*t)
     credit = reward.after(experience, before)
     assert credit[0] > 0 and credit[1] == 0
+
+
+def test_jvg_credits_the_teams_gain_only_in_sessions_where_advice_was_exchanged():
+    estimates = iter([torch.zeros(2), torch.ones(2)])
+    reward = JointValueGain(lambda: next(estimates))
+    experience = step_experience([True, False], [None, None])
+    assert reward.after(experience, reward.before(experience)).tolist() == [1.0, 0.0]
+
+
+def test_a_family_with_nothing_held_out_says_so(tmp_path):
+    jumpers = procedure(experiment({"name": "hallway", "length": 4, "jumpers": [1]}), tmp_path)
+    assert "nothing is held out" in jumpers.family_note  # a permutation needs one action space: mirrors only
+    assert task_keys(jumpers.batch(8, 0, measure=True).env) == task_keys(jumpers.batch(8, 1).env)
+    held = procedure(experiment(), tmp_path / "held")
+    assert "meta-test on 6 held-out tasks (3 of 6 permutations), meta-training on 6" in held.family_note
 
 
 def test_the_entropy_and_meta_exploration_schedules_reach_the_policies(tmp_path, monkeypatch):
@@ -180,8 +208,7 @@ def test_the_probe_tells_an_adviser_that_reads_q_teacher_from_a_constant_one():
 def test_meta_training_logs_the_advising_diagnostics_and_plots_them(tmp_path):
     summary = run_experiment(experiment(rounds=2), tmp_path).summary
     rows = list(csv.DictReader(open(tmp_path / "meta_train.csv")))
-    for key in ("request_rate", "advice_rate", "agree_teacher_greedy", "agree_student_greedy", "agree_optimal",
-                "student_entropy", "teacher_entropy"):
+    for key in ("request_rate", "advice_rate", "agree_optimal", "student_entropy", "teacher_entropy"):
         values = [float(r[key]) for r in rows]
         assert all(math.isfinite(v) for v in values), key
     assert 0 < float(rows[0]["advice_rate"]) <= 1

@@ -3,8 +3,8 @@ learned teaching result.
 
 =================  =====================================================================================
 fixed_advice       every student requests at every step; the teacher always advises one fixed action — the
-                   action that is optimal most often over the meta-training tasks (the constant a memorizing
-                   adviser finds; :func:`best_fixed_action`)
+                   label whose constant play succeeds most often over the meta-training tasks (the constant a
+                   memorizing adviser finds; :func:`best_fixed_action`)
 teacher_greedy     every student requests at every step; the teacher always advises argmax Q_T(o_S)
 random_advice      request and advice uniformly at random over LeCTR's meta-actions (request or not; each
                    action both agents have, or no advice) — an untrained, uniform advising policy
@@ -59,22 +59,27 @@ class RandomAdvice(Adviser):
 
 
 def best_fixed_action(env_cfg, episodes: int = 256, seed: int = 0) -> int:
-    """The action label optimal most often over the states that uniformly random play visits in ``episodes`` slots
-    of ``env_cfg`` (its meta-training tasks), among the labels every agent has."""
+    """The action label whose constant play by every agent succeeds most often on ``episodes`` slots of ``env_cfg``
+    (its meta-training tasks: the best single answer on average over them), among the labels every agent has."""
     env = make_env(env_cfg, num_envs=episodes, seed=seed)
     if not hasattr(env, "optimal_actions"):
         raise ConfigError(f"fixed_advice needs a domain that knows its optimal actions (env={env.info.name} does not; "
                           "hallway, room and repeated_game do).")
-    common = min(env.info.n_actions)
-    counts = torch.zeros(common)
-    generator = torch.Generator().manual_seed(seed)
-    td = env.reset()
-    for _ in range(2 * env.info.horizon):
-        counts += env.optimal_actions()[..., :common].float().sum((0, 1))
-        action = torch.randint(0, common, (episodes, env.info.n_agents), generator=generator)
-        td.set((GROUP, "action"), action)
-        _, td = env.step_and_maybe_reset(td)
-    return int(counts.argmax())
+    success = [constant_success(env, label) for label in range(min(env.info.n_actions))]
+    return max(range(len(success)), key=lambda label: success[label])
+
+
+def constant_success(env, label: int) -> float:
+    """Share of ``env``'s slots whose first episode succeeds when every agent always plays ``label``."""
+    B = env.batch_size[0]
+    td, ended, won = env.reset(), torch.zeros(B, dtype=torch.bool), torch.zeros(B, dtype=torch.bool)
+    for _ in range(env.info.horizon):
+        td.set((GROUP, "action"), torch.full((B, env.info.n_agents), label, dtype=torch.long))
+        out, td = env.step_and_maybe_reset(td)
+        done = out.get(("next", "done")).view(-1) & ~ended
+        won |= done & out.get(("next", "success")).view(-1)
+        ended |= done
+    return float(won.float().mean())
 
 
 def make_control(name: str, fixed_action: int | None, generator: torch.Generator) -> Adviser:

@@ -69,6 +69,8 @@ class LectrConfig:
                                       "largest entropy (an extra bonus adapted by dual ascent); the target falls "
                                       "linearly to 0 over entropy_rounds")
     entropy_rounds: int = param(4, "rounds over which the entropy bonus and target move to their end values", ge=0)
+    entropy_dual_lr: float = param(0.01, "step of the adapted entropy bonus per update (dual ascent on the target)",
+                                   gt=0.0)
     meta_epsilon: float = prob(0.2, "meta-exploration: share of meta-actions drawn uniformly in the first round")
     explore_rounds: int = param(4, "rounds over which meta_epsilon falls linearly to 0", ge=0)
     randomize: bool = param(True, "meta-train and meta-test on the domain's task family: per-session permuted "
@@ -155,7 +157,8 @@ class CentralizedCriticTD(LossModule):
 class AdvisingPolicies(nn.Module):
     def __init__(self, n_agents: int, obs_dim: int, n_actions: tuple[int, ...], hidden: int = 64,
                  actor_lr: float = 3e-4, critic_lr: float = 1e-3, meta_gamma: float = 0.9, entropy: float = 0.01,
-                 target_tau: float = 0.01, normalize_advantages: bool = True, actor_gradient: str = "expected"):
+                 target_tau: float = 0.01, normalize_advantages: bool = True, actor_gradient: str = "expected",
+                 entropy_dual_lr: float = 0.01):
         super().__init__()
         self.normalize_advantages, self.actor_gradient = normalize_advantages, actor_gradient
         n, A = n_agents, max(n_actions)
@@ -165,7 +168,7 @@ class AdvisingPolicies(nn.Module):
         self.entropy = entropy
         self.target_entropy = 0.0  # fraction of each actor group's largest entropy to keep (set per round)
         self.register_buffer("entropy_dual", torch.zeros(2))  # the adapted extra bonus of students, teachers
-        self.dual_lr = 0.01
+        self.dual_lr = entropy_dual_lr
         self.student_dim, self.pair_dim = obs_dim + A, obs_dim + 2 * A + n
         self.students = nn.ModuleList(mlp(self.student_dim, hidden, 2) for _ in range(n))
         self.teachers = nn.ModuleList(mlp(self.pair_dim, hidden, A + 1) for _ in range(n))  # one per teacher
@@ -298,4 +301,4 @@ class AdvisingPolicies(nn.Module):
 def make_policies(cfg: LectrConfig, info: EnvInfo, device) -> AdvisingPolicies:
     return AdvisingPolicies(info.n_agents, info.obs_dim, info.n_actions, cfg.hidden, cfg.actor_lr, cfg.critic_lr,
                             cfg.meta_gamma, cfg.entropy, cfg.target_tau, cfg.normalize_advantages,
-                            cfg.actor_gradient).to(device)
+                            cfg.actor_gradient, cfg.entropy_dual_lr).to(device)

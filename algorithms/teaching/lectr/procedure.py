@@ -40,7 +40,7 @@ import torch
 from algorithms.base import Algorithm, Procedure
 from algorithms.tabular.learners import team_kinds
 from algorithms.teaching.baselines import make_heuristic
-from algorithms.teaching.controls import CONTROLS, best_fixed_action, make_control
+from algorithms.teaching.controls import CONTROLS, best_fixed_action, constant_success, make_control
 from algorithms.teaching.heuristics import NoTeaching
 from algorithms.teaching.lectr.policies import AdvisingPolicies, LectrConfig, linear, make_policies
 from algorithms.teaching.lectr.sessions import SessionBatch
@@ -49,7 +49,7 @@ from dectl.outputs import resident_mb
 from dectl.plots import Panel, plot_curves
 from dectl.schema import ConfigError
 from dectl.stats import bootstrap_ci, curve_auc, curve_final, welch_test
-from envs import env_config, env_info
+from envs import env_config, env_info, make_env
 from envs.base import EnvInfo
 from envs.task_family import randomized, with_split
 
@@ -58,15 +58,17 @@ EVAL_KEYS = ("eval_return", "eval_discounted_return", "eval_success", "eval_leng
 ADVICE_KEYS = ("advice_requested", "advice_given", "advice_used", "comm_cost")
 
 
-def load_advisers(path: Path, policies: AdvisingPolicies) -> None:
+def load_advisers(path: Path, policies: AdvisingPolicies, option: str = "algo.advisors") -> None:
+    """Load a run's ``advisers.pt`` (advisers saved before the adapted entropy bonus existed start it at 0)."""
     file = path / "advisers.pt" if path.is_dir() else path
     if not file.is_file():
-        raise ConfigError(f"algo.advisors={path} holds no advisers.pt (a LeCTR run directory is expected).")
+        raise ConfigError(f"{option}={path} holds no advisers.pt (a LeCTR run directory is expected).")
     try:
-        state = torch.load(file, map_location="cpu", weights_only=True)
-        policies.load_state_dict(state["policies"])
+        state = torch.load(file, map_location="cpu", weights_only=True)["policies"]
+        state.setdefault("entropy_dual", torch.zeros_like(policies.entropy_dual))
+        policies.load_state_dict(state)
     except Exception as err:  # noqa: BLE001 - unreadable or unfitting: the same to the user
-        raise ConfigError(f"algo.advisors={path}: its advisers.pt is unreadable or its advising policies do not fit "
+        raise ConfigError(f"{option}={path}: its advisers.pt is unreadable or its advising policies do not fit "
                           f"this team and environment ({type(err).__name__}).") from None
 
 
@@ -90,6 +92,8 @@ class LectrProcedure(Procedure):
             except ConfigError as err:
                 self.compare.remove("fixed_advice")
                 self.notes.append(f"fixed_advice left out: {err}")
+            else:
+                self.notes.append(constant_play_note(self.train_env, self.test_env, self.info, self.seed))
         self.meta_train = ctx.table("meta_train.csv")
         self.metrics = ctx.table("metrics.csv", ["frames", *EVAL_KEYS, *ADVICE_KEYS, *(
             f"{m}_{k}" for m in self.compare for k in (*EVAL_KEYS, "advice_given"))])
@@ -136,7 +140,7 @@ class LectrProcedure(Procedure):
     def run(self) -> Outcome:
         ctx, cfg = self.ctx, self.cfg
         ctx.restore(self._load)
-        total = (cfg.rounds - self.round) * cfg.session_frames + (1 + len(cfg.compare)) * cfg.test_frames
+        total = (cfg.rounds - self.round) * cfg.session_frames + (1 + len(self.compare)) * cfg.test_frames
         bar = ctx.progress(total, f"lectr on {self.info.name}: meta-training", unit="step")
         try:
             while self.round < cfg.rounds:
@@ -243,8 +247,8 @@ class LectrProcedure(Procedure):
         summary["wall_time_s"] = self.ctx.wall()
         panels = [Panel(label, {m: (c["frames"], c[key].T.numpy()) for m, c in curves.items()})
                   for key, label in (("eval_return", "greedy return"), ("eval_success", "greedy success"))]
-        report = [f"Tasks: {self.family_note}.", *self.notes, "", comparison_table(per_session, summary[
-            "advice_diagnostics"])]
+        report = [f"Tasks: {self.family_note}.", "", *(part for note in self.notes for part in (note, "")),
+                  comparison_table(per_session, summary["advice_diagnostics"])]
         if self.round and plot_meta_training(self.ctx.run_dir / "meta_train.png", self.ctx.run_dir / "meta_train.csv"):
             report += ["Meta-training (per round):", "", "![meta-training](meta_train.png)", ""]
         return self.ctx.finish(summary, report="\n".join(report), panels=panels,
@@ -254,17 +258,17 @@ class LectrProcedure(Procedure):
 
 def comparison_table(per_session: dict, diagnostics: dict | None = None) -> str:
     """Markdown: LeCTR vs each baseline, mean [95% bootstrap CI] over the meta-test sessions, the share of advice
-    that was an optimal action / the teacher's greedy action, and Welch tests."""
-    lines = ["| method | AUC return | final return | advice exchanged | advice optimal | advice = argmax Q_T |",
-             "|---|---|---|---|---|---|"]
+    that was an optimal action, and Welch tests. (Agreement with the teacher's greedy action is in the summary only:
+    where every step is advised, the teacher's values exist only for advised actions, so a constant agrees too.)"""
+    lines = ["| method | AUC return | final return | advice exchanged | advice optimal |", "|---|---|---|---|---|"]
     for method, v in per_session.items():
         cells = []
         for key in ("auc_return", "final_return", "advice_given"):
             m, lo, hi = bootstrap_ci(v[key])
             cells.append(f"{m:.3f} [{lo:.3f}, {hi:.3f}]" if key != "advice_given" else f"{m:.0f} [{lo:.0f}, {hi:.0f}]")
         d = (diagnostics or {}).get(method, {})
-        cells += [f"{d[k]:.2f}" if math.isfinite(d.get(k, math.nan)) else "—"
-                  for k in ("agree_optimal", "agree_teacher_greedy")]
+        optimal = d.get("agree_optimal", math.nan)
+        cells.append(f"{optimal:.2f}" if math.isfinite(optimal) else "—")
         lines.append(f"| {method} | " + " | ".join(cells) + " |")
     lines += ["", "Welch tests, LeCTR vs each baseline (two-sided; over meta-test sessions):", "",
               "| baseline | AUC diff | p (AUC) | final diff | p (final) |", "|---|---|---|---|---|"]
@@ -290,9 +294,26 @@ def task_splits(env_cfg, cfg: LectrConfig, info: EnvInfo):
                           "env.family) for the transfer scenario.")
     parts = [name for name, on in (("permuted action labels", family.permute_actions), ("mirrored layouts",
              family.mirror), (f"sizes {family.sizes} (held out: {family.test_sizes})", family.sizes)) if on]
-    held = f"{family.held_out:.0%} of the permutations held out" if family.permute_actions else "no permutations"
-    return (with_split(family_cfg, "train"), with_split(family_cfg, "test"),
-            f"a task per session: {', '.join(parts)}; meta-test on held-out tasks ({held})")
+    train, test = with_split(family_cfg, "train"), with_split(family_cfg, "test")
+    tasks = make_env(train, num_envs=1).family
+    if tasks.held_out_tasks == 0:
+        where = ("meta-test on the same tasks: nothing is held out (no permuted labels, or ⌊held_out · A!⌋ = 0, and "
+                 "no env.family.test_sizes)")
+    else:
+        held = [f"{tasks.held_permutations} of {len(tasks.perms)} permutations"] * bool(tasks.held_permutations) + [
+            f"sizes {family.test_sizes}"] * bool(family.test_sizes)
+        where = (f"meta-test on {tasks.held_out_tasks} held-out tasks ({' and '.join(held)}), meta-training on "
+                 f"{len(tasks.tasks)}")
+    return train, test, f"a task per session: {', '.join(parts)}; {where}"
+
+
+def constant_play_note(train, test, info: EnvInfo, seed: int) -> str:
+    """A line: how often the team's constant play of each label succeeds on the meta-training and meta-test tasks."""
+    shares = {name: [constant_success(make_env(cfg, num_envs=256, seed=seed), k) for k in range(min(info.n_actions))]
+              for name, cfg in (("meta-training", train), ("meta-test", test))}
+    cells = "; ".join(f"{name} tasks " + ", ".join(f"{k}: {v:.2f}" for k, v in enumerate(values))
+                      for name, values in shares.items())
+    return f"Success of the whole team always playing one label (the fixed_advice control's choice): {cells}."
 
 
 def plot_meta_training(path: Path, table: Path) -> bool:
