@@ -14,7 +14,7 @@ from typing import ClassVar
 
 import torch
 
-from dectl.schema import ConfigError, check_ranges, param
+from dectl.schema import ConfigError, param
 from envs.base import BatchedDecPOMDP
 from envs.capture import MOVES
 from envs.task_family import FamilyConfig, TaskFamily, actions_to_labels, check_family, labels_to_actions
@@ -41,9 +41,12 @@ class HallwayConfig:
         bad = [i for i in self.jumpers if not 0 <= i < self.n_agents]
         if bad:
             raise ConfigError(f"{prefix}.jumpers lists agents {bad} outside 0..{self.n_agents - 1}.")
-        check_ranges(self.family, f"{prefix}.family")
-        check_family(self.family, prefix, min_size=2, unit="length", can_mirror=True, can_resize=True,
-                     n_actions=tuple(4 if i in self.jumpers else 3 for i in range(self.n_agents)))
+        check_family(self.family, prefix, min_size=2, unit="length", can_mirror=self.MIRRORS, can_resize=True,
+                     n_actions=self.action_counts())
+
+    def action_counts(self) -> tuple[int, ...]:
+        """Left, stay, right — and jump for the jumpers."""
+        return tuple(4 if i in self.jumpers else 3 for i in range(self.n_agents))
 
 
 @dataclass
@@ -62,9 +65,8 @@ class RoomConfig:
                                       "(envs/task_family.py)", factory=FamilyConfig)
 
     def check(self, prefix: str) -> None:
-        check_ranges(self.family, f"{prefix}.family")
-        check_family(self.family, prefix, min_size=2, unit="a room side of", can_mirror=True, can_resize=True,
-                     n_actions=(len(MOVES),) * self.n_agents)
+        check_family(self.family, prefix, min_size=2, unit="a room side of", can_mirror=self.MIRRORS,
+                     can_resize=True, n_actions=(len(MOVES),) * self.n_agents)
 
 
 class GoalGameEnv(BatchedDecPOMDP):
@@ -78,7 +80,7 @@ class GoalGameEnv(BatchedDecPOMDP):
         hallway = config.name == "hallway"
         if not hallway and n > 4:
             raise ConfigError(f"env.n_agents must be ≤ 4 in the room game (got {n}).")
-        n_actions = tuple(4 if i in config.jumpers else 3 for i in range(n)) if hallway else (len(MOVES),) * n
+        n_actions = config.action_counts() if hallway else (len(MOVES),) * n
         self.family = TaskFamily(config.family, max(n_actions), 2 if hallway else 4,
                                  config.length if hallway else 0)
         if hallway:
@@ -122,8 +124,10 @@ class GoalGameEnv(BatchedDecPOMDP):
             self._hi = torch.stack([end, zero], -1).unsqueeze(1)
             self._forward = 1 - 2 * mirror  # +1: goal on the right
         else:
-            w = size - 1 if self.config.family.sizes is not None else torch.full_like(size, self.width - 1)
-            h = size - 1 if self.config.family.sizes is not None else torch.full_like(size, self.height - 1)
+            if self.config.family.sizes is not None:
+                w = h = size - 1
+            else:
+                w, h = torch.full_like(size, self.width - 1), torch.full_like(size, self.height - 1)
             zero = torch.zeros_like(w)
             corners = torch.stack([torch.stack([zero, zero], -1), torch.stack([w, zero], -1),
                                    torch.stack([w, h], -1), torch.stack([zero, h], -1)], 1)  # [B, 4, 2]

@@ -24,7 +24,7 @@ from dataclasses import dataclass
 
 import torch
 
-from dectl.schema import ConfigError, param
+from dectl.schema import ConfigError, check_ranges, param
 
 SPLITS = ("all", "train", "test")
 
@@ -48,8 +48,9 @@ class FamilyConfig:
 
 def check_family(family: FamilyConfig, prefix: str, *, min_size: int, unit: str, can_mirror: bool,
                  can_resize: bool, n_actions: tuple[int, ...]) -> None:
-    """One-sentence errors for a family the domain cannot hold."""
+    """One-sentence errors for a family the domain cannot hold (its ranges included)."""
     key = f"{prefix}.family"
+    check_ranges(family, key)
     if family.mirror and not can_mirror:
         raise ConfigError(f"{key}.mirror: this domain has no mirrored layouts.")
     if family.sizes is not None:

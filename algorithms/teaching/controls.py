@@ -61,12 +61,21 @@ class RandomAdvice(Adviser):
 def best_fixed_action(env_cfg, episodes: int = 256, seed: int = 0) -> int:
     """The action label whose constant play by every agent succeeds most often on ``episodes`` slots of ``env_cfg``
     (its meta-training tasks: the best single answer on average over them), among the labels every agent has."""
+    return best_label(constant_play(env_cfg, episodes, seed))
+
+
+def best_label(success: list[float]) -> int:
+    return max(range(len(success)), key=success.__getitem__)
+
+
+def constant_play(env_cfg, episodes: int = 256, seed: int = 0) -> list[float]:
+    """Per label every agent has: the share of ``episodes`` slots of ``env_cfg`` whose first episode succeeds when
+    every agent always plays that label."""
     env = make_env(env_cfg, num_envs=episodes, seed=seed)
     if not hasattr(env, "optimal_actions"):
         raise ConfigError(f"fixed_advice needs a domain that knows its optimal actions (env={env.info.name} does not; "
                           "hallway, room and repeated_game do).")
-    success = [constant_success(env, label) for label in range(min(env.info.n_actions))]
-    return max(range(len(success)), key=lambda label: success[label])
+    return [constant_success(env, label) for label in range(min(env.info.n_actions))]
 
 
 def constant_success(env, label: int) -> float:

@@ -18,6 +18,7 @@ early.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import torch
@@ -180,6 +181,8 @@ class AdvisingPolicies(nn.Module):
             valid[p, : min(n_actions[i], n_actions[j])] = True
             valid[p, A] = True
         self.register_buffer("advice_valid", valid)
+        # each actor group's largest entropy, the log of its meta-action count (students: 2)
+        self.largest_entropy = (math.log(2), float(valid.float().sum(-1).log().mean()))
         actor_params = [*self.students.parameters(), *self.teachers.parameters()]
         self.actor_opt = torch.optim.Adam(actor_params, lr=actor_lr, fused=True)
         self.critic_opt = torch.optim.Adam(self.critic_td.critic.parameters(), lr=critic_lr, fused=True)
@@ -278,8 +281,7 @@ class AdvisingPolicies(nn.Module):
             h = -(probs * logp.masked_fill(~valid, 0.0)).sum(-1)
             loss = loss - objective.mean() - (self.entropy + self.entropy_dual[g]) * h.mean()
             entropies.append(float(h.mean().detach()))
-            largest = float(valid.float().sum(-1).log().mean())  # log of the valid meta-actions' count
-            step = self.dual_lr * (self.target_entropy * largest - entropies[-1])
+            step = self.dual_lr * (self.target_entropy * self.largest_entropy[g] - entropies[-1])
             self.entropy_dual[g] = (self.entropy_dual[g] + step).clamp_min(0.0)  # grows while below the target
         self.actor_opt.zero_grad(set_to_none=True)
         loss.backward()

@@ -12,8 +12,8 @@
    (``controls.py``) on the same seeds; the greedy task-level team of every session is evaluated every
    ``eval_every`` frames on ``eval_episodes`` episodes. ``metrics.csv`` holds LeCTR's curve (means over test
    sessions) with the baselines' curves beside it; the run ends with a table of LeCTR vs each baseline (AUC, final
-   return, advice exchanged, the share of advice that was optimal / the teacher's greedy action; 95% bootstrap CI
-   over test sessions, Welch tests) in ``report.md``, ``curve.png`` and ``meta_train.png`` (the per-round
+   return, advice exchanged, the share of advice that was optimal; 95% bootstrap CI over test sessions, Welch
+   tests) in ``report.md``, ``curve.png`` and ``meta_train.png`` (the per-round
    diagnostics).
 
 With ``randomize`` (default) every session draws a task of the domain's family (``envs/task_family.py``):
@@ -40,7 +40,7 @@ import torch
 from algorithms.base import Algorithm, Procedure
 from algorithms.tabular.learners import team_kinds
 from algorithms.teaching.baselines import make_heuristic
-from algorithms.teaching.controls import CONTROLS, best_fixed_action, constant_success, make_control
+from algorithms.teaching.controls import CONTROLS, best_label, constant_play, make_control
 from algorithms.teaching.heuristics import NoTeaching
 from algorithms.teaching.lectr.policies import AdvisingPolicies, LectrConfig, linear, make_policies
 from algorithms.teaching.lectr.sessions import SessionBatch
@@ -88,12 +88,14 @@ class LectrProcedure(Procedure):
         self.compare, self.fixed_action, self.notes = list(self.cfg.compare), None, []
         if "fixed_advice" in self.compare:
             try:
-                self.fixed_action = best_fixed_action(self.train_env, seed=self.seed)
+                shares = {name: constant_play(cfg, seed=self.seed) for name, cfg in (
+                    ("meta-training", self.train_env), ("meta-test", self.test_env))}
             except ConfigError as err:
                 self.compare.remove("fixed_advice")
                 self.notes.append(f"fixed_advice left out: {err}")
             else:
-                self.notes.append(constant_play_note(self.train_env, self.test_env, self.info, self.seed))
+                self.fixed_action = best_label(shares["meta-training"])
+                self.notes.append(constant_play_note(shares))
         self.meta_train = ctx.table("meta_train.csv")
         self.metrics = ctx.table("metrics.csv", ["frames", *EVAL_KEYS, *ADVICE_KEYS, *(
             f"{m}_{k}" for m in self.compare for k in (*EVAL_KEYS, "advice_given"))])
@@ -307,10 +309,8 @@ def task_splits(env_cfg, cfg: LectrConfig, info: EnvInfo):
     return train, test, f"a task per session: {', '.join(parts)}; {where}"
 
 
-def constant_play_note(train, test, info: EnvInfo, seed: int) -> str:
+def constant_play_note(shares: dict[str, list[float]]) -> str:
     """A line: how often the team's constant play of each label succeeds on the meta-training and meta-test tasks."""
-    shares = {name: [constant_success(make_env(cfg, num_envs=256, seed=seed), k) for k in range(min(info.n_actions))]
-              for name, cfg in (("meta-training", train), ("meta-test", test))}
     cells = "; ".join(f"{name} tasks " + ", ".join(f"{k}: {v:.2f}" for k, v in enumerate(values))
                       for name, values in shares.items())
     return f"Success of the whole team always playing one label (the fixed_advice control's choice): {cells}."
