@@ -1,12 +1,13 @@
-"""Tabular learners behind one interface (docs/SPEC.md §3.4–3.5): ``algo=iql``'s team, and what advising reads
-from and feeds into.
+"""The task-level learners' interface and the tabular learners (docs/SPEC.md §3.4–3.5): ``algo=iql``'s team, and
+what advising reads from and feeds into.
 
 A :class:`TaskLearner` is one agent's learner, batched over ``sessions`` independent instances (episode b of a batch
 of B belongs to session b // (B / sessions)), each with its own table: a learner of shape [sessions, states, actions]
 is still one tensor. Every learner answers
 
-* ``q_values(obs_index [B]) -> [B, A]``: its action values at those observations (also at a *teammate's*
-  observation, which is how a teacher evaluates a student's state);
+* ``q_values(obs_index [B], of=i) -> [B, A]``: its action values at agent i's current observation (its own, or a
+  *teammate's*, which is how a teacher evaluates a student's state; a tabular learner reads the index alone, a
+  recurrent one its state over agent i's observations so far);
 * ``act(obs_index, explore) -> [B]``: its own action;
 * ``update(obs, action, reward, next_obs, terminated) -> |δ| [B]``: one learning step on one transition per episode
   (``td_error`` gives δ of a transition without learning);
@@ -18,8 +19,8 @@ confidence the AdHoc advisers (Silva et al. 2017) read. Learners of different ki
 
 Exploration schedules count the frames each session has seen (``frames``: a batch of B episodes over G sessions adds
 B / G per update). A recurrent learner (the DRQN of ``algorithms/recurrent/network.py``) would fit the same interface
-by keeping its recurrent state per episode inside the learner and replaying its own CERT buffer in ``update``; it is
-not wired in yet.
+through ``algorithms/recurrent/task_learners.py`` (kinds ``drqn`` and ``hdrqn``; built for the whole team by
+``algorithms/teaching/team.py``).
 """
 
 from __future__ import annotations
@@ -30,17 +31,33 @@ import torch
 from tensordict import TensorDictBase
 
 from algorithms.exploration import epsilon_greedy, greedy, linear_schedule
-from dectl.schema import ConfigError, param, prob
+from dectl.schema import ConfigError, check_ranges, param, prob
 from envs.base import GROUP
 
-LEARNER_KINDS = ("q", "hysteretic_q", "actor_critic")
+TABULAR_KINDS = ("q", "hysteretic_q", "actor_critic")
+RECURRENT_KINDS = ("drqn", "hdrqn")
+LEARNER_KINDS = TABULAR_KINDS + RECURRENT_KINDS
+
+
+@dataclass
+class DrqnConfig:
+    """The deep recurrent learners' own options (the network and CERTs of Dec-HDRQN, docs/SPEC.md §3.1–3.2)."""
+
+    lr: float = param(1e-3, "Adam learning rate", gt=0.0)
+    trace_length: int = param(4, "τ: steps per sampled trace", ge=1)
+    batch_size: int = param(16, "traces per minibatch (per session)", ge=1)
+    buffer_episodes: int = param(200, "CERT capacity in episodes per session (FIFO)", ge=2)
+    warmup_episodes: int = param(4, "finished episodes per session before learning starts", ge=1)
+    updates_per_frame: float = param(0.25, "gradient updates per frame of a session", gt=0.0)
+    target_update_every: int = param(100, "updates between hard target-network updates", ge=1)
 
 
 @dataclass
 class LearnerConfig:
     """Hyperparameters of the task-level learners (one block shared by the team; ``kind`` per agent)."""
 
-    kind: str = param("q", "q (tabular Q-learning), hysteretic_q, or actor_critic (softmax policy + state values)",
+    kind: str = param("q", "q (tabular Q-learning), hysteretic_q, actor_critic (softmax policy + state values), "
+                           "drqn (deep recurrent Q-network, any observations) or hdrqn (hysteretic drqn)",
                       choices=LEARNER_KINDS)
     lr: float = param(0.1, "learning rate α of Q-learning (and of the actor-critic's critic)", gt=0.0, le=1.0)
     beta: float = param(0.2, "hysteretic_q: learning-rate factor for negative TD errors", gt=0.0, le=1.0)
@@ -51,6 +68,10 @@ class LearnerConfig:
     td_ema: float = param(0.1, "rate of the moving average of |TD error| per observation (AdHocTD's confidence)",
                           gt=0.0, le=1.0)
     init_q: float = param(0.0, "initial Q value of the Q-learners")
+    drqn: DrqnConfig = param(help="drqn / hdrqn: network and replay options", factory=DrqnConfig)
+
+    def check(self, prefix: str) -> None:
+        check_ranges(self.drqn, f"{prefix}.drqn")
 
 
 def session_rows(batch: int, sessions: int, device) -> torch.Tensor:
@@ -108,7 +129,7 @@ class TaskLearner:
         rate = torch.where(visits[rows] <= 1, 1.0, self.config.td_ema)
         avg.index_add_(0, rows, rate * (delta.abs() - avg[rows]))
 
-    def q_values(self, obs_index: torch.Tensor) -> torch.Tensor:
+    def q_values(self, obs_index: torch.Tensor, of: int | None = None) -> torch.Tensor:
         raise NotImplementedError
 
     def act(self, obs_index: torch.Tensor, explore: bool) -> torch.Tensor:
@@ -171,7 +192,7 @@ class TabularQLearner(TaskLearner):
         c = self.config
         return linear_schedule(c.epsilon_start, c.epsilon_end, c.epsilon_frames, self.frames)
 
-    def q_values(self, obs_index):
+    def q_values(self, obs_index, of=None):
         return self.q.view(-1, self.n_actions)[self._rows(obs_index)]
 
     def act(self, obs_index, explore):
@@ -218,7 +239,7 @@ class TabularActorCritic(TaskLearner):
         self.theta = torch.zeros(self.sessions, self.n_obs, self.n_actions, device=self.device)
         self.v = torch.zeros(self.sessions, self.n_obs, device=self.device)
 
-    def q_values(self, obs_index):
+    def q_values(self, obs_index, of=None):
         return self.theta.view(-1, self.n_actions)[self._rows(obs_index)]
 
     def act(self, obs_index, explore):

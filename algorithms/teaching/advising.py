@@ -9,8 +9,9 @@ Every agent can be a student and a teacher. At each step, for each student i:
    (``Adviser.advise``), and the first answer is used;
 3. the advised action replaces i's intended action in the environment, and i's experience is flagged ``advised``.
 
-A teacher evaluates its own values at the student's observation: Q_T(o_S). Observations of teammates must therefore
-be in one space — or ``obs_map`` maps a student's observation index into the teacher's. Actions are identified by
+A teacher evaluates its own values at the student's observation: Q_T(o_S) (a recurrent teacher: at the student's
+observation history, ``algorithms/recurrent/task_learners.py``). Observations of teammates must therefore be in one
+space — or ``obs_map`` maps a student's observation index into the teacher's. Actions are identified by
 index across agents; a teacher only advises actions that both it and the student have (indices below both counts).
 
 Accounting, per session: advice requested (student asks), given (teacher answers), used (the advised action differs
@@ -156,13 +157,14 @@ class AdvisingProtocol:
         self.budget_left.fill_(math.inf if self.budget is None else float(self.budget))
 
     def step(self, adviser: Adviser, obs: torch.Tensor, intended: torch.Tensor) -> AdviceStep:
-        """Run the protocol for one step: ``obs`` [B, n] observation indices, ``intended`` [B, n] actions."""
+        """Run the protocol for one step: ``obs`` [B, n] observation indices (what the learners' values are keyed
+        by: ``algorithms/teaching/team.py``'s ``team_obs``), ``intended`` [B, n] actions."""
         B, n = intended.shape
         action, advised = intended.clone(), torch.zeros(B, n, dtype=torch.bool, device=self.device)
         requested = torch.zeros_like(advised)
         teacher_of = torch.full((B, n), -1, dtype=torch.long, device=self.device)
         for i, student in enumerate(self.learners):
-            view = StudentView(i, obs[:, i], student.q_values(obs[:, i]), intended[:, i], student)
+            view = StudentView(i, obs[:, i], student.q_values(obs[:, i], of=i), intended[:, i], student)
             asks = adviser.request(view)
             requested[:, i] = asks
             open_ = torch.ones_like(asks) if adviser.teacher_initiated else asks
@@ -176,7 +178,7 @@ class AdvisingProtocol:
                     continue
                 t_obs = obs[:, i] if self.obs_map is None else self.obs_map(i, j, obs[:, i])
                 common = min(student.n_actions, teacher.n_actions)
-                pair = PairView(view, j, t_obs, teacher.q_values(t_obs)[:, :common], teacher,
+                pair = PairView(view, j, t_obs, teacher.q_values(t_obs, of=i)[:, :common], teacher,
                                 self.budget_left[:, j], reachable, self.share_intended)
                 give, advice = adviser.advise(pair)
                 give = give & reachable

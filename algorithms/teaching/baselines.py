@@ -17,15 +17,7 @@ from tensordict import TensorDictBase
 from torchrl.data import Categorical
 
 from algorithms.base import Algorithm
-from algorithms.tabular.learners import (
-    LearnerConfig,
-    TabularQLearner,
-    check_team,
-    make_learner,
-    team_act,
-    team_kinds,
-    team_update,
-)
+from algorithms.tabular.learners import LearnerConfig, check_team, team_kinds
 from algorithms.teaching.advising import Adviser, AdvisingProtocol
 from algorithms.teaching.heuristics import (
     AdHoc,
@@ -37,6 +29,18 @@ from algorithms.teaching.heuristics import (
     ImportanceAdvising,
     NoTeaching,
     QTeaching,
+)
+from algorithms.teaching.team import (
+    check_team_env,
+    load_team_state,
+    make_team,
+    restart_team_episodes,
+    team_actions,
+    team_epsilon,
+    team_learn,
+    team_obs,
+    team_output_spec,
+    team_state_dict,
 )
 from dectl.loading import load_object
 from dectl.schema import check_ranges, param, prob
@@ -50,8 +54,8 @@ class TeachingConfig:
     name: str = param("no_teaching", "algorithm name")
     sessions: int = param(1, "independent sessions (teams) trained at once, one batch slot each", ge=1)
     learner: LearnerConfig = param(help="the task-level learners' hyperparameters", factory=LearnerConfig)
-    team: list[str] = param(help="per-agent learner kinds (q, hysteretic_q, actor_critic); [] = learner.kind for "
-                                 "every agent", factory=list)
+    team: list[str] = param(help="per-agent learner kinds (q, hysteretic_q, actor_critic; drqn or hdrqn for the "
+                                 "whole team); [] = learner.kind for every agent", factory=list)
     budget: int | None = param(1000, "advice each agent may give per session (null = unlimited)", ge=0)
     cost: float = param(0.0, "communication cost c per advice exchanged (accounted in the metrics)", ge=0.0)
     priority: list[int] | None = param(None, "fixed order in which teammates answer a student (null: i+1, i+2, …)")
@@ -85,24 +89,25 @@ class TeachingAlgorithm(Algorithm):
     """Base of the ``algo=<heuristic>`` classes; subclasses set ``name``, ``Config`` and ``make_adviser``."""
 
     Config: ClassVar[type] = TeachingConfig
-    needs_discrete_observations = True
     min_agents = 2
+    reads_observation_index: ClassVar[bool] = False
+    """The adviser keeps statistics per observation index (visit counts, tables): no continuous observations."""
     metric_keys = ("td_error", "epsilon", "advice_requested", "advice_given", "advice_used", "budget_left",
                    "comm_cost")
 
     def __init__(self, config: TeachingConfig, info: EnvInfo, device, seed: int):
         super().__init__(config, info, device, seed)
-        n = info.n_agents
-        kinds = team_kinds(config.team, config.learner.kind, n, info.name)
-        self.learners = [
-            make_learner(kind, config.learner, info.obs_cardinality, info.n_actions[i], info.gamma, config.sessions,
-                         self.device, self.rng)
-            for i, kind in enumerate(kinds)
-        ]
+        kinds = team_kinds(config.team, config.learner.kind, info.n_agents, info.name)
+        self.learners = make_team(kinds, config.learner, info, config.sessions, self.device, self.rng, seed)
         obs_map = load_object(config.obs_map, "algo.obs_map") if config.obs_map else None
         self.protocol = AdvisingProtocol(self.learners, config.sessions, config.budget, config.cost,
                                          config.priority, config.share_intended, obs_map, self.device)
         self.adviser = self.make_adviser()
+
+    @classmethod
+    def check_config(cls, config: TeachingConfig, info: EnvInfo) -> None:
+        kinds = team_kinds(config.team, config.learner.kind, info.n_agents, info.name)
+        check_team_env(kinds, info, cls.name, cls.reads_observation_index)
 
     def make_adviser(self) -> Adviser:
         return make_heuristic(self.name, self.config, self.info, self.config.sessions, self.rng, self.device)
@@ -112,12 +117,11 @@ class TeachingAlgorithm(Algorithm):
         return int(self.config.sessions)
 
     def act(self, td: TensorDictBase, explore: bool) -> TensorDictBase:
-        obs = td.get((GROUP, "observation_index"))
-        intended = team_act(self.learners, obs, explore)
+        intended = team_actions(self.learners, td, explore)
         if not explore:  # greedy evaluation of the task-level policies, no advising
             td.set((GROUP, "action"), intended)
             return td
-        step = self.protocol.step(self.adviser, obs, intended)
+        step = self.protocol.step(self.adviser, team_obs(td), intended)
         td.set((GROUP, "action"), step.action)
         td.set((GROUP, "intended_action"), step.intended)
         td.set((GROUP, "advised"), step.advised)
@@ -128,27 +132,29 @@ class TeachingAlgorithm(Algorithm):
         shape = (batch, self.info.n_agents)
         spec[GROUP, "intended_action"] = Categorical(self.info.max_actions, shape=shape, device=self.device)
         spec[GROUP, "advised"] = Categorical(2, shape=shape, dtype=torch.bool, device=self.device)
+        team_output_spec(self.learners, spec, batch)
         return spec
+
+    def restart_episodes(self) -> None:
+        restart_team_episodes(self.learners)
 
     def learn(self, td: TensorDictBase) -> dict[str, float]:
         super().learn(td)
-        return {"td_error": team_update(self.learners, td)}
+        return {"td_error": team_learn(self.learners, td)}
 
     def diagnostics(self) -> dict[str, float]:
-        eps = [lrn.epsilon for lrn in self.learners if isinstance(lrn, TabularQLearner)]
-        return {"epsilon": eps[0] if eps else float("nan"), **self.protocol.metrics()}
+        return {"epsilon": team_epsilon(self.learners), **self.protocol.metrics()}
 
     def session_metrics(self) -> dict[str, list[float]]:
         return {"advice_given": self.protocol.counts["given"].sum(1).tolist()}
 
     def state_dict(self):
-        return {**super().state_dict(), "learners": [lrn.state_dict() for lrn in self.learners],
+        return {**super().state_dict(), "learners": team_state_dict(self.learners),
                 "protocol": self.protocol.state_dict(), "adviser": self.adviser.state_dict()}
 
     def load_state_dict(self, state):
         super().load_state_dict(state)
-        for lrn, s in zip(self.learners, state["learners"], strict=True):
-            lrn.load_state_dict(s)
+        load_team_state(self.learners, state["learners"])
         self.protocol.load_state_dict(state["protocol"])
         self.adviser.load_state_dict(state["adviser"])
 
@@ -185,7 +191,11 @@ def make_heuristic(name: str, config, info: EnvInfo, sessions: int, generator: t
     return build_adviser(config if config is not None else schema(name=name), info, sessions, generator, device)
 
 
+INDEXED = ("q_teaching", "adhoc_visit", "adhoc_td")
+"""Heuristics whose statistics are per observation index (Q-teaching's table, the AdHoc visit counts)."""
+
 TEACHING_ALGORITHMS = [
-    type(name, (TeachingAlgorithm,), {"name": name, "Config": schema, "__doc__": doc})
+    type(name, (TeachingAlgorithm,), {"name": name, "Config": schema, "__doc__": doc,
+                                      "reads_observation_index": name in INDEXED})
     for name, (schema, _, doc) in HEURISTICS.items()
 ]

@@ -7,7 +7,7 @@ advised experience caused: a student's term counts only when it was advised at t
 without any advice earns no progress credit. Per session, with students i:
 
 * ``veg`` — value estimation gain, Σ_i d_i · 1[V̂_i after − V̂_i before > τ] with V̂_i(o) = max_a Q_i(o, a) at the
-  student's observation;
+  student's observation (a recurrent student: at its history, the state entering the step);
 * ``jvg`` — joint value gain over the update, 1[Σ_i d_i > 0] · (Ĵ after − Ĵ before), Ĵ the team's greedy
   discounted return estimated by greedy rollouts from initial states (``rollout()`` [B]);
 * ``qtr`` — Q-teaching reward when it advises: Σ_i d_i · I_T(o_i, â_i), with the teachers' values before the update;
@@ -64,7 +64,7 @@ def _advised_sum(step: StepExperience, per_student: list[torch.Tensor]) -> torch
 
 
 def _values(step: StepExperience) -> list[torch.Tensor]:
-    return [lrn.q_values(step.obs[:, i]).max(-1).values for i, lrn in enumerate(step.learners)]
+    return [lrn.q_values(step.obs[:, i], of=i).max(-1).values for i, lrn in enumerate(step.learners)]
 
 
 class ValueEstimationGain:
@@ -99,7 +99,7 @@ class QTeachingReward:
             for j, teacher in enumerate(learners):
                 if i != j:
                     common = min(student.n_actions, teacher.n_actions)
-                    q_t = teacher.q_values(obs[:, i])[:, :common]
+                    q_t = teacher.q_values(obs[:, i], of=i)[:, :common]
                     reward += qtr_reward(q_t, step.intended[:, i], step.advice.teacher[:, i] == j)
         return reward
 

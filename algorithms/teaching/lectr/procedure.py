@@ -38,12 +38,13 @@ import numpy as np
 import torch
 
 from algorithms.base import Algorithm, Procedure
-from algorithms.tabular.learners import team_kinds
-from algorithms.teaching.baselines import make_heuristic
+from algorithms.tabular.learners import RECURRENT_KINDS, team_kinds
+from algorithms.teaching.baselines import INDEXED, make_heuristic
 from algorithms.teaching.controls import CONTROLS, best_label, constant_play, make_control
 from algorithms.teaching.heuristics import NoTeaching
 from algorithms.teaching.lectr.policies import AdvisingPolicies, LectrConfig, linear, make_policies
 from algorithms.teaching.lectr.sessions import SessionBatch
+from algorithms.teaching.team import check_team_env
 from dectl.context import Outcome
 from dectl.outputs import resident_mb
 from dectl.plots import Panel, plot_curves
@@ -338,7 +339,6 @@ class Lectr(Algorithm):
 
     name = "lectr"
     Config = LectrConfig
-    needs_discrete_observations = True
     min_agents = 2
     procedure = LectrProcedure
     smoke = {"sessions": 4, "rounds": 1, "session_frames": 60, "test_sessions": 2, "test_frames": 60,
@@ -349,7 +349,11 @@ class Lectr(Algorithm):
         if cfg.pretrain_agent is not None and cfg.pretrain_agent >= info.n_agents:
             raise ConfigError(f"algo.pretrain_agent ({cfg.pretrain_agent}) is not an agent of env={info.name} "
                               f"(0..{info.n_agents - 1}).")
-        team_kinds(cfg.team, cfg.learner.kind, info.n_agents, info.name)
+        kinds = team_kinds(cfg.team, cfg.learner.kind, info.n_agents, info.name)
+        check_team_env(kinds, info, "lectr", needs_index=any(name in INDEXED for name in cfg.compare))
+        if cfg.pretrain_agent is not None and kinds[0] in RECURRENT_KINDS:
+            raise ConfigError("algo.pretrain_agent transplants a tabular learner's tables; recurrent learners "
+                              f"({kinds[0]}) cannot start pre-trained.")
         for key in ("session_frames", "test_frames"):
             if getattr(cfg, key) < info.horizon:
                 raise ConfigError(f"algo.{key} ({getattr(cfg, key)}) is shorter than one episode of "

@@ -14,8 +14,7 @@ from __future__ import annotations
 
 import torch
 
-from algorithms.tabular.learners import make_learner, team_act, team_kinds
-from algorithms.tabular.learners import transitions as learner_transitions
+from algorithms.tabular.learners import team_kinds
 from algorithms.teaching.advising import Adviser, AdvisingProtocol
 from algorithms.teaching.lectr.meta_rewards import (
     JointValueGain,
@@ -25,6 +24,14 @@ from algorithms.teaching.lectr.meta_rewards import (
     ValueEstimationGain,
 )
 from algorithms.teaching.lectr.policies import AdvisingPolicies, LectrConfig, MetaActions
+from algorithms.teaching.team import (
+    make_team,
+    recurrent_team,
+    team_actions,
+    team_learn,
+    team_obs,
+    team_transitions,
+)
 from envs import make_env
 from envs.base import GROUP, EnvInfo
 from envs.evaluation import evaluate
@@ -47,8 +54,7 @@ class SessionBatch:
         self.rng = torch.Generator(device=device)
         self.rng.manual_seed(seed)
         kinds = team_kinds(cfg.team, cfg.learner.kind, info.n_agents, info.name)
-        self.learners = [make_learner(k, cfg.learner, info.obs_cardinality, info.n_actions[i], info.gamma, sessions,
-                                      device, self.rng) for i, k in enumerate(kinds)]
+        self.learners = make_team(kinds, cfg.learner, info, sessions, device, self.rng, seed)
         if pretrained is not None:
             self.learners[cfg.pretrain_agent].transplant(pretrained)
         self.protocol = AdvisingProtocol(self.learners, sessions, cfg.budget, cfg.cost, cfg.priority, True, None,
@@ -82,21 +88,29 @@ class SessionBatch:
         return env
 
     # ------------------------------------------------------------------ values
-    def values(self, obs_index: torch.Tensor, pairs) -> tuple[torch.Tensor, torch.Tensor]:
+    def values(self, td, pairs, after_step: bool = False) -> tuple[torch.Tensor, torch.Tensor]:
         """Own values [B, n, A] and each pair's teacher values at the student's observation [B, P, A] (zero-padded,
-        the teacher's restricted to the actions both have)."""
-        B, A = obs_index.shape[0], self.info.max_actions
+        the teacher's restricted to the actions both have), at the step's observations or, ``after_step``, at its
+        next ones (``td["next"]``)."""
+        team = recurrent_team(self.learners)
+        if team is not None and after_step:
+            shifted = team.next_values(td)
+            value = lambda j, i: shifted[(i - j) % self.info.n_agents][:, j, : self.info.n_actions[j]]  # noqa: E731
+        else:
+            index = team_obs(td.get("next") if after_step else td)
+            value = lambda j, i: self.learners[j].q_values(index[:, i], of=i)  # noqa: E731
+        B, A = td.batch_size[0], self.info.max_actions
         own = torch.zeros(B, self.info.n_agents, A, device=self.device)
         for i, lrn in enumerate(self.learners):
-            own[:, i, : lrn.n_actions] = lrn.q_values(obs_index[:, i])
+            own[:, i, : lrn.n_actions] = value(i, i)
         teacher = torch.zeros(B, len(pairs), A, device=self.device)
         for p, (i, j) in enumerate(pairs):
             common = min(self.learners[i].n_actions, self.learners[j].n_actions)
-            teacher[:, p, :common] = self.learners[j].q_values(obs_index[:, i])[:, :common]
+            teacher[:, p, :common] = value(j, i)[:, :common]
         return own, teacher
 
     def greedy_policy(self, td):
-        td.set((GROUP, "action"), team_act(self.learners, td.get((GROUP, "observation_index")), False))
+        td.set((GROUP, "action"), team_actions(self.learners, td, False))
         return td
 
     def greedy_return(self, env, seed) -> torch.Tensor:
@@ -116,10 +130,10 @@ class SessionBatch:
         """Act (advised by LeCTR's ``policies`` or a heuristic adviser), step, update the learners; with
         ``learn_advisers``, also train the advising policies."""
         td, cfg = self.td, self.cfg
-        obs = td.get((GROUP, "observation_index"))
-        intended = team_act(self.learners, obs, True)
+        intended = team_actions(self.learners, td, True)
+        obs = team_obs(td)
         if isinstance(policies, AdvisingPolicies):
-            own, teach = self.values(obs, policies.pairs)
+            own, teach = self.values(td, policies.pairs)
             s_obs, p_obs = policies.meta_obs(td.get((GROUP, "observation")), own, teach)
             request, advice = policies.sample(s_obs, p_obs, self.rng, self.meta_epsilon)
             adviser = MetaActions(request, advice, policies.pairs, policies.A)
@@ -129,20 +143,18 @@ class SessionBatch:
         self._count(obs, step)
         td.set((GROUP, "action"), step.action)
         out, self.td = self.env.step_and_maybe_reset(td)
-        transitions = learner_transitions(out, self.info.n_agents)
+        transitions = team_transitions(self.learners, out)
         if not learn_advisers:
-            self._update_learners(transitions)
+            team_learn(self.learners, out)
             return {}
         if self.meta_reward is None:
             raise RuntimeError("this session batch was built without a meta-reward (measure=False)")
         experience = StepExperience(self.learners, obs, intended, step, transitions)
         before = self.meta_reward.before(experience)
-        self._update_learners(transitions)
+        team_learn(self.learners, out)
         reward = self.meta_reward.after(experience, before) - cfg.cost * step.advised.float().sum(1)
-        nxt = out.get("next")
-        next_obs = nxt.get((GROUP, "observation_index"))
-        own2, teach2 = self.values(next_obs, policies.pairs)
-        s_next, p_next = policies.meta_obs(nxt.get((GROUP, "observation")), own2, teach2)
+        own2, teach2 = self.values(out, policies.pairs, after_step=True)
+        s_next, p_next = policies.meta_obs(out.get(("next", GROUP, "observation")), own2, teach2)
         self.pending.append((s_obs, p_obs, request, advice, reward, s_next, p_next))
         logs = {"meta_reward": float(reward.mean())}
         if len(self.pending) >= cfg.update_every:
@@ -160,13 +172,13 @@ class SessionBatch:
         optimal = self.env.optimal_actions() if hasattr(self.env, "optimal_actions") else None
         for i, student in enumerate(self.learners):
             a = step.action[:, i]
-            own = student.q_values(obs[:, i])
+            own = student.q_values(obs[:, i], of=i)
             told = advised[:, i] & (own.max(-1).values > own.min(-1).values)  # a greedy action to agree with
             c["student_told"] += told.sum()
             c["agree_student"] += (told & (_value_of(own, a) == own.max(-1).values)).sum()
             for j, teacher in enumerate(self.learners):
                 if j != i:
-                    q = teacher.q_values(obs[:, i])[:, : min(student.n_actions, teacher.n_actions)]
+                    q = teacher.q_values(obs[:, i], of=i)[:, : min(student.n_actions, teacher.n_actions)]
                     told = advised[:, i] & (step.teacher[:, i] == j) & (q.max(-1).values > q.min(-1).values)
                     c["teacher_told"] += told.sum()
                     c["agree_teacher"] += (told & (_value_of(q, a) == q.max(-1).values)).sum()
@@ -185,7 +197,3 @@ class SessionBatch:
                 "agree_teacher_greedy": share("agree_teacher", "teacher_told"),
                 "agree_student_greedy": share("agree_student", "student_told"),
                 "agree_optimal": share("agree_optimal", "advised") if c["knows_optimal"] else float("nan")}
-
-    def _update_learners(self, transitions) -> None:
-        for lrn, t in zip(self.learners, transitions, strict=True):
-            lrn.update(*t)
