@@ -226,13 +226,7 @@ class DecHDRQN(Algorithm):
     def learn(self, td: TensorDictBase) -> dict[str, float | list[float]]:
         """One step of every session's episodes; returns each statistic's mean over this step's updates, per
         session (None for a session without updates; plain numbers when the job has one session)."""
-        self.frames += td.batch_size[0] // self.K
-        nxt = td.get("next")
-        self.buffer.add(
-            td.get((GROUP, "observation")), td.get((GROUP, "action")), nxt.get((GROUP, "reward")).squeeze(-1),
-            nxt.get((GROUP, "observation")), nxt.get((GROUP, "terminated")).squeeze(-1), nxt.get("done").view(-1),
-            torch.cat([td.get((GROUP, "rnn_h")), td.get((GROUP, "rnn_c"))], -1) if self.config.burn_in else None,
-        )
+        self.store(td)
         finished = self.buffer.finished()
         B = int(self.config.num_envs)
         for k, c in enumerate(self.configs):
@@ -254,6 +248,16 @@ class DecHDRQN(Algorithm):
         out = {key: [m if n else None for m, n in zip(means[i], counts.tolist(), strict=True)]  # None: no update
                for i, key in enumerate(("loss", "td_error", "q"))}
         return self._per_run(out)
+
+    def store(self, td: TensorDictBase) -> None:
+        """Count the step's frames and add its transitions to the CERT buffers (no update)."""
+        self.frames += td.batch_size[0] // self.K
+        nxt = td.get("next")
+        self.buffer.add(
+            td.get((GROUP, "observation")), td.get((GROUP, "action")), nxt.get((GROUP, "reward")).squeeze(-1),
+            nxt.get((GROUP, "observation")), nxt.get((GROUP, "terminated")).squeeze(-1), nxt.get("done").view(-1),
+            torch.cat([td.get((GROUP, "rnn_h")), td.get((GROUP, "rnn_c"))], -1) if self.config.burn_in else None,
+        )
 
     def _per_run(self, out: dict[str, list]) -> dict:
         """Per-session lists as they are, or plain values when the job has one session."""

@@ -15,7 +15,9 @@ TensorDict (``("agents", "rnn_h" | "rnn_c" | "shadow_h" | "shadow_c")``, zeroed 
 evaluation and rollout batches each keep their own. Values read after a gradient step are recomputed with the new
 parameters at the same observation and entering state (VEG's "after").
 
-Learning is Dec-HDRQN's on the executed (possibly advised) actions. The visit counts and |δ| averages the AdHoc
+Learning is Dec-HDRQN's on the executed (possibly advised) actions, with one batched gradient step for all sessions
+that have warmed up every 1 / ``updates_per_frame`` steps (the sessions' steps kept in phase, so that a batch of S
+sessions costs one update, not one per session whose warm-up ended on another step). The visit counts and |δ| averages the AdHoc
 advisers read are kept per observation index where the domain has one; δ_t = r_t + γ(1 − d_t) max_a Q(o_{t+1},
 h_t) − Q(o_t, h_{t−1})[a_t] of the agent's own stream, with the parameters before the step's update.
 """
@@ -62,6 +64,7 @@ class RecurrentTeam:
         self.info, self.n, self.S, self.device = info, info.n_agents, sessions, torch.device(device)
         self.rng = generator
         self.version = 0  # gradient steps so far (values cached at an older version are recomputed)
+        self.credit = 0.0  # updates owed (updates_per_frame per frame of a session)
         self._step: tuple | None = None  # (observations, reset, entering states) of the last observed batch
         self._values: tuple[int, list[torch.Tensor]] | None = None
         self._staged: TensorDictBase | None = None
@@ -173,9 +176,15 @@ class RecurrentTeam:
         for i, lrn in enumerate(self.learners):
             if index is not None and lrn.tracks_confidence:
                 lrn._record(lrn._rows(index[:, i]), delta[:, i])
-        updates = sum(self.core.updates)
-        self.core.learn(td)
-        self.version += sum(self.core.updates) - updates
+        core = self.core
+        core.store(td)
+        self.credit += td.batch_size[0] // self.S * core.config.updates_per_frame
+        while self.credit >= 1.0:  # one batched step for every session that has warmed up, all in phase
+            self.credit -= 1.0
+            active = [f >= core.config.warmup_episodes for f in core.buffer.finished()]
+            if any(active):
+                core.update(active)
+                self.version += 1
         for lrn in self.learners:
             lrn.frames = self.core.frames
         return float(delta.abs().mean())
@@ -191,12 +200,12 @@ class RecurrentTeam:
         self.core.restart_episodes()
 
     def state_dict(self) -> dict:
-        return {"core": self.core.state_dict(), "version": self.version,
+        return {"core": self.core.state_dict(), "version": self.version, "credit": self.credit,
                 "learners": [TaskLearner.state_dict(lrn) for lrn in self.learners]}
 
     def load_state_dict(self, state: dict) -> None:
         self.core.load_state_dict(state["core"])
-        self.version = int(state["version"])
+        self.version, self.credit = int(state["version"]), float(state["credit"])
         for lrn, s in zip(self.learners, state["learners"], strict=True):
             TaskLearner.load_state_dict(lrn, s)
 
