@@ -245,3 +245,20 @@ def test_a_target_entropy_keeps_the_actors_from_collapsing():
     held, held_bonus = teacher_entropy(0.6)
     assert free < 0.2 * largest and free_bonus == 0.0
     assert abs(held - 0.6 * largest) < 0.15 * largest and held_bonus > 0
+
+
+def test_an_equivariant_teacher_relabels_its_advice_with_the_actions():
+    pol = AdvisingPolicies(2, 4, (3, 3), hidden=16, teacher_head="equivariant")
+    g = torch.Generator().manual_seed(0)
+    s, p = torch.rand(64, 2, pol.student_dim, generator=g), torch.rand(64, 2, pol.pair_dim, generator=g)
+    perm = torch.tensor([2, 0, 1])
+    relabelled = p.clone()
+    relabelled[..., 4:7], relabelled[..., 7:10] = p[..., 4:7][..., perm], p[..., 7:10][..., perm]
+    _, t = pol.logits(s, p)
+    _, t_relabelled = pol.logits(s, relabelled)
+    assert torch.allclose(t_relabelled[..., :3], t[..., :3][..., perm], atol=1e-6)  # advice follows the relabelling
+    assert torch.allclose(t_relabelled[..., 3], t[..., 3], atol=1e-6)  # and "no advice" does not move
+    labels = AdvisingPolicies(2, 4, (3, 3), hidden=16)
+    _, u = labels.logits(s, p)
+    _, u_relabelled = labels.logits(s, relabelled)
+    assert not torch.allclose(u_relabelled[..., :3], u[..., :3][..., perm], atol=1e-3)  # a label head need not

@@ -11,7 +11,14 @@ Meta-actions: student i ∈ {no request, request}; teacher of pair p ∈ {advise
 restricted to the actions both agents have. Actors see only their own meta-observation; the critic
 Q̃(õ_all, ã_all) sees every pair's meta-observation and every meta-action, and is trained by TD on the team's
 meta-reward with discount γ̃ (:class:`CentralizedCriticTD`, a TorchRL ``LossModule`` whose target copy TorchRL's
-``SoftUpdate`` moves by Polyak averaging). Each actor follows the counterfactual advantage
+``SoftUpdate`` moves by Polyak averaging).
+
+Teacher heads (``teacher_head``): ``labels`` — an MLP from õ_p to one logit per action label and one for no advice;
+``equivariant`` — one shared scorer per teacher gives action a the logit g(c, φ_a) from a permutation-invariant
+context c = [o_i, max/mean/min of Q_i and Q_j] and action a's own features φ_a = [Q_i(a), Q_j(a), Q_i(a) − max Q_i,
+Q_j(a) − max Q_j, 1[a = argmax Q_i], 1[a = argmax Q_j]], and no advice the logit h(c). Relabelling the actions then
+relabels the advice the same way: a constant label or a per-cell answer key cannot be represented, only advice that
+reads the values (this project's design, against memorizing; the thesis's actors take õ_p whole). Each actor follows the counterfactual advantage
 (COMA): A_k = Q̃(õ, ã) − Σ_a π_k(a|õ_k) Q̃(õ, (a, ã_−k)), with an entropy bonus so that advising does not collapse
 early.
 """
@@ -77,6 +84,10 @@ class LectrConfig:
     randomize: bool = param(True, "meta-train and meta-test on the domain's task family: per-session permuted "
                                   "action labels (where the agents share one action space) and mirrored layouts "
                                   "(Hallway, Room), on top of env.family; the held-out tasks are the meta-test's")
+    teacher_head: str = param("labels", "labels: an MLP from the pair's meta-observation to a logit per action label; "
+                                        "equivariant: a shared scorer of each action's own values (advice cannot "
+                                        "favour a label, only what the values say of it)",
+                              choices=("labels", "equivariant"))
     target_tau: float = param(0.01, "Polyak rate of the critic's target copy", gt=0.0, le=1.0)
     actor_gradient: str = param("expected", "expected: each actor ascends Σ_a π(a) A(a) over all its meta-actions "
                                             "(the counterfactual values are computed for each anyway); sampled: "
@@ -131,6 +142,32 @@ def mlp(inputs: int, hidden: int, outputs: int) -> nn.Sequential:
                          nn.Linear(hidden, outputs))
 
 
+ACTION_FEATURES = 6
+
+
+class EquivariantTeacher(nn.Module):
+    """A teacher's advice logits [B, A+1] from a pair meta-observation [B, d + 2A + n] (see the module docstring)."""
+
+    def __init__(self, obs_dim: int, n_actions: int, hidden: int):
+        super().__init__()
+        self.d, self.A = obs_dim, n_actions
+        context = obs_dim + 6
+        self.score = mlp(context + ACTION_FEATURES, hidden, 1)
+        self.silent = mlp(context, hidden, 1)
+
+    def forward(self, pair_obs: torch.Tensor) -> torch.Tensor:
+        d, A = self.d, self.A
+        obs, q_s, q_t = pair_obs[:, :d], pair_obs[:, d : d + A], pair_obs[:, d + A : d + 2 * A]
+        stats = [f(q) for q in (q_s, q_t) for f in (lambda x: x.max(-1).values, lambda x: x.mean(-1),
+                                                     lambda x: x.min(-1).values)]
+        context = torch.cat([obs, torch.stack(stats, -1)], -1)
+        best_s, best_t = q_s.max(-1, keepdim=True).values, q_t.max(-1, keepdim=True).values
+        per_action = torch.stack([q_s, q_t, q_s - best_s, q_t - best_t, (q_s == best_s).float(),
+                                  (q_t == best_t).float()], -1)  # [B, A, features]
+        x = torch.cat([context.unsqueeze(1).expand(-1, A, -1), per_action], -1)
+        return torch.cat([self.score(x).squeeze(-1), self.silent(context)], -1)
+
+
 class CentralizedCriticTD(LossModule):
     """The centralized critic's TD loss, (Q̃(x) − (r̃ + γ̃ Q̄(x′)))², with TorchRL's target-parameter copy Q̄."""
 
@@ -159,7 +196,7 @@ class AdvisingPolicies(nn.Module):
     def __init__(self, n_agents: int, obs_dim: int, n_actions: tuple[int, ...], hidden: int = 64,
                  actor_lr: float = 3e-4, critic_lr: float = 1e-3, meta_gamma: float = 0.9, entropy: float = 0.01,
                  target_tau: float = 0.01, normalize_advantages: bool = True, actor_gradient: str = "expected",
-                 entropy_dual_lr: float = 0.01):
+                 entropy_dual_lr: float = 0.01, teacher_head: str = "labels"):
         super().__init__()
         self.normalize_advantages, self.actor_gradient = normalize_advantages, actor_gradient
         n, A = n_agents, max(n_actions)
@@ -172,7 +209,10 @@ class AdvisingPolicies(nn.Module):
         self.dual_lr = entropy_dual_lr
         self.student_dim, self.pair_dim = obs_dim + A, obs_dim + 2 * A + n
         self.students = nn.ModuleList(mlp(self.student_dim, hidden, 2) for _ in range(n))
-        self.teachers = nn.ModuleList(mlp(self.pair_dim, hidden, A + 1) for _ in range(n))  # one per teacher
+        self.teacher_head = teacher_head
+        self.teachers = nn.ModuleList(  # one per teacher
+            EquivariantTeacher(obs_dim, A, hidden) if teacher_head == "equivariant" else mlp(self.pair_dim, hidden, A + 1)
+            for _ in range(n))
         critic_in = P * self.pair_dim + n * 2 + P * (A + 1)
         self.critic_td = CentralizedCriticTD(mlp(critic_in, 2 * hidden, 1), meta_gamma)
         self.target_updater = SoftUpdate(self.critic_td, tau=target_tau)
@@ -303,4 +343,4 @@ class AdvisingPolicies(nn.Module):
 def make_policies(cfg: LectrConfig, info: EnvInfo, device) -> AdvisingPolicies:
     return AdvisingPolicies(info.n_agents, info.obs_dim, info.n_actions, cfg.hidden, cfg.actor_lr, cfg.critic_lr,
                             cfg.meta_gamma, cfg.entropy, cfg.target_tau, cfg.normalize_advantages,
-                            cfg.actor_gradient, cfg.entropy_dual_lr).to(device)
+                            cfg.actor_gradient, cfg.entropy_dual_lr, cfg.teacher_head).to(device)
