@@ -20,6 +20,7 @@ from algorithms.teaching.controls import (
     best_fixed_action,
     constant_success,
 )
+from algorithms.teaching.baselines import make_heuristic
 from algorithms.teaching.lectr.meta_rewards import JointValueGain, StepExperience, TDGain, ValueEstimationGain
 from algorithms.teaching.lectr.policies import AdvisingPolicies
 from algorithms.teaching.lectr.probe import probe
@@ -262,3 +263,20 @@ def test_an_equivariant_teacher_relabels_its_advice_with_the_actions():
     _, u = labels.logits(s, p)
     _, u_relabelled = labels.logits(s, relabelled)
     assert not torch.allclose(u_relabelled[..., :3], u[..., :3][..., perm], atol=1e-3)  # a label head need not
+
+
+@pytest.mark.parametrize("streams, same", [("separate", True), ("shared", False)])
+def test_silent_advisers_leave_the_learners_random_numbers_alone_with_separate_streams(streams, same):
+    exp = validate(smoke_config({"name": "hallway", "length": 4}, {"name": "lectr", "random_streams": streams}))
+    policies = AdvisingPolicies(2, exp.info.obs_dim, exp.info.n_actions, hidden=8)
+    with torch.no_grad():  # students that never request
+        for net in policies.students:
+            net[-1].weight.zero_()
+            net[-1].bias.copy_(torch.tensor([50.0, -50.0]))
+    silent, alone = (SessionBatch(exp.algo, exp.env, exp.info, 8, 3, "cpu", measure=False) for _ in range(2))
+    for _ in range(300):
+        silent.step(policies, learn_advisers=False)
+        alone.step(make_heuristic("no_teaching", None, exp.info, 8, alone.adviser_rng, "cpu"), learn_advisers=False)
+    assert silent.protocol.counts["requested"].sum() == 0
+    tables_equal = all(torch.equal(a.q, b.q) for a, b in zip(silent.learners, alone.learners, strict=True))
+    assert tables_equal == same  # shared: the meta-actions' draws shift the learners' exploration

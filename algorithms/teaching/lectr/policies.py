@@ -88,6 +88,11 @@ class LectrConfig:
                                         "equivariant: a shared scorer of each action's own values (advice cannot "
                                         "favour a label, only what the values say of it)",
                               choices=("labels", "equivariant"))
+    random_streams: str = param("shared", "shared: the advisers (LeCTR's meta-actions, heuristics, controls) draw "
+                                          "from the sessions' generator, as the learners do; separate: from one of "
+                                          "their own, so that on the same seeds every method's learners see the "
+                                          "same random numbers until advice changes what they do",
+                                choices=("shared", "separate"))
     target_tau: float = param(0.01, "Polyak rate of the critic's target copy", gt=0.0, le=1.0)
     actor_gradient: str = param("expected", "expected: each actor ascends Σ_a π(a) A(a) over all its meta-actions "
                                             "(the counterfactual values are computed for each anyway); sampled: "

@@ -194,9 +194,10 @@ class LectrProcedure(Procedure):
             if method == "lectr":
                 policies = self.policies
             elif method in CONTROLS:
-                policies = make_control(method, self.fixed_action, batch.rng)
+                policies = make_control(method, self.fixed_action, batch.adviser_rng)
             else:
-                policies = make_heuristic(method, None, self.info, cfg.test_sessions, batch.rng, self.device)
+                policies = make_heuristic(method, None, self.info, cfg.test_sessions, batch.adviser_rng,
+                                          self.device)
             frames, rows = [0], [batch.evaluate()]
             advice = [batch.protocol.metrics()]
             for t in range(1, cfg.test_frames + 1):

@@ -7,7 +7,9 @@ measures the step's meta-reward around that update (``meta_rewards.py``), stores
 trains the advising policies every ``update_every`` steps. Where the domain draws a task per session
 (``envs/task_family.py``), the evaluation and rollout batches play each session's own task. ``diagnostics()``: what
 the advising did since the batch began (rates per student and step; agreement of advice with the teacher's greedy
-action, the student's greedy action and, where the domain knows it, an optimal action).
+action, the student's greedy action and, where the domain knows it, an optimal action). With
+``random_streams=separate`` the advisers draw from a generator of their own, so that on the same seed the learners of
+every method see the same random numbers until advice changes what they do.
 """
 
 from __future__ import annotations
@@ -36,6 +38,7 @@ from envs import make_env
 from envs.base import GROUP, EnvInfo
 from envs.evaluation import evaluate
 
+ADVISER_SEED_OFFSET = 7_919_000  # the advisers' generator under random_streams=separate: seed + this
 DIAGNOSTICS = ("student_steps", "requested", "advised", "teacher_told", "agree_teacher", "student_told",
                "agree_student", "agree_optimal", "knows_optimal")
 
@@ -51,8 +54,12 @@ class SessionBatch:
     def __init__(self, cfg: LectrConfig, env_cfg, info: EnvInfo, sessions: int, seed: int, device,
                  pretrained: dict | None = None, measure: bool = True):
         self.cfg, self.info, self.B, self.device = cfg, info, sessions, device
-        self.rng = torch.Generator(device=device)
+        self.rng = torch.Generator(device=device)  # the learners' (and the environment's resets') random numbers
         self.rng.manual_seed(seed)
+        self.adviser_rng = self.rng  # the advisers': meta-actions, heuristics, controls
+        if cfg.random_streams == "separate":
+            self.adviser_rng = torch.Generator(device=device)
+            self.adviser_rng.manual_seed(seed + ADVISER_SEED_OFFSET)
         kinds = team_kinds(cfg.team, cfg.learner.kind, info.n_agents, info.name)
         self.learners = make_team(kinds, cfg.learner, info, sessions, device, self.rng, seed)
         if pretrained is not None:
@@ -135,7 +142,7 @@ class SessionBatch:
         if isinstance(policies, AdvisingPolicies):
             own, teach = self.values(td, policies.pairs)
             s_obs, p_obs = policies.meta_obs(td.get((GROUP, "observation")), own, teach)
-            request, advice = policies.sample(s_obs, p_obs, self.rng, self.meta_epsilon)
+            request, advice = policies.sample(s_obs, p_obs, self.adviser_rng, self.meta_epsilon)
             adviser = MetaActions(request, advice, policies.pairs, policies.A)
         else:
             adviser = policies
@@ -160,7 +167,7 @@ class SessionBatch:
         if len(self.pending) >= cfg.update_every:
             batch = [torch.cat(parts) for parts in zip(*self.pending, strict=True)]
             self.pending.clear()
-            logs.update(policies.update(*batch, generator=self.rng))
+            logs.update(policies.update(*batch, generator=self.adviser_rng))
         return logs
 
     def _count(self, obs: torch.Tensor, step) -> None:
