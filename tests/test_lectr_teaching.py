@@ -13,6 +13,7 @@ from torch import nn
 
 from algorithms.tabular.learners import LearnerConfig, TabularQLearner
 from algorithms.teaching.advising import AdviceStep
+from algorithms.teaching.baselines import make_heuristic
 from algorithms.teaching.controls import (
     FixedAdvice,
     RandomAdvice,
@@ -20,7 +21,6 @@ from algorithms.teaching.controls import (
     best_fixed_action,
     constant_success,
 )
-from algorithms.teaching.baselines import make_heuristic
 from algorithms.teaching.lectr.meta_rewards import JointValueGain, StepExperience, TDGain, ValueEstimationGain
 from algorithms.teaching.lectr.policies import AdvisingPolicies
 from algorithms.teaching.lectr.probe import probe
