@@ -22,9 +22,9 @@ from algorithms.teaching.controls import (
     constant_success,
 )
 from algorithms.teaching.lectr.meta_rewards import JointValueGain, StepExperience, TDGain, ValueEstimationGain
-from algorithms.teaching.lectr.policies import AdvisingPolicies
+from algorithms.teaching.lectr.policies import AdvisingPolicies, make_policies
 from algorithms.teaching.lectr.probe import probe
-from algorithms.teaching.lectr.procedure import LectrProcedure
+from algorithms.teaching.lectr.procedure import LectrProcedure, load_advisers
 from algorithms.teaching.lectr.sessions import SessionBatch
 from dectl.context import RunContext
 from dectl.schema import ConfigError
@@ -280,3 +280,21 @@ def test_silent_advisers_leave_the_learners_random_numbers_alone_with_separate_s
     assert silent.protocol.counts["requested"].sum() == 0
     tables_equal = all(torch.equal(a.q, b.q) for a, b in zip(silent.learners, alone.learners, strict=True))
     assert tables_equal == same  # shared: the meta-actions' draws shift the learners' exploration
+
+
+@pytest.mark.parametrize("head", ["equivariant", "labels"])
+def test_advisers_meta_trained_on_permuted_labels_follow_q_teacher_with_the_equivariant_head(head, tmp_path):
+    algo = {"name": "lectr", "teacher_head": head, "sessions": 16, "rounds": 4, "session_frames": 400,
+            "entropy_rounds": 2, "explore_rounds": 2, "test_sessions": 2, "test_frames": 50, "eval_every": 50,
+            "compare": ["no_teaching"]}
+    exp = validate(smoke_config({"name": "hallway", "length": 4}, algo))  # randomize: permuted labels, mirrors
+    run_experiment(exp, tmp_path)
+    policies = make_policies(exp.algo, exp.info, torch.device("cpu"))
+    untrained = probe(policies, exp.info.n_actions)
+    load_advisers(tmp_path, policies)
+    trained = probe(policies, exp.info.n_actions)
+    if head == "equivariant":  # advice on argmax Q_T, also when Q_T's entries are shuffled; no favourite label
+        assert all(r["follows_permuted"] > 0.5 and r["fixed_share"] < 0.4 for r in trained), trained
+        assert all(abs(r["follows_permuted"] - r["chance"]) < 0.05 for r in untrained)  # learned, not built in
+    else:  # the label head, meta-trained alike, answers one label whatever Q_T says
+        assert any(r["fixed_share"] > 0.9 and abs(r["follows_permuted"] - r["chance"]) < 0.05 for r in trained)

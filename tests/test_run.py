@@ -17,6 +17,7 @@ from conftest import ROOT, run_cli, run_killed_in_checkpoint, smoke_config
 from omegaconf import OmegaConf
 
 from algorithms import ALGORITHMS
+from algorithms.teaching.baselines import HEURISTICS
 from dectl import checkpoint
 from dectl.outputs import read_metrics
 from dectl.schema import ConfigError
@@ -46,13 +47,14 @@ SMOKE_ALGO = {name: {"num_envs": 4, "batch_size": 8, "buffer_episodes": 16, "war
 SMOKE_LECTR = {"sessions": 4, "rounds": 1, "session_frames": 60, "test_sessions": 2, "test_frames": 60,
                "eval_every": 20, "eval_episodes": 2}
 SMOKE_ALGO["lectr"] = SMOKE_LECTR
+TABULAR_TEAMS = {*HEURISTICS, "lectr"}
 SMOKE_ALGO["distill"] = {"store_episodes": 8, "specialist": {"name": "dec_hdrqn", **SMOKE_ALGO["dec_hdrqn"]}}
 
 
 def _refusal(algo: str, env: dict) -> str | None:
     """The start-up error an algorithm × environment pair gets (None: it runs)."""
-    if ALGORITHMS[algo].needs_discrete_observations and env["name"] in ("pettingzoo", "highway", "intersection",
-                                                                        "multitask"):
+    tabular = ALGORITHMS[algo].needs_discrete_observations or algo in TABULAR_TEAMS  # teams: tabular by default
+    if tabular and env["name"] in ("pettingzoo", "highway", "intersection", "multitask"):
         return f"algo={algo} .*needs discrete observations"
     if algo == "distill" and env["name"] != "multitask":
         return "algo=distill distils a family of tasks"
