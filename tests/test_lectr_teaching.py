@@ -273,9 +273,9 @@ def test_silent_advisers_leave_the_learners_random_numbers_alone_with_separate_s
         for net in policies.students:
             net[-1].weight.zero_()
             net[-1].bias.copy_(torch.tensor([50.0, -50.0]))
-    silent, alone = (SessionBatch(exp.algo, exp.env, exp.info, 8, 3, "cpu", measure=False) for _ in range(2))
-    for _ in range(300):
-        silent.step(policies, learn_advisers=False)
+    silent, alone = (SessionBatch(exp.algo, exp.env, exp.info, 8, 3, "cpu") for _ in range(2))
+    for t in range(300):
+        silent.step(policies, learn_advisers=t < 40)  # the advisers' updates draw random numbers too
         alone.step(make_heuristic("no_teaching", None, exp.info, 8, alone.adviser_rng, "cpu"), learn_advisers=False)
     assert silent.protocol.counts["requested"].sum() == 0
     tables_equal = all(torch.equal(a.q, b.q) for a, b in zip(silent.learners, alone.learners, strict=True))

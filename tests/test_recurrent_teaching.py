@@ -15,7 +15,7 @@ from algorithms.tabular.learners import DrqnConfig, LearnerConfig
 from algorithms.teaching.advising import AdvisingProtocol
 from algorithms.teaching.baselines import HEURISTICS
 from algorithms.teaching.heuristics import NoTeaching
-from algorithms.teaching.lectr.policies import LectrConfig
+from algorithms.teaching.lectr.policies import AdvisingPolicies, LectrConfig
 from algorithms.teaching.lectr.sessions import SessionBatch
 from algorithms.teaching.team import check_team_env
 from dectl.outputs import read_metrics
@@ -123,7 +123,8 @@ def test_every_heuristic_and_lectr_run_with_recurrent_learners_on_mast(name, tmp
 def test_recurrent_teams_resume_exactly(tmp_path):
     def cfg(frames):
         return smoke_config({"name": "mast", "grid": 3, "horizon": 25},
-                            {"name": "adhoc_td", "sessions": 2, "learner": {"kind": "drqn", "drqn": FAST}},
+                            {"name": "adhoc_td", "sessions": 2,  # a fractional update credit at checkpoints
+                             "learner": {"kind": "drqn", "drqn": {**FAST, "updates_per_frame": 0.3}}},
                             frames=frames, eval_every=50, eval_episodes=2, checkpoint_every=50)
 
     run_experiment(validate(cfg(100)), tmp_path / "split")
@@ -185,3 +186,33 @@ def test_the_protocol_and_lectrs_meta_observations_read_the_students_history():
     batch.learners = team.learners
     own, teacher = batch.values(td, [(0, 1), (1, 0)])
     assert torch.equal(own[:, 0], team.q(0, 0)) and torch.equal(teacher[:, 0], team.q(1, 0))
+
+
+@pytest.mark.parametrize("kind", ["q", "drqn"])
+def test_the_next_meta_observation_is_what_the_next_step_observes(kind):
+    exp = validate(smoke_config({"name": "mast", "grid": 3}, {"name": "lectr", "update_every": 100,
+                                                              "learner": {"kind": kind, "drqn": FAST}}))
+    batch = SessionBatch(exp.algo, exp.env, exp.info, 4, 0, "cpu")
+    policies = AdvisingPolicies(2, exp.info.obs_dim, exp.info.n_actions, hidden=8)
+    for _ in range(12):
+        continuing = ~batch.td.get("is_init").view(-1)  # sessions whose step continues the previous one's episode
+        batch.step(policies, learn_advisers=True)
+        if len(batch.pending) >= 2 and continuing.any():
+            (*_, s_next, p_next), (s_obs, p_obs, *_) = batch.pending[-2], batch.pending[-1]
+            assert torch.allclose(s_next[continuing], s_obs[continuing], atol=1e-6)
+            assert torch.allclose(p_next[continuing], p_obs[continuing], atol=1e-6)
+
+
+def test_recurrent_td_errors_and_confidence_follow_the_transition():
+    env, team = mast_team()
+    td = env.reset()
+    td.set((GROUP, "action"), team.act(td, explore=True))
+    out, _ = env.step_and_maybe_reset(td)
+    team.learn(out)
+    assert all(lrn.visits.sum() == 2 for lrn in team.learners)  # one visit per session, at its observation index
+    terminal = out.clone()
+    terminal.set(("next", GROUP, "terminated"), torch.ones_like(out.get(("next", GROUP, "terminated"))))
+    team.stage(terminal)
+    reward = out.get(("next", GROUP, "reward"))[..., 0]
+    taken = team.values()[0].gather(-1, out.get((GROUP, "action")).unsqueeze(-1)).squeeze(-1)
+    assert torch.allclose(team.td_errors(), reward - taken)  # no bootstrap past a terminal step

@@ -60,7 +60,8 @@ class RecurrentTeam:
                               target_update_every=d.target_update_every)
         with torch.random.fork_rng(devices=[]):  # the sessions' network initialisation seeds the global generator
             self.core = DecHDRQN(core, info, device, seed,
-                                 sessions=[Session(f"session={k}", seed + k, core) for k in range(sessions)])
+                                 sessions=[Session(f"session={k}", seed * sessions + k, core)
+                                           for k in range(sessions)])  # distinct over consecutive seeds
         self.info, self.n, self.S, self.device = info, info.n_agents, sessions, torch.device(device)
         self.rng = generator
         self.version = 0  # gradient steps so far (values cached at an older version are recomputed)

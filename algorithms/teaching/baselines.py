@@ -17,7 +17,7 @@ from tensordict import TensorDictBase
 from torchrl.data import Categorical
 
 from algorithms.base import Algorithm
-from algorithms.tabular.learners import LearnerConfig, check_team, team_kinds
+from algorithms.tabular.learners import RECURRENT_KINDS, LearnerConfig, check_team, team_kinds
 from algorithms.teaching.advising import Adviser, AdvisingProtocol
 from algorithms.teaching.heuristics import (
     AdHoc,
@@ -43,7 +43,7 @@ from algorithms.teaching.team import (
     team_state_dict,
 )
 from dectl.loading import load_object
-from dectl.schema import check_ranges, param, prob
+from dectl.schema import ConfigError, check_ranges, param, prob
 from envs.base import GROUP, EnvInfo
 
 
@@ -108,6 +108,9 @@ class TeachingAlgorithm(Algorithm):
     def check_config(cls, config: TeachingConfig, info: EnvInfo) -> None:
         kinds = team_kinds(config.team, config.learner.kind, info.n_agents, info.name)
         check_team_env(kinds, info, cls.name, cls.reads_observation_index)
+        if config.obs_map and kinds[0] in RECURRENT_KINDS:
+            raise ConfigError("algo.obs_map maps observation indices for tabular teachers; recurrent teachers read "
+                              "the student's observations themselves.")
 
     def make_adviser(self) -> Adviser:
         return make_heuristic(self.name, self.config, self.info, self.config.sessions, self.rng, self.device)

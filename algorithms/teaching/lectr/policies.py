@@ -160,13 +160,17 @@ class EquivariantTeacher(nn.Module):
         self.score = mlp(context + ACTION_FEATURES, hidden, 1)
         self.silent = mlp(context, hidden, 1)
 
-    def forward(self, pair_obs: torch.Tensor) -> torch.Tensor:
+    def forward(self, pair_obs: torch.Tensor, valid: torch.Tensor) -> torch.Tensor:
+        """``valid`` [A]: the actions both agents have (the padded ones enter no statistic)."""
         d, A = self.d, self.A
         obs, q_s, q_t = pair_obs[:, :d], pair_obs[:, d : d + A], pair_obs[:, d + A : d + 2 * A]
-        stats = [f(q) for q in (q_s, q_t) for f in (lambda x: x.max(-1).values, lambda x: x.mean(-1),
-                                                     lambda x: x.min(-1).values)]
+        count = valid.sum()
+        stats = []
+        for q in (q_s, q_t):
+            stats += [q.masked_fill(~valid, -torch.inf).max(-1).values, (q * valid).sum(-1) / count,
+                      q.masked_fill(~valid, torch.inf).min(-1).values]
         context = torch.cat([obs, torch.stack(stats, -1)], -1)
-        best_s, best_t = q_s.max(-1, keepdim=True).values, q_t.max(-1, keepdim=True).values
+        best_s, best_t = stats[0].unsqueeze(-1), stats[3].unsqueeze(-1)
         per_action = torch.stack([q_s, q_t, q_s - best_s, q_t - best_t, (q_s == best_s).float(),
                                   (q_t == best_t).float()], -1)  # [B, A, features]
         x = torch.cat([context.unsqueeze(1).expand(-1, A, -1), per_action], -1)
@@ -245,7 +249,11 @@ class AdvisingPolicies(nn.Module):
     def logits(self, student_obs: torch.Tensor, pair_obs: torch.Tensor):
         """Student logits [B, n, 2] and teacher logits [B, P, A+1] (invalid advice masked)."""
         s = torch.stack([net(student_obs[:, i]) for i, net in enumerate(self.students)], 1)
-        t = torch.stack([self.teachers[j](pair_obs[:, p]) for p, (_, j) in enumerate(self.pairs)], 1)
+        if self.teacher_head == "equivariant":
+            t = torch.stack([self.teachers[j](pair_obs[:, p], self.advice_valid[p, : self.A])
+                             for p, (_, j) in enumerate(self.pairs)], 1)
+        else:
+            t = torch.stack([self.teachers[j](pair_obs[:, p]) for p, (_, j) in enumerate(self.pairs)], 1)
         return s, t.masked_fill(~self.advice_valid, -1e9)
 
     @torch.no_grad()

@@ -351,7 +351,10 @@ class Lectr(Algorithm):
             raise ConfigError(f"algo.pretrain_agent ({cfg.pretrain_agent}) is not an agent of env={info.name} "
                               f"(0..{info.n_agents - 1}).")
         kinds = team_kinds(cfg.team, cfg.learner.kind, info.n_agents, info.name)
-        check_team_env(kinds, info, "lectr", needs_index=any(name in INDEXED for name in cfg.compare))
+        check_team_env(kinds, info, "lectr")
+        for name in cfg.compare:
+            if name in INDEXED:
+                check_team_env(kinds, info, f"{name} (in algo.compare)", needs_index=True)
         if cfg.pretrain_agent is not None and kinds[0] in RECURRENT_KINDS:
             raise ConfigError("algo.pretrain_agent transplants a tabular learner's tables; recurrent learners "
                               f"({kinds[0]}) cannot start pre-trained.")
