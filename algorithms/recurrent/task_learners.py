@@ -132,19 +132,24 @@ class RecurrentTeam:
             self._values = (self.version, values)
         return values
 
+    def pick(self, values: list[torch.Tensor], agent: int, of: int) -> torch.Tensor:
+        """[B, A_agent] agent's values at agent ``of``'s history, from per-shift ``values`` [B, n, A]."""
+        return values[(of - agent) % self.n][:, agent, : self.info.n_actions[agent]]
+
     def q(self, agent: int, of: int) -> torch.Tensor:
         """[B, A_agent] agent's values at agent ``of``'s current observation history."""
-        return self.values()[(of - agent) % self.n][:, agent, : self.info.n_actions[agent]]
+        return self.pick(self.values(), agent, of)
 
     @torch.no_grad()
-    def next_values(self, td: TensorDictBase) -> list[torch.Tensor]:
+    def next_values(self, td: TensorDictBase, own_only: bool = False) -> list[torch.Tensor]:
         """Per shift, [B, n, A]: values at the step's next observations (``td["next"]``), continuing the states that
-        ``observe`` wrote into ``td`` (no episode start: the terminal observation of an ending episode)."""
+        ``observe`` wrote into ``td`` (no episode start: the terminal observation of an ending episode);
+        ``own_only``: shift 0 alone (each agent at its own history)."""
         obs = td.get(("next", GROUP, "observation")).float()
         B, n = obs.shape[:2]
         states = self._states_in(td)
         no_reset = torch.zeros(B, n, dtype=torch.bool, device=self.device)
-        return [self._forward(obs.roll(-d, 1), no_reset, states[d])[0] for d in range(n)]
+        return [self._forward(obs.roll(-d, 1), no_reset, states[d])[0] for d in range(1 if own_only else n)]
 
     # ------------------------------------------------------------------ acting and learning
     @torch.no_grad()
@@ -165,7 +170,7 @@ class RecurrentTeam:
         nxt = td.get("next")
         reward, terminated = nxt.get((GROUP, "reward"))[..., 0], nxt.get((GROUP, "terminated"))[..., 0]
         valid = self.core._valid
-        target = self.next_values(td)[0].masked_fill(~valid, -torch.inf).max(-1).values
+        target = self.next_values(td, own_only=True)[0].masked_fill(~valid, -torch.inf).max(-1).values
         taken = self.values()[0].gather(-1, td.get((GROUP, "action")).unsqueeze(-1)).squeeze(-1)
         return reward + self.info.gamma * target * (~terminated).float() - taken
 

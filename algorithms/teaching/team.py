@@ -6,6 +6,8 @@ per-agent list and reaches the team through the functions here, which read a ste
 
 from __future__ import annotations
 
+import math
+
 import torch
 from tensordict import TensorDictBase
 
@@ -18,7 +20,6 @@ from algorithms.recurrent.task_learners import (
 )
 from algorithms.tabular.learners import (
     RECURRENT_KINDS,
-    TABULAR_KINDS,
     LearnerConfig,
     TaskLearner,
     make_learner,
@@ -44,12 +45,11 @@ def check_team_env(kinds: list[str], info: EnvInfo, algo: str, needs_index: bool
         if info.obs_cardinality * info.max_actions > MAX_TABLE_ENTRIES:
             raise ConfigError(f"algo={algo}: env={info.name} has {info.obs_cardinality:,} observations per agent, "
                               "too many for a Q table; set algo.learner.kind=drqn.")
-    elif needs_index and info.obs_cardinality is None:
-        raise ConfigError(f"algo={algo} keeps its statistics per observation, but env={info.name} has continuous "
-                          "observations.")
-    elif needs_index and info.obs_cardinality > MAX_CONFIDENCE_ROWS:
+    elif needs_index and (info.obs_cardinality or math.inf) > MAX_CONFIDENCE_ROWS:
+        observations = ("continuous observations" if info.obs_cardinality is None else
+                        f"{info.obs_cardinality:,} observations per agent (at most {MAX_CONFIDENCE_ROWS:,})")
         raise ConfigError(f"algo={algo} keeps its statistics per observation, but env={info.name} has "
-                          f"{info.obs_cardinality:,} observations per agent (at most {MAX_CONFIDENCE_ROWS:,}).")
+                          f"{observations}.")
 
 
 def make_team(kinds: list[str], config: LearnerConfig, info: EnvInfo, sessions: int, device,
@@ -58,8 +58,6 @@ def make_team(kinds: list[str], config: LearnerConfig, info: EnvInfo, sessions: 
     if kinds[0] in RECURRENT_KINDS:
         beta = config.beta if kinds[0] == "hdrqn" else 1.0
         return RecurrentTeam(config, beta, info, sessions, device, generator, seed).learners
-    if any(k not in TABULAR_KINDS for k in kinds):
-        raise ValueError(f"unknown learner kinds in {kinds}")
     return [make_learner(kind, config, info.obs_cardinality, info.n_actions[i], info.gamma, sessions, device,
                          generator) for i, kind in enumerate(kinds)]
 

@@ -102,7 +102,7 @@ class SessionBatch:
         team = recurrent_team(self.learners)
         if team is not None and after_step:
             shifted = team.next_values(td)
-            value = lambda j, i: shifted[(i - j) % self.info.n_agents][:, j, : self.info.n_actions[j]]  # noqa: E731
+            value = lambda j, i: team.pick(shifted, j, i)  # noqa: E731
         else:
             index = team_obs(td.get("next") if after_step else td)
             value = lambda j, i: self.learners[j].q_values(index[:, i], of=i)  # noqa: E731
