@@ -13,6 +13,7 @@ from dataclasses import dataclass
 import torch
 
 from envs.base import GROUP
+from envs.capabilities import StratifiesEvaluation, TracksTargets
 
 
 @dataclass
@@ -101,10 +102,11 @@ def evaluate(policy: Callable, env, gamma: float, seed: int | list[int], on_step
         env.reseed(seed)
     else:
         env.set_seed(seed)
-    if hasattr(env, "stratify"):
+    stratified = isinstance(env, StratifiesEvaluation)
+    if stratified:
         env.stratify()
     td = env.reset()
-    task = env.task.clone() if hasattr(env, "task_labels") else None
+    task = env.task.clone() if stratified else None
     ret = torch.zeros(M, device=dev)
     disc = torch.zeros(M, device=dev)
     success = torch.zeros(M, dtype=torch.bool, device=dev)
@@ -139,5 +141,5 @@ def evaluate(policy: Callable, env, gamma: float, seed: int | list[int], on_step
         t += 1
     if on_step is not None:
         on_step(env, t, running)
-    return EpisodeStats(ret, disc, success, length, covered, getattr(env, "k", 0), info, task,
-                        tuple(getattr(env, "task_labels", ())))
+    return EpisodeStats(ret, disc, success, length, covered, env.k if isinstance(env, TracksTargets) else 0, info,
+                        task, tuple(env.task_labels) if stratified else ())

@@ -41,7 +41,7 @@ import torch
 from gymnasium import spaces
 from pettingzoo import ParallelEnv
 from torchrl.envs import ParallelEnv as TorchRLParallelEnv
-from torchrl.envs import PettingZooWrapper, SerialEnv
+from torchrl.envs import PettingZooWrapper, SerialEnv, StepCounter, TransformedEnv
 from torchrl.envs.utils import MarlGroupMapType
 
 from dectl.cluster import init_ray
@@ -64,7 +64,7 @@ class PettingZooConfig:
     name: str = param("pettingzoo", "environment name")
     factory: str = param("", "import path 'module:callable' returning a PettingZoo ParallelEnv")
     kwargs: dict[str, Any] = param(help="keyword arguments for the factory", factory=dict)
-    horizon: int = param(100, "longest episode the evaluation waits for (steps)", ge=1)
+    horizon: int = param(100, "steps after which an episode is truncated (and the evaluation stops waiting)", ge=1)
     gamma: float = param(0.99, "discount factor", gt=0.0, le=1.0)
     team: list[str] = param(help="agents DecTL controls: names or name prefixes ([] = every agent)", factory=list)
     others: str = param("random", "policy of the agents outside team: random, or module:callable "
@@ -506,7 +506,9 @@ def make_external(config: PettingZooConfig, num_envs: int = 1, device="cpu", see
         return PettingZooBatch(config, num_envs=num_envs, device=device, seed=seed)
     info = external_team(config).info
     batched_cls = TorchRLParallelEnv if config.parallel else SerialEnv
-    env = batched_cls(num_envs, _WrappedCopy(config, seed), device=device)
+    # truncated at the horizon, as the dectl adapter's episodes are
+    env = TransformedEnv(batched_cls(num_envs, _WrappedCopy(config, seed), device=device),
+                         StepCounter(max_steps=config.horizon))
     if seed is not None:
         env.set_seed(seed)
     env.info = info

@@ -17,7 +17,7 @@ import torch
 from dectl.schema import ConfigError, param
 from envs.base import BatchedDecPOMDP
 from envs.capture import MOVES
-from envs.task_family import FamilyConfig, TaskFamily, actions_to_labels, check_family, labels_to_actions
+from envs.task_family import FamilyConfig, TaskFamily, actions_to_labels, check_task_family, labels_to_actions
 
 HALLWAY_MOVES = ((-1, 0), (0, 0), (1, 0), (2, 0))  # left, stay, right; jump (+2) for ``jumpers`` only
 
@@ -41,7 +41,7 @@ class HallwayConfig:
         bad = [i for i in self.jumpers if not 0 <= i < self.n_agents]
         if bad:
             raise ConfigError(f"{prefix}.jumpers lists agents {bad} outside 0..{self.n_agents - 1}.")
-        check_family(self.family, prefix, min_size=2, unit="length", can_mirror=self.MIRRORS, can_resize=True,
+        check_task_family(self.family, prefix, min_size=2, unit="length", can_mirror=self.MIRRORS, can_resize=True,
                      n_actions=self.action_counts())
 
     def action_counts(self) -> tuple[int, ...]:
@@ -65,7 +65,7 @@ class RoomConfig:
                                       "(envs/task_family.py)", factory=FamilyConfig)
 
     def check(self, prefix: str) -> None:
-        check_family(self.family, prefix, min_size=2, unit="a room side of", can_mirror=self.MIRRORS,
+        check_task_family(self.family, prefix, min_size=2, unit="a room side of", can_mirror=self.MIRRORS,
                      can_resize=True, n_actions=(len(MOVES),) * self.n_agents)
 
 

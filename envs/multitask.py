@@ -2,7 +2,7 @@
 
 ``env=multitask env.tasks=[{name: mast, grid: 3}, {name: mast, grid: 4}, ...]`` steps B episodes of which each
 belongs to one task, drawn per episode with ``env.proportions`` (uniform by default: proportions are of episodes, not
-of frames). Every task is a batched domain of its own (``envs.ENVS``) that steps all B slots; a slot takes the step,
+of frames). Every task is a batched domain of its own (``envs.ENVS``, a spec with ``family``; the registry checks the names) that steps all B slots; a slot takes the step,
 reward and observation of its current task only, so the cost is one step of every task per step.
 
 The task is hidden from the agents: observations are those of the slot's task, unchanged (the tasks must share one
@@ -29,9 +29,6 @@ from dectl.schema import ConfigError, param
 from envs.base import BatchedDecPOMDP
 from envs.external import copy_seed
 
-FAMILY_DOMAINS = ("mast", "mamt", "hallway", "room", "repeated_game")
-"""Domains a family may hold: batched grid domains whose every draw is per episode (exact seed batching)."""
-
 
 @dataclass
 class MultitaskConfig:
@@ -46,11 +43,6 @@ class MultitaskConfig:
         if not self.tasks:
             raise ConfigError(f"{prefix}.tasks is empty: list the family's tasks, e.g. [{{name: mast, grid: 3}}, "
                               "{name: mast, grid: 4}].")
-        for i, task in enumerate(self.tasks):
-            name = task.get("name") if isinstance(task, dict) else None
-            if name not in FAMILY_DOMAINS:
-                raise ConfigError(f"{prefix}.tasks[{i}] has name {name!r}; a task must be one of "
-                                  f"{', '.join(FAMILY_DOMAINS)}.")
         if self.proportions is not None:
             p = self.proportions
             if len(p) != len(self.tasks):
@@ -59,7 +51,7 @@ class MultitaskConfig:
                 raise ConfigError(f"{prefix}.proportions must be non-negative with a positive sum (got {p}).")
 
 
-def check_family(infos: list[Any], prefix: str = "env") -> None:
+def check_multitask(infos: list[Any], prefix: str = "env") -> None:
     """ConfigError where the tasks (their ``EnvInfo``) cannot share a batch."""
     first = infos[0]
     for i, info in enumerate(infos[1:], 1):

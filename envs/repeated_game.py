@@ -14,7 +14,7 @@ import torch
 
 from dectl.schema import ConfigError, param
 from envs.base import BatchedDecPOMDP
-from envs.task_family import FamilyConfig, TaskFamily, actions_to_labels, check_family, labels_to_actions
+from envs.task_family import FamilyConfig, TaskFamily, actions_to_labels, check_task_family, labels_to_actions
 
 PRESETS = {
     "coordination": [[1.0, 0.0], [0.0, 0.5]],
@@ -55,7 +55,7 @@ class RepeatedGameConfig:
             raise ConfigError(f"{prefix}.payoff must be a rectangular matrix (a list of equal-length rows).")
         if not all(isinstance(v, int | float) and not isinstance(v, bool) for r in rows for v in r):
             raise ConfigError(f"{prefix}.payoff must hold numbers only.")
-        check_family(self.family, prefix, min_size=1, unit="size", can_mirror=self.MIRRORS, can_resize=False,
+        check_task_family(self.family, prefix, min_size=1, unit="size", can_mirror=self.MIRRORS, can_resize=False,
                      n_actions=(len(rows), len(rows[0])))
 
 

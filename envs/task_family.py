@@ -46,7 +46,7 @@ class FamilyConfig:
         return self.permute_actions or self.mirror or self.sizes is not None
 
 
-def check_family(family: FamilyConfig, prefix: str, *, min_size: int, unit: str, can_mirror: bool,
+def check_task_family(family: FamilyConfig, prefix: str, *, min_size: int, unit: str, can_mirror: bool,
                  can_resize: bool, n_actions: tuple[int, ...]) -> None:
     """One-sentence errors for a family the domain cannot hold (its ranges included)."""
     key = f"{prefix}.family"

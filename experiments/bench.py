@@ -40,7 +40,7 @@ from algorithms.recurrent.teacher_store import STORE  # noqa: E402
 from algorithms.teaching.baselines import TEACHING_ALGORITHMS  # noqa: E402
 from dectl.loading import load_object  # noqa: E402
 from dectl.outputs import read_metrics, resident_mb  # noqa: E402
-from envs import BATCHED, env_config, make_env, pettingzoo_env  # noqa: E402
+from envs import env_config, env_names, make_env, pettingzoo_env  # noqa: E402
 from envs.base import GROUP  # noqa: E402
 from envs.highway.parallel_env import HighwayParallelEnv  # noqa: E402
 from envs.quadrotor.env import QuadrotorConfig  # noqa: E402
@@ -97,7 +97,7 @@ def pettingzoo_rate(env, repeats: int, seconds: float) -> float:
 
 def bench_envs(args) -> list[dict]:
     rows = []
-    for name in BATCHED:
+    for name in (n for n in env_names(native=True) if n != "multitask"):
         if name == "quadrotor":  # physics: its own table, at its own batch sizes
             continue
         pz = pettingzoo_rate(pettingzoo_env(name), args.repeats, args.seconds)

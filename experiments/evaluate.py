@@ -41,6 +41,7 @@ from dectl.schema import ConfigError  # noqa: E402
 from dectl.stats import bootstrap_ci  # noqa: E402
 from dectl.video import write_video  # noqa: E402
 from envs import make_env  # noqa: E402
+from envs.capabilities import RendersFrames  # noqa: E402
 from envs.evaluation import evaluate  # noqa: E402
 from runtime.config import validate  # noqa: E402
 
@@ -106,7 +107,7 @@ def record_video(run: Path, path: Path, episodes: int = 1, fps: float = 4.0) -> 
     seeds = [s.seed + SEED_OFFSET for s in sessions]
     env = make_env(rendering_config(exp.env), num_envs=len(sessions), seed=seeds if len(seeds) > 1 else seeds[0])
     try:
-        if not hasattr(env, "render_frame"):
+        if not isinstance(env, RendersFrames):
             raise SystemExit(f"error: env={exp.info.name} renders no frames (the driving and quadrotor domains do).")
         frames = []
         for _ in range(episodes):

@@ -147,7 +147,7 @@ def schema_defaults(schema: type, **values) -> dict[str, Any]:
 def schemas() -> dict[str, dict[str, Any]]:
     """Every schema's defaults by its ConfigStore path (``schema/algo/dec_hdrqn``, …)."""
     out = {f"schema/algo/{name}": schema_defaults(cls.Config, name=name) for name, cls in ALGORITHMS.items()}
-    out.update({f"schema/env/{name}": schema_defaults(schema, name=name) for name, (schema, _) in ENVS.items()})
+    out.update({f"schema/env/{name}": schema_defaults(spec.schema, name=name) for name, spec in ENVS.items()})
     out.update({"schema/budget": schema_defaults(BudgetConfig), "schema/logger": schema_defaults(LoggerConfig),
                 "schema/top": schema_defaults(TopConfig)})
     return out

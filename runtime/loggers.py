@@ -20,6 +20,7 @@ import numpy as np
 
 from dectl.context import Logger
 from dectl.schema import param
+from envs.capabilities import HasGridPositions, HasPhysicsReplay, HasRoadScene
 
 
 @dataclass
@@ -63,13 +64,13 @@ class RerunLogger(Logger):
 
     def eval_step(self, env, t, running=None):
         running = [True] * env.batch_size[0] if running is None else running.cpu().tolist()
-        if hasattr(env, "replay"):
+        if isinstance(env, HasPhysicsReplay):
             return self._physics_replay(env, t, running)
-        if hasattr(env, "road_scene"):
+        if isinstance(env, HasRoadScene):
             return self._road_replay(env, t, running)
-        positions = getattr(env, "positions", None)
-        if positions is None or self.replay_episodes == 0:
+        if not isinstance(env, HasGridPositions) or self.replay_episodes == 0:
             return
+        positions = env.positions
         rr = self.rr
         rr.set_time("eval_step", sequence=t)
         groups = positions()

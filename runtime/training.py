@@ -35,6 +35,7 @@ from dectl.schema import ConfigError
 from dectl.stats import curve_auc, curve_final
 from envs import ENVS, make_env
 from envs.base import GROUP
+from envs.capabilities import RestartsEpisodes
 from envs.evaluation import evaluate
 
 EVAL_SEED_OFFSET = 1_000_003
@@ -89,7 +90,7 @@ class TrainingLoop(Procedure):
     @classmethod
     def check(cls, exp) -> None:
         sessions = exp.algorithm.sessions_of(exp.algo, exp.top.seed, exp.top.seeds)
-        if len(sessions) > 1 and not getattr(ENVS[exp.env.name][1], "supports_sessions", False):
+        if len(sessions) > 1 and not ENVS[exp.env.name].sessions:
             arms = " and algo.vary" if getattr(exp.algo, "vary", None) else ""
             raise ConfigError(f"env={exp.info.name} cannot hold several runs' episodes in one batch "
                               f"({len(sessions)} sessions from seeds={exp.top.seeds}{arms}); run them as "
@@ -248,9 +249,8 @@ class TrainingLoop(Procedure):
         collector = make_collector(self.env, ExploringPolicy(self.algo, self.algo.num_envs))
         if ctx.restore(self._load):
             if not getattr(self.env, "restorable", False):  # an external simulator: new episodes, seeded by the
-                restart = getattr(self.env, "restart_episodes", None)  # checkpoint; no partial return carries over
-                if restart is not None:
-                    restart(self.c["frames"])
+                if isinstance(self.env, RestartsEpisodes):  # checkpoint; no partial return carries over
+                    self.env.restart_episodes(self.c["frames"])
                 self.algo.restart_episodes()
                 self.ep_return.zero_()
                 self.ep_success.zero_()

@@ -22,6 +22,25 @@ if os.environ.get("PYTEST_XDIST_WORKER"):  # one thread per test worker: the wor
 
 DEVICES = ["cpu"] + (["cuda"] if torch.cuda.is_available() else [])
 
+EXTERNAL_HALLWAY = {"name": "pettingzoo", "factory": "envs:pettingzoo_env", "kwargs": {"name": "hallway", "length": 3},
+                    "horizon": 6}
+"""A DecTL domain reached back through the external PettingZoo adapter."""
+ENV_TEST_CONFIGS: dict[str, dict] = {
+    "multitask": {"name": "multitask", "tasks": [{"name": "mast", "grid": 3}, {"name": "mast", "grid": 5, "horizon": 20}],
+                  "proportions": [2, 1]},
+    "pettingzoo": EXTERNAL_HALLWAY,
+    "highway": {"name": "highway", "duration": 4, "vehicles": 6, "num_workers": 0},
+    "intersection": {"name": "intersection", "duration": 4, "initial_vehicles": 3, "num_workers": 0},
+}
+"""A small config of each registered environment whose defaults alone do not make a quick test environment (the
+others are tested at their defaults); the contract tests iterate the whole registry through :func:`env_test_config`."""
+SIMULATORS = ("quadrotor", "highway", "intersection")
+"""Environments that step a physics or traffic simulator (slow per step: their test cells are marked ``slow``)."""
+
+
+def env_test_config(name: str) -> dict:
+    return ENV_TEST_CONFIGS.get(name, {"name": name})
+
 
 def run_cli(*args: str, cwd: Path, timeout: float = 240) -> subprocess.CompletedProcess:
     """Run ``experiments/<script>`` with the test interpreter (the tests' helper modules importable, as in the

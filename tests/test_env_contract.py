@@ -4,21 +4,24 @@ from __future__ import annotations
 
 import pytest
 import torch
-from conftest import DEVICES
+from conftest import DEVICES, SIMULATORS, env_test_config
 from torchrl.envs import EnvBase
 from torchrl.envs.utils import check_env_specs
 
-from envs import BATCHED, GROUP, make_env
+from envs import ENVS, GROUP, env_names, make_env
 
-CONFIGS = [{"name": n} for n in BATCHED] + [
+CONFIGS = [env_test_config(n) for n in ENVS] + [
     {"name": "mast", "one_hot": True, "wrap": True, "target_avoids_agents": True},
     {"name": "mamt", "n_agents": 3, "grid": 5},
     {"name": "repeated_game", "preset": "climbing"},
     {"name": "room", "n_agents": 4},
-    {"name": "multitask", "tasks": [{"name": "mast", "grid": 3}, {"name": "mast", "grid": 5, "horizon": 20}],
-     "proportions": [2, 1]},
+    {"name": "pettingzoo", "factory": "envs:pettingzoo_env", "kwargs": {"name": "mast", "grid": 3}, "horizon": 12,
+     "adapter": "torchrl"},
 ]
 IDS = [str(sorted(c.items())) for c in CONFIGS]
+CONFIGS = [pytest.param(c, marks=pytest.mark.slow) if c["name"] in SIMULATORS[1:] else c for c in CONFIGS]
+"""Every registered environment (the driving domains' cells are slow: highway-env steps a few dozen times a
+second), plus variants of the grid domains and TorchRL's own PettingZoo wrapper."""
 
 
 def random_actions(env, generator=None):
@@ -141,7 +144,7 @@ def test_episode_state_round_trips(name):
 
 
 @pytest.mark.skipif(len(DEVICES) < 2, reason="needs CUDA")
-@pytest.mark.parametrize("name", BATCHED)
+@pytest.mark.parametrize("name", [n for n in env_names(native=True) if n != "multitask"])
 def test_cpu_and_gpu_agree_on_deterministic_dynamics(name):
     config = {"name": name}
     if name in ("mast", "mamt"):

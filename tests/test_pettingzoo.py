@@ -4,22 +4,30 @@ from __future__ import annotations
 
 import pytest
 import torch
+from conftest import env_test_config
 from pettingzoo.test import parallel_api_test, parallel_seed_test
 
 from dectl.schema import ConfigError
-from envs import BATCHED, GROUP, make_env, pettingzoo_env
+from envs import GROUP, env_names, make_env, pettingzoo_env
 
 EXTERNAL = {"name": "pettingzoo", "factory": "envs:pettingzoo_env", "kwargs": {"name": "hallway", "length": 3}}
 
 
-@pytest.mark.parametrize("name", BATCHED)
+VIEWS = env_names(pettingzoo_view=True)
+
+
+def view(name: str):
+    return pettingzoo_env(**env_test_config(name))
+
+
+@pytest.mark.parametrize("name", VIEWS)
 def test_view_passes_parallel_api_test(name):
-    parallel_api_test(pettingzoo_env(name), num_cycles=300)
+    parallel_api_test(view(name), num_cycles=300)
 
 
-@pytest.mark.parametrize("name", BATCHED)
+@pytest.mark.parametrize("name", VIEWS)
 def test_view_passes_parallel_seed_test(name):
-    parallel_seed_test(lambda: pettingzoo_env(name))
+    parallel_seed_test(lambda: view(name))
 
 
 def test_view_reports_team_reward_and_ends_the_episode_for_all():

@@ -21,7 +21,7 @@ from algorithms.teaching.baselines import HEURISTICS
 from dectl import checkpoint
 from dectl.outputs import read_metrics
 from dectl.schema import ConfigError
-from envs import BATCHED
+from envs import env_names
 from runtime.config import compose, validate
 from runtime.run import run_experiment
 
@@ -38,7 +38,7 @@ DRIVING_ALGOS = ("random", "iql", "dec_drqn", "dec_hdrqn")
 DRIVING_BUDGET = {"frames": 64, "eval_every": 32, "eval_episodes": 2, "checkpoint_every": 32}  # a simulator's pace
 # a family of two 3×3 MAST tasks (walls, torus): the simultaneous learners and distillation run on it
 MULTITASK = {"name": "multitask", "tasks": [{"name": "mast", "grid": 3}, {"name": "mast", "grid": 3, "wrap": True}]}
-ENVS = [{"name": n} for n in BATCHED if n != "quadrotor"] + [EXTERNAL, MULTITASK]
+ENVS = [{"name": n} for n in env_names(native=True) if n not in ("quadrotor", "multitask")] + [EXTERNAL, MULTITASK]
 PAIRS = ([(a, e) for a in ALGORITHMS for e in ENVS] + [(a, QUADROTOR) for a in QUADROTOR_ALGOS]
          + [(a, e) for a in DRIVING_ALGOS for e in DRIVING])
 # small learner settings so that a smoke budget exercises learning, not only collection

@@ -20,6 +20,7 @@ from algorithms.teaching.advising import Adviser, PairView, StudentView, teacher
 from dectl.schema import ConfigError
 from envs import make_env
 from envs.base import GROUP
+from envs.capabilities import HasOptimalActions
 
 CONTROLS = ("fixed_advice", "teacher_greedy", "random_advice")
 
@@ -72,7 +73,7 @@ def constant_play(env_cfg, episodes: int = 256, seed: int = 0) -> list[float]:
     """Per label every agent has: the share of ``episodes`` slots of ``env_cfg`` whose first episode succeeds when
     every agent always plays that label."""
     env = make_env(env_cfg, num_envs=episodes, seed=seed)
-    if not hasattr(env, "optimal_actions"):
+    if not isinstance(env, HasOptimalActions):
         raise ConfigError(f"fixed_advice needs a domain that knows its optimal actions (env={env.info.name} does not; "
                           "hallway, room and repeated_game do).")
     return [constant_success(env, label) for label in range(min(env.info.n_actions))]

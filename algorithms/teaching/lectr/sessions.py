@@ -36,6 +36,7 @@ from algorithms.teaching.team import (
 )
 from envs import make_env
 from envs.base import GROUP, EnvInfo
+from envs.capabilities import HasOptimalActions, HasTaskFamily
 from envs.evaluation import evaluate
 
 ADVISER_SEED_OFFSET = 7_919_000  # the advisers' generator under random_streams=separate: seed + this
@@ -89,8 +90,7 @@ class SessionBatch:
     def _session_env(self, env_cfg, per_session: int, seed: int):
         """``per_session`` episodes for each session, consecutive, on that session's task."""
         env = make_env(env_cfg, num_envs=self.B * per_session, device=self.device, seed=seed)
-        family = getattr(self.env, "family", None)
-        if family is not None and family.config.active:
+        if isinstance(self.env, HasTaskFamily) and self.env.family.config.active:
             env.assign_tasks({k: v.repeat_interleave(per_session, 0) for k, v in self.env.task.items()})
         return env
 
@@ -176,7 +176,7 @@ class SessionBatch:
         c["student_steps"] += advised.numel()
         c["requested"] += step.requested.sum()
         c["advised"] += advised.sum()
-        optimal = self.env.optimal_actions() if hasattr(self.env, "optimal_actions") else None
+        optimal = self.env.optimal_actions() if isinstance(self.env, HasOptimalActions) else None
         for i, student in enumerate(self.learners):
             a = step.action[:, i]
             own = student.q_values(obs[:, i], of=i)
