@@ -21,10 +21,12 @@ from typing import Any
 from dectl.schema import ConfigError, build
 from envs.base import GROUP, BatchedDecPOMDP, EnvInfo
 from envs.capture import CaptureEnv, MamtConfig, MastConfig
+from envs.explicit import DecTigerConfig, DpomdpConfig, ExplicitDecPOMDP, RecyclingConfig
 from envs.external import PettingZooBatch, PettingZooConfig, external_info, make_external
 from envs.goal_games import GoalGameEnv, HallwayConfig, RoomConfig
 from envs.highway import DrivingBatch, HighwayConfig, IntersectionConfig
 from envs.multitask import MultitaskConfig, MultitaskEnv, check_multitask
+from envs.namo import NamoConfig, NamoEnv
 from envs.pettingzoo_view import DecPOMDPParallelEnv
 from envs.quadrotor import QuadrotorConfig, QuadrotorEnv
 from envs.repeated_game import RepeatedGameConfig, RepeatedGameEnv
@@ -71,6 +73,10 @@ ENVS: dict[str, EnvSpec] = {spec.name: spec for spec in (
     EnvSpec("hallway", HallwayConfig, GoalGameEnv, family=True),
     EnvSpec("room", RoomConfig, GoalGameEnv, family=True),
     EnvSpec("quadrotor", QuadrotorConfig, QuadrotorEnv),
+    EnvSpec("dectiger", DecTigerConfig, ExplicitDecPOMDP),
+    EnvSpec("recycling", RecyclingConfig, ExplicitDecPOMDP),
+    EnvSpec("dpomdp", DpomdpConfig, ExplicitDecPOMDP),
+    EnvSpec("namo", NamoConfig, NamoEnv),
     EnvSpec("multitask", MultitaskConfig, MultitaskEnv, factory=family_env),
     EnvSpec("pettingzoo", PettingZooConfig, PettingZooBatch, factory=make_external, native=False,
             pettingzoo_view=False, info=external_info),

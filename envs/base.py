@@ -149,6 +149,11 @@ class BatchedDecPOMDP(EnvBase):
     """Per-episode entries [B, 1] at the root of every step besides the standard ones (e.g. a semi-Markov domain's
     decision-epoch ``duration``), given by :meth:`step_values`."""
 
+    discount_steps: str | None = None
+    """A semi-Markov domain whose decision epochs last several primitive time steps: the ``step_info`` entry that
+    holds each epoch's number of steps, so that returns are discounted per time step, γ^(steps elapsed), at the
+    decision epochs (Dec-POSMDP; docs/SPEC.md §3.6). None: γ per step of the environment."""
+
     def step_values(self, reset: bool) -> dict[str, torch.Tensor]:
         """The ``step_info`` entries [B] of the last transition (``reset``: of a fresh start)."""
         return {}

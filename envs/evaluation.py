@@ -93,7 +93,9 @@ def evaluate(policy: Callable, env, gamma: float, seed: int | list[int], on_step
 
     ``on_step(env, t, running)``, if given, sees the environment before each step t and once after the last, with
     the mask [M] of the episodes still running (replays for loggers).
-    Episodes are cut at ``env.horizon`` steps (environments truncate there themselves). A task family
+    Episodes are cut at ``env.horizon`` steps (environments truncate there themselves). The discounted return is
+    Σγᵗrₜ, or, where the domain's decision epochs last several time steps (``env.discount_steps``), Σ γ^(steps
+    before epoch k)·r_k. A task family
     (``env.stratify``) plays each of its tasks on an equal share of the M episodes and reports each task's metrics.
     """
     M = env.batch_size[0]
@@ -115,6 +117,8 @@ def evaluate(policy: Callable, env, gamma: float, seed: int | list[int], on_step
     tracks_targets = "eval_specialization" in getattr(env, "eval_metric_keys", ())
     covered = torch.full((M, env.n_agents), -1, dtype=torch.long, device=dev) if tracks_targets else None
     info = {key: torch.zeros(M, dtype=dtype, device=dev) for key, dtype in getattr(env, "step_info", {}).items()}
+    epoch_steps = getattr(env, "discount_steps", None)
+    discount = torch.ones(M, dtype=torch.float64, device=dev)  # a Dec-POSMDP's γ^(primitive steps elapsed)
     t = 0
     while bool(running.any()) and t < env.horizon:
         if on_step is not None:
@@ -124,7 +128,9 @@ def evaluate(policy: Callable, env, gamma: float, seed: int | list[int], on_step
         nxt = out.get("next")
         reward = nxt.get((GROUP, "reward"))[:, 0, 0]
         ret += reward * running
-        disc += reward * running * gamma**t
+        disc += reward * running * (discount if epoch_steps else gamma**t)
+        if epoch_steps:
+            discount *= gamma ** nxt.get(epoch_steps).view(M).double()
         if "success" in nxt.keys():
             succeeded = nxt.get("success").view(M) & running
             success |= succeeded

@@ -8,6 +8,7 @@
 from __future__ import annotations
 
 import logging
+import math
 import sys
 from pathlib import Path
 
@@ -61,7 +62,7 @@ def run(cfg: DictConfig) -> dict:
 @hydra.main(version_base="1.3", config_path="../conf", config_name="config")
 def main(cfg: DictConfig) -> float:
     try:
-        return run(cfg)["final_return"]
+        return run(cfg).get("final_return", math.nan)  # a sweeper's objective (a policy search has none)
     except (ConfigError, CheckpointError, ClusterError) as err:
         if HydraConfig.get().mode == RunMode.MULTIRUN:
             raise  # the sweep records this job as failed and carries on with the others

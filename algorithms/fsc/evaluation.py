@@ -1,0 +1,145 @@
+"""The value of joint finite-state controllers (docs/SPEC.md §3.7): exact on an explicit model, or by Monte Carlo
+rollouts on any batched domain.
+
+**Exact** (:func:`exact_value`): on the product space of the model's state and every agent's controller state
+zᵢ = (node, action-table column) — the column is the last observation (at first the start symbol |Ωᵢ|) for a
+Mealy controller, 0 for Moore — the
+value of K controllers at once: finite horizon h by backward recursion V_t = R_π + γ·P_π V_{t+1}, infinite horizon by
+the batched linear solve (I − γP_π)V = R_π; the value is Σ_s b₀(s)·V(s, z₀). Refused in one sentence above
+:data:`EXACT_STATES` product states per controller (the Monte Carlo evaluator serves any size).
+
+**Monte Carlo** (:class:`RolloutEvaluator`): K controllers × M rollouts in one batch of a ``BatchedDecPOMDP``
+(episode b runs controller b // M), through the same greedy evaluation the learners' curves use
+(``envs.evaluation.evaluate``: discounted return Σγᵗrₜ, or γ at decision epochs where a Dec-POSMDP reports its
+epochs' durations); returns each controller's mean and its standard error. Each call draws fresh episodes from a
+seed derived from the run's seed and a salt (the iteration), so a resumed search repeats its rollouts exactly.
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+
+from algorithms.fsc.controllers import FSCBatch, FSCPolicy
+from dectl.schema import ConfigError
+from envs import make_env
+from envs.base import GROUP
+from envs.evaluation import evaluate
+from envs.explicit_models import ExplicitModel, joint_parts, strides
+
+EXACT_STATES = 4096
+"""Largest product space (model states × joint controller states) the exact evaluator solves per controller."""
+CHUNK_ENTRIES = 1 << 24
+"""Entries of the largest intermediate tensor of one chunk of controllers (float64: 128 MB)."""
+
+
+def product_size(model: ExplicitModel, fsc: FSCBatch) -> int:
+    space = fsc.space
+    return model.n_states * (space.nodes * space.columns) ** space.n_agents
+
+
+def check_exact(model: ExplicitModel, fsc: FSCBatch) -> None:
+    size = product_size(model, fsc)
+    if size > EXACT_STATES:
+        raise ConfigError(f"exact evaluation of these controllers needs a product space of {size:,} states (the cap "
+                          f"is {EXACT_STATES:,}): use the Monte Carlo evaluator (algo.evaluator=mc).")
+
+
+def _joint_tables(model: ExplicitModel, fsc: FSCBatch):
+    """Per controller: the joint action a(z) [K, Z], the next joint controller state δ(z, o) [K, Z, W] and the
+    initial state z₀ (int) of the joint controller-state space."""
+    space, flat = fsc.space, fsc.flat()
+    K, n, N, C = flat.act.shape[0], space.n_agents, space.nodes, space.columns
+    Zi = N * C
+    device = flat.act.device
+    act_z = flat.act.reshape(K, n, Zi)  # z_i = node·C + column
+    column = torch.arange(space.O, device=device) if space.mealy else torch.zeros(space.O, dtype=torch.long,
+                                                                                 device=device)
+    next_z = flat.next * C + column  # [K, n, N, O]: the next node, and (Mealy) the observation as its column
+    z_sizes = (Zi,) * n
+    z_digits = joint_parts(torch.arange(Zi**n, device=device), z_sizes)  # [Z, n]
+    o_digits = joint_parts(torch.arange(math.prod(model.n_obs), device=device), model.n_obs)  # [W, n]
+    a_strides, z_strides = strides(model.n_actions), strides(z_sizes)
+    joint_action = sum(act_z[:, i, z_digits[:, i]] * a_strides[i] for i in range(n))
+    q_digits = torch.div(z_digits, C, rounding_mode="floor")  # [Z, n] the nodes
+    delta = sum(next_z[:, i][:, q_digits[:, i]][:, :, o_digits[:, i]] * z_strides[i] for i in range(n))
+    start = model.n_obs if space.mealy else (0,) * n  # a Mealy controller's first column: the start symbol
+    z0 = sum(start[i] * z_strides[i] for i in range(n))
+    return joint_action, delta, z0
+
+
+@torch.no_grad()
+def exact_value(model: ExplicitModel, fsc: FSCBatch, horizon: int | None = None) -> torch.Tensor:
+    """The value [K] (float64) of every joint controller of ``fsc`` (any leading shape, flattened) from b₀: over
+    ``horizon`` steps (default the model's, when it is finite-horizon), or infinite-horizon discounted."""
+    check_exact(model, fsc)
+    finite = model.finite if horizon is None else True
+    horizon = model.horizon if horizon is None else horizon
+    flat = fsc.flat()
+    K = flat.act.shape[0]
+    S, W = model.n_states, math.prod(model.n_obs)
+    Z = (fsc.space.nodes * fsc.space.columns) ** fsc.space.n_agents
+    per_controller = S * Z * S * W + (0 if finite else (S * Z) ** 2)
+    chunk = max(1, CHUNK_ENTRIES // per_controller)
+    values = [_exact_chunk(model, flat.select(slice(i, i + chunk)), finite, horizon) for i in range(0, K, chunk)]
+    return torch.cat(values)
+
+
+def _exact_chunk(model: ExplicitModel, fsc: FSCBatch, finite: bool, horizon: int) -> torch.Tensor:
+    device = fsc.act.device
+    b0, T, O, R = (x.to(device) for x in (model.b0, model.T, model.O, model.R))  # noqa: E741
+    joint_action, delta, z0 = _joint_tables(model, fsc)
+    K, Z = joint_action.shape
+    S, W = model.n_states, delta.shape[-1]
+    reward = R[:, joint_action].permute(1, 0, 2)  # [K, S, Z]
+    moves = T[:, joint_action].permute(1, 0, 2, 3).unsqueeze(-1) * O[joint_action].unsqueeze(1)  # [K, S, Z, S', W]
+    if finite:
+        V = torch.zeros(K, S, Z, dtype=torch.float64, device=device)
+        where = delta.reshape(K, 1, Z * W).expand(K, S, Z * W)
+        for _ in range(horizon):
+            after = V.gather(2, where).view(K, S, Z, W).permute(0, 2, 1, 3)  # [K, Z, S', W]: V(s', δ(z, o))
+            V = reward + model.gamma * (moves * after.unsqueeze(1)).sum((-2, -1))
+    else:
+        P = torch.zeros(K, S, Z, S, Z, dtype=torch.float64, device=device)
+        P.scatter_add_(-1, delta.view(K, 1, Z, 1, W).expand(K, S, Z, S, W), moves)
+        A = torch.eye(S * Z, dtype=torch.float64, device=device) - model.gamma * P.view(K, S * Z, S * Z)
+        V = torch.linalg.solve(A, reward.reshape(K, S * Z, 1)).view(K, S, Z)
+    return (b0.view(1, S) * V[:, :, z0]).sum(-1)
+
+
+def derived_seed(seed: int, salt: int) -> int:
+    """A seed for the rollouts of run ``seed`` at ``salt`` (distinct for distinct pairs while salt < 10⁶)."""
+    return int(seed) * 1_000_003 + int(salt) + 1
+
+
+class RolloutEvaluator:
+    """Monte Carlo values of K controllers per seed, M rollouts each, in one batch of ``env_cfg`` (module
+    docstring); ``seeds`` [S] are the runs whose controllers are evaluated together (seed-batched search)."""
+
+    def __init__(self, env_cfg, controllers: int, rollouts: int, seeds: list[int], gamma: float, device="cpu"):
+        self.K, self.M, self.seeds, self.gamma = controllers, rollouts, list(seeds), gamma
+        S = len(self.seeds)
+        self.env = make_env(env_cfg, num_envs=S * controllers * rollouts, device=device,
+                            seed=self.seeds if S > 1 else self.seeds[0])
+        self.policy_of = torch.arange(S * controllers, device=self.env.device).repeat_interleave(rollouts)
+
+    def __call__(self, fsc: FSCBatch, salt: int) -> tuple[torch.Tensor, torch.Tensor]:
+        """Mean value and standard error [S, K] of ``fsc`` [S, K, ...]."""
+        S = len(self.seeds)
+        if fsc.count != S * self.K:
+            raise ValueError(f"{fsc.count} controllers for an evaluator of {S} × {self.K}")
+        policy = FSCPolicy(fsc, self.policy_of)
+
+        def act(td):
+            td.set((GROUP, "action"), policy.act(td.get((GROUP, "observation_index")), td.get("is_init")))
+            return td
+
+        seeds = [derived_seed(s, salt) for s in self.seeds]
+        stats = evaluate(act, self.env, self.gamma, seeds if S > 1 else seeds[0])
+        returns = stats.discounted_return.double().view(S, self.K, self.M)
+        spread = returns.std(-1) if self.M > 1 else torch.zeros_like(returns[..., 0])
+        return returns.mean(-1), spread / math.sqrt(self.M)
+
+    def close(self) -> None:
+        self.env.close()
