@@ -326,15 +326,25 @@ class BatchedDecPOMDP(EnvBase):
         self._carried = tensordict_
         return tensordict, tensordict_
 
-    def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
-        action = tensordict.get((GROUP, "action"))
+    def advance(self, action: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
+        """One joint step of every episode, [B, n] actions → reward, terminated, truncated, success [B], without
+        building the step's TensorDict (and without auto-reset): the step's dynamics for fast paths such as batched
+        policy evaluation (``envs.evaluation.discounted_returns``); ``observation_index()`` then reads the agents'
+        observations."""
         result = self._transition(action)
         reward, terminated, success = result[:3]
         self.t += 1
         truncated = self.t >= self.horizon
         if len(result) == 4:  # the environment's own truncation (external simulators)
             truncated = truncated | result[3]
-        return self._output(reward, terminated, truncated & ~terminated, success)
+        return reward, terminated, truncated & ~terminated, success
+
+    def observation_index(self) -> torch.Tensor:
+        """[B, n] the agents' discrete observations now (a domain may skip building the float observations)."""
+        return self._observe(None)[1]
+
+    def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
+        return self._output(*self.advance(tensordict.get((GROUP, "action"))))
 
     def _set_seed(self, seed: int | None) -> None:
         if self.sessions > 1:

@@ -31,6 +31,8 @@ import torch
 from dectl.schema import ConfigError
 from envs.explicit_models import ExplicitModel, strides
 
+_LABEL = re.compile(r"^\s*[A-Za-z][\w -]*:")
+"""A line that starts like a statement (a label and a colon)."""
 KEYWORDS = ("agents", "discount", "values", "states", "start", "actions", "observations", "T", "O", "R")
 _STATEMENT = re.compile(r"^\s*(agents|discount|values|states|start(?:\s+include|\s+exclude)?|actions|observations|"
                         r"T|O|R)\s*:(.*)$")
@@ -59,6 +61,9 @@ class _Reader:
             if not line.strip():
                 continue
             match = _STATEMENT.match(line)
+            if not match and _LABEL.match(line):
+                self.fail(number, f"{line.split(':', 1)[0].strip()!r} is no statement of the format "
+                                  f"({', '.join(KEYWORDS)})")
             if match:
                 if current:
                     yield current
@@ -122,7 +127,7 @@ class _Reader:
             return [names.index(token)]
         if token.isdigit() and int(token) < len(names):
             return [int(token)]
-        self.fail(line, f"{token!r} is not a {what} (known: {', '.join(names)})")
+        self.fail(line, f"{token!r} names no {what} (known: {', '.join(names)})")
 
     def _joint(self, line: int, spec: str, per_agent: list[list[str]], what: str) -> list[int]:
         tokens, sizes = spec.split(), [len(n) for n in per_agent]

@@ -149,3 +149,33 @@ def evaluate(policy: Callable, env, gamma: float, seed: int | list[int], on_step
         on_step(env, t, running)
     return EpisodeStats(ret, disc, success, length, covered, env.k if isinstance(env, TracksTargets) else 0, info,
                         task, tuple(env.task_labels) if stratified else ())
+
+
+@torch.no_grad()
+def discounted_returns(act: Callable, env, gamma: float, seed: int | list[int]) -> torch.Tensor:
+    """The discounted return [M] of the first episode of every slot of a ``BatchedDecPOMDP``, as :func:`evaluate`
+    computes it, for a policy ``act(obs_index [M, n], is_init [M]) -> actions [M, n]`` that reads only the discrete
+    observations (a finite-state controller): the environment's dynamics without the step's TensorDicts or
+    auto-resets (``BatchedDecPOMDP.advance``), the fast path of batched policy search."""
+    M = env.batch_size[0]
+    dev = env.device
+    if isinstance(seed, list):
+        env.reseed(seed)
+    else:
+        env.set_seed(seed)
+    td = env.reset()
+    index, is_init = td.get((GROUP, "observation_index")), td.get("is_init").view(M)
+    disc = torch.zeros(M, dtype=torch.float64, device=dev)
+    discount = torch.ones(M, dtype=torch.float64, device=dev)
+    running = torch.ones(M, dtype=torch.bool, device=dev)
+    epoch_steps = env.discount_steps
+    for t in range(env.horizon):
+        reward, terminated, truncated, _ = env.advance(act(index, is_init))
+        disc += reward * running * (discount if epoch_steps else gamma**t)
+        if epoch_steps:
+            discount *= gamma ** env.step_values(False)[epoch_steps].double()
+        running &= ~(terminated | truncated)
+        if t + 1 < env.horizon and not bool(running.any()):
+            break
+        index, is_init = env.observation_index(), torch.zeros_like(is_init)
+    return disc

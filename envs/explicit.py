@@ -22,7 +22,7 @@ import torch
 from dectl.schema import ConfigError, param, prob
 from envs.base import BatchedDecPOMDP
 from envs.dpomdp import read_dpomdp
-from envs.explicit_models import ExplicitModel, dectiger, recycling, strides
+from envs.explicit_models import ExplicitModel, dectiger, joint_parts, recycling, strides
 
 
 @dataclass
@@ -91,16 +91,41 @@ class DpomdpConfig(ExplicitConfig):
 
 
 def inverse_cdf(probs: torch.Tensor) -> torch.Tensor:
-    """Cumulative sums [..., K] (float32) whose draws by ``searchsorted(right=True)`` never return an index of
-    probability 0: every entry from the last positive one on is exactly 1."""
+    """Cumulative sums [..., K] (float32) whose draws by :func:`draw` never return an index of probability 0: every
+    entry from the last positive one on is exactly 1."""
     cdf = probs.cumsum(-1)
     last = (probs > 0).cumsum(-1) == (probs > 0).sum(-1, keepdim=True)  # at or after the last positive entry
     return torch.where(last, torch.ones_like(cdf), cdf).float()
 
 
 def draw(cdf_rows: torch.Tensor, u: torch.Tensor) -> torch.Tensor:
-    """Categorical draws [B] from rows [B, K] of cumulative sums with uniforms u [B]."""
-    return torch.searchsorted(cdf_rows, u.unsqueeze(-1), right=True).squeeze(-1).clamp_(max=cdf_rows.shape[-1] - 1)
+    """Categorical draws [B] from rows [B, K] of :func:`inverse_cdf` with uniforms u [B]: the number of entries at
+    most u (never an index of probability 0)."""
+    return (u.unsqueeze(-1) >= cdf_rows).sum(-1).clamp_(max=cdf_rows.shape[-1] - 1)
+
+
+def alias_tables(probs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """Walker's alias tables (Vose's construction) of every row of ``probs`` [R, K]: ``keep`` [R, K] (float64) and
+    ``alias`` [R, K] (int64). A draw picks a column j uniformly and keeps it with probability keep[j], else takes
+    alias[j] — each outcome with its probability, a column of probability 0 never (its keep is 0)."""
+    R, K = probs.shape
+    keep = torch.zeros(R, K, dtype=torch.float64)
+    alias = torch.arange(K).repeat(R, 1)
+    for r in range(R):
+        scaled = (probs[r].double() * K / probs[r].sum()).tolist()
+        small = [j for j, q in enumerate(scaled) if q < 1.0]
+        large = [j for j, q in enumerate(scaled) if q >= 1.0]
+        while small and large:
+            j, big = small.pop(), large[-1]
+            keep[r, j], alias[r, j] = scaled[j], big
+            scaled[big] -= 1.0 - scaled[j]
+            if scaled[big] < 1.0:
+                small.append(large.pop())
+        for j in large + small:  # what is left is 1 up to rounding
+            keep[r, j] = 1.0 if probs[r, j] > 0 else 0.0
+            if probs[r, j] <= 0:
+                alias[r, j] = int(torch.argmax(probs[r]))
+    return keep, alias
 
 
 class ExplicitDecPOMDP(BatchedDecPOMDP):
@@ -113,13 +138,21 @@ class ExplicitDecPOMDP(BatchedDecPOMDP):
         self._model = model
         self.n_obs = model.n_obs
         dev = torch.device(device)
+        S, A = model.n_states, model.T.shape[1]
         self.b0_cdf = inverse_cdf(model.b0).to(dev)
-        self.T_cdf = inverse_cdf(model.T).to(dev)
-        self.O_cdf = inverse_cdf(model.O).to(dev)
-        self.R = model.R.float().to(dev)
+        # the next state and the joint observation in one draw: P(s′, o | s, a) = T(s′ | s, a)·O(o | a, s′)
+        outcome = model.T.unsqueeze(-1) * model.O.unsqueeze(0)  # [S, A, S′, W]
+        W = outcome.shape[-1]
+        keep, alias = alias_tables(outcome.reshape(S * A, S * W))
+        self.outcomes = S * W
+        self.keep, self.alias = keep.reshape(-1).to(dev), alias.reshape(-1).to(dev)
+        self.next_state = (torch.arange(S * W, device=dev) // W)
+        self.joint_obs = joint_parts(torch.arange(S * W, device=dev) % W, model.n_obs)  # [S′·W, n]
+        self.R = model.R.float().reshape(-1).to(dev)  # [S·A]
+        self.n_joint = A
         self.action_strides = torch.tensor(strides(model.n_actions), device=dev)
         self.last_action = torch.tensor(model.n_actions, device=dev) - 1
-        self.obs_strides = torch.tensor(strides(model.n_obs), device=dev)
+        self.unequal_actions = len(set(model.n_actions)) > 1
         self.obs_sizes = torch.tensor(model.n_obs, device=dev)
         self.state = torch.zeros(num_envs, dtype=torch.long, device=dev)
         self.obs = self.obs_sizes.expand(num_envs, -1).clone()  # the start symbol
@@ -136,7 +169,7 @@ class ExplicitDecPOMDP(BatchedDecPOMDP):
     def _init_state(self, idx):
         rows = idx if idx is not None else None
         k = self.batch_size[0] if idx is None else idx.numel()
-        s = draw(self.b0_cdf.expand(k, -1).contiguous(), self.rand(k, rows=rows))
+        s = draw(self.b0_cdf.expand(k, -1), self.rand(k, rows=rows))
         if idx is None:
             self.state.copy_(s)
             self.obs.copy_(self.obs_sizes.expand_as(self.obs))
@@ -146,13 +179,23 @@ class ExplicitDecPOMDP(BatchedDecPOMDP):
 
     def _transition(self, action):
         B = self.batch_size[0]
-        joint = (torch.minimum(action, self.last_action) * self.action_strides).sum(-1)
-        reward = self.R[self.state, joint]
-        self.state = draw(self.T_cdf[self.state, joint], self.rand(B))
-        seen = draw(self.O_cdf[joint, self.state], self.rand(B))
-        self.obs = torch.div(seen.unsqueeze(-1), self.obs_strides, rounding_mode="floor") % self.obs_sizes
+        if self.unequal_actions:  # an agent's labels beyond its own count mean its last action
+            action = torch.minimum(action, self.last_action)
+        joint = action[:, 0] * self.action_strides[0]
+        for i in range(1, self.n_agents):
+            joint = joint + action[:, i] * self.action_strides[i]
+        row = self.state * self.n_joint + joint
+        reward = self.R[row]
+        u = self.rand(B) * self.outcomes
+        column = u.long().clamp_(max=self.outcomes - 1)
+        slot = row * self.outcomes + column
+        drawn = torch.where(u - column < self.keep[slot], column, self.alias[slot])
+        self.state, self.obs = self.next_state[drawn], self.joint_obs[drawn]
         ended = torch.full_like(reward, self._model.finite, dtype=torch.bool) & (self.t + 1 >= self.horizon)
         return reward, ended, torch.zeros_like(ended)
+
+    def observation_index(self):
+        return self.obs.clone()
 
     def _observe(self, idx=None):
         obs = self.obs.clone() if idx is None else self.obs[idx]  # the step's entries must not alias the state

@@ -54,6 +54,32 @@ class NamoConfig:
     obs_noise: float = prob(0.1, "probability that an agent at H or L reads the obstacle's state wrongly")
 
 
+def macro_action_table() -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Per (place, action, heavy cleared, light cleared), flattened in that order: the macro-action's steps without
+    a slip, the place it ends at, and whether it is a walk (which may slip) — the module docstring's rules."""
+    steps, destination, walks = [], [], []
+    for place in (S, H, L, G):
+        for action in range(4):
+            for heavy in (0, 1):
+                for light in (0, 1):
+                    if place == G:  # arrived: stays and waits
+                        step, where, walk = 0, G, 0
+                    elif action in (GO_HEAVY, GO_LIGHT):
+                        target = H if action == GO_HEAVY else L
+                        distance = DISTANCE[place][target]
+                        step, where, walk = (1, place, 0) if distance == 0 else (distance, target, 1)
+                    elif action == GO_GOAL and (heavy or light):
+                        routes = ([DISTANCE[place][H] + THROUGH_HEAVY] if heavy else []) + \
+                                 ([DISTANCE[place][L] + THROUGH_LIGHT] if light else [])
+                        step, where, walk = min(routes), G, 1
+                    else:  # a push, or no cleared gap to walk through
+                        step, where, walk = 1, place, 0
+                    steps.append(step)
+                    destination.append(where)
+                    walks.append(walk)
+    return torch.tensor(steps), torch.tensor(destination), torch.tensor(walks)
+
+
 class NamoEnv(BatchedDecPOMDP):
     """B episodes of macro-action NAMO (module docstring)."""
 
@@ -69,7 +95,9 @@ class NamoEnv(BatchedDecPOMDP):
         self.elapsed = torch.zeros(num_envs, dtype=torch.long, device=dev)
         self.seen = torch.full((num_envs, 2), len(OBSERVATIONS), dtype=torch.long, device=dev)
         self.duration = torch.zeros(num_envs, device=dev)
-        self.distance = torch.tensor(DISTANCE, device=dev)
+        self.base_steps, self.destination, self.walks = (t.to(dev) for t in macro_action_table())
+        self.first_seen = torch.tensor([0, 2, 4, 1], device=dev)  # S, H (blocked), L (blocked), G
+        self.reads_gap = torch.tensor([0, 1, 1, 0], device=dev)
         super().__init__(n_agents=2, n_actions=(4, 4), obs_dim=len(OBSERVATIONS) + 1,
                          obs_cardinality=len(OBSERVATIONS) + 1, horizon=config.horizon, gamma=1.0, num_envs=num_envs,
                          device=dev, seed=seed)
@@ -91,51 +119,25 @@ class NamoEnv(BatchedDecPOMDP):
 
     def _transition(self, action):
         c, B = self.config, self.batch_size[0]
-        place, done_before = self.place, self.place == G
-        slip = (self.rand(B, 2) < c.slip).long()
-        # walks to H or L
-        to = torch.where(action == GO_HEAVY, H, L)
-        walk_there = self.distance[place.clamp(max=L), to]
-        walking = (action == GO_HEAVY) | (action == GO_LIGHT)
-        steps = torch.where(walking, torch.where(walk_there == 0, 1, walk_there + slip), 1)
-        new_place = torch.where(walking, to, place)
-        # walks to G through the nearest cleared gap (None cleared: one step, no move)
-        via_heavy = self.distance[place.clamp(max=L), H] + THROUGH_HEAVY
-        via_light = self.distance[place.clamp(max=L), L] + THROUGH_LIGHT
-        big = torch.full_like(via_heavy, 10_000)
-        route = torch.minimum(torch.where(self.heavy.unsqueeze(-1), via_heavy, big),
-                              torch.where(self.light.unsqueeze(-1), via_light, big))
-        reach = (action == GO_GOAL) & (route < 10_000)
-        steps = torch.where(reach, route + slip, steps)
-        new_place = torch.where(reach, G, new_place)
-        # pushes from where the agents stand at the epoch's start
-        pushing = action == PUSH
-        both_heavy = (pushing & (place == H)).all(-1)
-        light_pushes = pushing & (place == L)
-        u = self.rand(B, 3)
-        self.heavy = self.heavy | (both_heavy & (u[:, 0] < c.heavy_push))
-        self.light = self.light | (light_pushes & (u[:, 1:] < c.light_push)).any(-1)
-        # an agent at G stays and waits
-        steps = torch.where(done_before, 0, steps)
-        self.place = torch.where(done_before, G, new_place)
-        epoch = steps.max(-1).values.clamp(min=1)
-        left = c.horizon - self.elapsed
-        spent = torch.minimum(epoch, left)
+        place = self.place
+        key = ((place * 4 + action) * 2 + self.heavy.long().unsqueeze(-1)) * 2 + self.light.long().unsqueeze(-1)
+        u = self.rand(B, 5)  # two slips, the heavy push, two light pushes
+        steps = self.base_steps[key] + (u[:, :2] < c.slip).long() * self.walks[key]
+        pushing_here = action == PUSH
+        self.heavy = self.heavy | ((pushing_here & (place == H)).all(-1) & (u[:, 2] < c.heavy_push))
+        self.light = self.light | (pushing_here & (place == L) & (u[:, 3:] < c.light_push)).any(-1)
+        self.place = self.destination[key]
+        spent = torch.minimum(steps.max(-1).values.clamp(min=1), c.horizon - self.elapsed)
         self.elapsed = self.elapsed + spent
         self.duration = spent.float()
         arrived = (self.place == G).all(-1)
-        out_of_time = (self.elapsed >= c.horizon) & ~arrived
-        self._read(self.rand(B, 2) < c.obs_noise)
-        return -spent.float(), arrived, arrived, out_of_time
+        wrong = (self.rand(B, 2) < c.obs_noise).long()
+        gap = torch.where(self.place == H, self.heavy.long().unsqueeze(-1), self.light.long().unsqueeze(-1))
+        self.seen = self.first_seen[self.place] + self.reads_gap[self.place] * (gap ^ wrong)
+        return -self.duration, arrived, arrived, (self.elapsed >= c.horizon) & ~arrived
 
-    def _read(self, wrong: torch.Tensor) -> None:
-        """Each agent's observation of where it is and, at a gap, of its obstacle (read wrongly where ``wrong``)."""
-        place = self.place
-        at_heavy = (self.heavy.unsqueeze(-1) ^ wrong).long()
-        at_light = (self.light.unsqueeze(-1) ^ wrong).long()
-        seen = torch.where(place == G, 1, 0)
-        seen = torch.where(place == H, 2 + at_heavy, seen)
-        self.seen = torch.where(place == L, 4 + at_light, seen)
+    def observation_index(self):
+        return self.seen.clone()
 
     def _observe(self, idx=None):
         seen = self.seen.clone() if idx is None else self.seen[idx]

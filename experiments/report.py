@@ -3,6 +3,7 @@
     python experiments/report.py outputs/multirun/2026-12-12/10-00-00 [--metric eval_return] [--also COLUMN ...]
                                                                       [--out DIR]
     python experiments/report.py outputs/multirun/<date>/<time> --tasks   # task families (env=multitask, C5)
+    python experiments/report.py outputs/multirun/<date>/<time> --metric iteration_best --reach 0.95  # a search
 
 Runs are grouped by their Hydra overrides without ``seed``. A run of several independent sessions (``algo.sessions``
 > 1, e.g. a teaching baseline; or a LeCTR run, which meta-tests sessions on held-out seeds) lists them in its
@@ -44,6 +45,9 @@ from dectl.stats import bootstrap_ci, curve_auc, curve_final, welch_test  # noqa
 class Group:
     label: str
     frames: list[np.ndarray] = field(default_factory=list)
+    """Each run's x values: its metrics.csv's first column (``frames`` of a training run, ``iteration`` of a policy
+    search)."""
+    x_name: str = "frames"
     curves: list[np.ndarray] = field(default_factory=list)
     seeds: list[int] = field(default_factory=list)
     success: list[float] = field(default_factory=list)
@@ -102,7 +106,8 @@ def collect(sweep: Path, metric: str, also: tuple[str, ...] = ()) -> tuple[dict[
         if summary.get("status") != "completed" or not rows or metric not in rows[0]:
             group.incomplete += 1
             continue
-        group.frames.append(np.array([r["frames"] for r in rows]))
+        group.x_name = next(iter(rows[0]))
+        group.frames.append(np.array([r[group.x_name] for r in rows]))
         group.curves.append(np.array([r[metric] for r in rows]))
         group.seeds.append(int(summary.get("seed", -1)))
         group.success.append(float(summary.get("final_success", math.nan)))
@@ -148,6 +153,28 @@ def test_rows(groups: dict[str, Group]) -> list[dict[str, str]]:
     return rows
 
 
+def reach_rows(groups: dict[str, Group], fraction: float) -> tuple[list[dict[str, str]], str]:
+    """How soon each run gets ``fraction`` of the way from where the runs start (their mean first value) to the best
+    group's mean final value: the first x (its metrics.csv's first column) at which its curve is at or beyond that
+    level, mean [95% CI] over the runs that get there (DecTL's definition); and a sentence saying the level."""
+    ran = [g for g in groups.values() if g.curves]
+    if not ran:
+        return [], ""
+    best = max(float(np.mean(g.final)) for g in ran)
+    start = float(np.mean([c[0] for g in ran for c in g.curves]))
+    level = start + fraction * (best - start)
+    rows = []
+    for g in ran:
+        firsts = [float(x[np.argmax(c >= level)]) if (c >= level).any() else math.nan
+                  for x, c in zip(g.frames, g.curves, strict=True)]
+        reached = [v for v in firsts if not math.isnan(v)]
+        rows.append({"group": g.label, f"{g.x_name} to reach": fmt_ci(reached) if reached else "—",
+                     "reached": f"{len(reached)}/{len(firsts)}"})
+    text = (f"Level: {fraction:.0%} of the way from the mean first value {start:.3f} to the best group's mean final "
+            f"value {best:.3f}, i.e. {level:.3f}.")
+    return rows, text
+
+
 def markdown(rows: list[dict[str, str]]) -> str:
     if not rows:
         return "(nothing to report)\n"
@@ -174,10 +201,11 @@ def plot(groups: dict[str, Group], metric: str, path: Path) -> None:
             n = min(len(c) for c in g.curves)
             label = f"{g.label} (n={len(g.curves)})"
             if longest > 0 and float(g.frames[0][n - 1]) < 0.25 * longest:
-                levels[f"{label}: final, evaluated to {int(g.frames[0][n - 1])} frames"] = float(np.mean(g.final))
+                levels[f"{label}: final, evaluated to {int(g.frames[0][n - 1])} {g.x_name}"] = float(np.mean(g.final))
             else:
                 curves[label] = (g.frames[0][:n], np.stack([c[:n] for c in g.curves]))
-    plot_curves(path, [Panel(metric.replace("_", " "), curves, levels)], legend=True, dpi=120)
+    x_name = next((g.x_name for g in groups.values() if g.curves), "frames")
+    plot_curves(path, [Panel(metric.replace("_", " "), curves, levels)], legend=True, dpi=120, xlabel=x_name)
 
 
 SPECIALIST = "specialist (own task)"
@@ -288,7 +316,8 @@ def task_report(sweep: Path, out: Path) -> str:
     return text
 
 
-def report(sweep: Path, metric: str = "eval_return", out: Path | None = None, also: tuple[str, ...] = ()) -> str:
+def report(sweep: Path, metric: str = "eval_return", out: Path | None = None, also: tuple[str, ...] = (),
+           reach: float | None = None) -> str:
     out = out or sweep
     out.mkdir(parents=True, exist_ok=True)
     groups, common = collect(sweep, metric, tuple(also))
@@ -298,6 +327,9 @@ def report(sweep: Path, metric: str = "eval_return", out: Path | None = None, al
     text = (f"# Report: {sweep}\n\nCommon to all runs: `{' '.join(common) or '(nothing)'}`\n\nMetric: `{metric}`; AUC = mean over the curve, final = mean of the last 10% of "
             "evaluations; mean [95% bootstrap CI] over seeds.\n\n" + markdown(table)
             + "\n## Pairwise Welch t-tests (two-sided)\n\n" + markdown(tests))
+    if reach is not None:
+        rows, level = reach_rows(groups, reach)
+        text += f"\n## Time to reach the best group's level\n\n{level}\n\n" + markdown(rows)
     write_text(out / "report.md", text)
     write_csv(out / "report.csv", table)
     write_csv(out / "tests.csv", tests)
@@ -312,6 +344,9 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--also", nargs="*", default=[], metavar="COLUMN",
                         help="further metrics.csv columns whose final values join the table")
     parser.add_argument("--out", type=Path, default=None, help="where to write the report (default: the sweep dir)")
+    parser.add_argument("--reach", type=float, default=None, metavar="F",
+                        help="also report when each run first gets F (e.g. 0.95) of the way from the start to the "
+                             "best group's final value")
     parser.add_argument("--tasks", action="store_true",
                         help="per-task table of task-family runs and their specialists (env=multitask; tasks.md)")
     args = parser.parse_args(argv)
@@ -322,7 +357,7 @@ def main(argv: list[str] | None = None) -> None:
         out.mkdir(parents=True, exist_ok=True)
         print(task_report(args.sweep, out))
         return
-    print(report(args.sweep, args.metric, args.out, tuple(args.also)))
+    print(report(args.sweep, args.metric, args.out, tuple(args.also), args.reach))
 
 
 if __name__ == "__main__":

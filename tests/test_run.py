@@ -13,7 +13,7 @@ import time
 
 import pytest
 import torch
-from conftest import ROOT, run_cli, run_killed_in_checkpoint, smoke_config
+from conftest import ROOT, env_test_config, run_cli, run_killed_in_checkpoint, smoke_config
 from omegaconf import OmegaConf
 
 from algorithms import ALGORITHMS
@@ -38,7 +38,8 @@ DRIVING_ALGOS = ("random", "iql", "dec_drqn", "dec_hdrqn")
 DRIVING_BUDGET = {"frames": 64, "eval_every": 32, "eval_episodes": 2, "checkpoint_every": 32}  # a simulator's pace
 # a family of two 3×3 MAST tasks (walls, torus): the simultaneous learners and distillation run on it
 MULTITASK = {"name": "multitask", "tasks": [{"name": "mast", "grid": 3}, {"name": "mast", "grid": 3, "wrap": True}]}
-ENVS = [{"name": n} for n in env_names(native=True) if n not in ("quadrotor", "multitask")] + [EXTERNAL, MULTITASK]
+ENVS = [env_test_config(n) for n in env_names(native=True) if n not in ("quadrotor", "multitask")] + [EXTERNAL,
+                                                                                                   MULTITASK]
 PAIRS = ([(a, e) for a in ALGORITHMS for e in ENVS] + [(a, QUADROTOR) for a in QUADROTOR_ALGOS]
          + [(a, e) for a in DRIVING_ALGOS for e in DRIVING])
 # small learner settings so that a smoke budget exercises learning, not only collection
@@ -49,6 +50,8 @@ SMOKE_LECTR = {"sessions": 4, "rounds": 1, "session_frames": 60, "test_sessions"
 SMOKE_ALGO["lectr"] = SMOKE_LECTR
 TABULAR_TEAMS = {*HEURISTICS, "lectr"}
 SMOKE_ALGO["distill"] = {"store_episodes": 8, "specialist": {"name": "dec_hdrqn", **SMOKE_ALGO["dec_hdrqn"]}}
+SEARCHES = ("gdice", "mc_search")
+SMOKE_ALGO.update({name: {**ALGORITHMS[name].smoke, "final_rollouts": 200} for name in SEARCHES})
 
 
 def _refusal(algo: str, env: dict) -> str | None:
@@ -80,6 +83,12 @@ def test_smoke_matrix(algo, env, tmp_path):
             specialist = tmp_path / "specialists" / task
             assert (specialist / "teacher_store.pt").is_file() and (specialist / ".hydra" / "config.yaml").is_file()
             assert read_metrics(specialist / "metrics.csv")[-1]["frames"] >= cfg["budget"]["frames"] // 2
+        return
+    if algo in SEARCHES:  # a policy search: a row per iteration, the returned controller and its value
+        summary = run_experiment(exp, tmp_path).summary
+        rows = read_metrics(tmp_path / "metrics.csv")
+        assert summary["status"] == "completed" and [r["iteration"] for r in rows] == [1, 2, 3]
+        assert math.isfinite(summary["value"]) and (tmp_path / "policy.pt").is_file()
         return
     if exp.algorithm.procedure is not None:  # LeCTR: meta-training, then meta-testing against no teaching
         summary = run_experiment(exp, tmp_path).summary

@@ -57,10 +57,10 @@ class ControllerSpace:
         """[n, A] bool: the actions each agent has."""
         return torch.arange(self.A, device=device) < torch.tensor(self.n_actions, device=device).unsqueeze(-1)
 
-    def policy_count(self) -> float:
-        """How many deterministic joint controllers the space holds."""
-        return float(math.prod(a ** (self.nodes * self.columns) * self.nodes ** (self.nodes * self.O)
-                               for a in self.n_actions))
+    def policy_count_log10(self) -> float:
+        """log₁₀ of how many deterministic joint controllers the space holds."""
+        return sum(self.nodes * self.columns * math.log10(a) + self.nodes * self.O * math.log10(self.nodes)
+                   for a in self.n_actions)
 
 
 @dataclass
@@ -97,16 +97,15 @@ class FSCPolicy:
         flat, space = batch.flat(), batch.space
         self.mealy, self.N, self.C, self.O = space.mealy, space.nodes, space.columns, space.O
         agents = torch.arange(space.n_agents, device=flat.act.device)
-        self.row = policy_of.unsqueeze(-1) * space.n_agents + agents  # [B, n]: (controller, agent) rows
+        self.first = (policy_of.unsqueeze(-1) * space.n_agents + agents) * self.N  # [B, n]: each row's node 0
         self.act_table, self.next_table = flat.act.reshape(-1), flat.next.reshape(-1)
-        self.node = torch.zeros_like(self.row)
+        self.at = self.first.clone()  # the current node's row of the tables
 
     def act(self, obs_index: torch.Tensor, is_init: torch.Tensor) -> torch.Tensor:
         """``obs_index`` [B, n] this step's observations, ``is_init`` [B] or [B, 1] bool; returns [B, n]."""
-        moved = self.next_table[(self.row * self.N + self.node) * self.O + obs_index]
-        self.node = torch.where(is_init.view(-1, 1), 0, moved)
-        column = obs_index if self.mealy else 0
-        return self.act_table[(self.row * self.N + self.node) * self.C + column]
+        moved = self.first + self.next_table[self.at * self.O + obs_index]
+        self.at = torch.where(is_init.view(-1, 1), self.first, moved)
+        return self.act_table[self.at * self.C + obs_index if self.mealy else self.at]
 
 
 def categorical_draws(probs: torch.Tensor, u: torch.Tensor) -> torch.Tensor:
@@ -133,8 +132,8 @@ class FSCDistribution:
 
     @classmethod
     def uniform(cls, space: ControllerSpace, seeds: int, centralized: bool = False, device=None) -> FSCDistribution:
-        if centralized and (len(set(space.n_actions)) > 1 or len(set(space.n_obs)) > 1):
-            raise ValueError("a centralized distribution needs agents with the same actions and observations")
+        if centralized and len(set(space.n_actions)) > 1:
+            raise ValueError("a centralized distribution needs agents with the same actions")
         n = 1 if centralized else space.n_agents
         N, C, O, A = space.nodes, space.columns, space.O, space.A  # noqa: E741
         mask = space.action_mask(device)[:n].double()

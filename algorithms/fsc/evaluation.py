@@ -9,9 +9,10 @@ the batched linear solve (I − γP_π)V = R_π; the value is Σ_s b₀(s)·V(s,
 :data:`EXACT_STATES` product states per controller (the Monte Carlo evaluator serves any size).
 
 **Monte Carlo** (:class:`RolloutEvaluator`): K controllers × M rollouts in one batch of a ``BatchedDecPOMDP``
-(episode b runs controller b // M), through the same greedy evaluation the learners' curves use
-(``envs.evaluation.evaluate``: discounted return Σγᵗrₜ, or γ at decision epochs where a Dec-POSMDP reports its
-epochs' durations); returns each controller's mean and its standard error. Each call draws fresh episodes from a
+(episode b runs controller b // M), with the return the learners' curves use (``envs.evaluation``: discounted
+return Σγᵗrₜ, or γ per primitive step at the decision epochs of a Dec-POSMDP that reports its epochs' durations;
+``discounted_returns``, the environment's dynamics without the TensorDicts); returns each controller's mean and its
+standard error. Each call draws fresh episodes from a
 seed derived from the run's seed and a salt (the iteration), so a resumed search repeats its rollouts exactly.
 """
 
@@ -24,8 +25,8 @@ import torch
 from algorithms.fsc.controllers import FSCBatch, FSCPolicy
 from dectl.schema import ConfigError
 from envs import make_env
-from envs.base import GROUP
-from envs.evaluation import evaluate
+from envs.base import GROUP, BatchedDecPOMDP
+from envs.evaluation import discounted_returns, evaluate
 from envs.explicit_models import ExplicitModel, joint_parts, strides
 
 EXACT_STATES = 4096
@@ -130,14 +131,17 @@ class RolloutEvaluator:
         if fsc.count != S * self.K:
             raise ValueError(f"{fsc.count} controllers for an evaluator of {S} × {self.K}")
         policy = FSCPolicy(fsc, self.policy_of)
-
-        def act(td):
-            td.set((GROUP, "action"), policy.act(td.get((GROUP, "observation_index")), td.get("is_init")))
-            return td
-
         seeds = [derived_seed(s, salt) for s in self.seeds]
-        stats = evaluate(act, self.env, self.gamma, seeds if S > 1 else seeds[0])
-        returns = stats.discounted_return.double().view(S, self.K, self.M)
+        seed = seeds if S > 1 else seeds[0]
+        if isinstance(self.env, BatchedDecPOMDP):
+            returns = discounted_returns(policy.act, self.env, self.gamma, seed)
+        else:  # TorchRL's own batched environments: the general path
+            def act(td):
+                td.set((GROUP, "action"), policy.act(td.get((GROUP, "observation_index")), td.get("is_init")))
+                return td
+
+            returns = evaluate(act, self.env, self.gamma, seed).discounted_return
+        returns = returns.double().view(S, self.K, self.M)
         spread = returns.std(-1) if self.M > 1 else torch.zeros_like(returns[..., 0])
         return returns.mean(-1), spread / math.sqrt(self.M)
 

@@ -163,6 +163,9 @@ class GDiceProcedure(Procedure):
     def check(cls, exp) -> None:
         cfg = exp.algo
         nodes = tree_shape(exp)[1] if cfg.structure == "tree" else cfg.nodes
+        if cfg.centralized and len(set(exp.info.n_actions)) > 1:
+            raise ConfigError(f"algo.centralized shares one distribution among agents with the same actions, but the "
+                              f"agents of env={exp.info.name} have {list(exp.info.n_actions)} actions.")
         if cfg.evaluator == "exact":
             if not isinstance(exp.env, ExplicitConfig):
                 raise ConfigError(f"algo.evaluator=exact needs an explicit model (env=dectiger, recycling or dpomdp); "
@@ -308,7 +311,7 @@ class GDiceProcedure(Procedure):
                    "evaluations": self.evaluations,
                    "final_best": curve_final([r["iteration_best"] for r in rows]),
                    "auc_best": curve_auc([r["iteration_best"] for r in rows]),
-                   "policy_space": self.space.policy_count()}
+                   "policy_space_log10": self.space.policy_count_log10()}
         x = [r["iteration"] for r in rows]
         panels = [Panel("value", {key: (x, [[r[key] for r in rows]]) for key in
                                   ("best", "iteration_best", "elite_mean", "sample_mean")}),
@@ -337,8 +340,8 @@ class GDice(Algorithm):
     @classmethod
     def check_env(cls, info: EnvInfo) -> None:
         if info.obs_cardinality is None:
-            raise ConfigError(f"algo={cls.name} samples controllers over discrete observations, but env={info.name} "
-                              f"has continuous {info.obs_dim}-dimensional observations (no observation_index).")
+            raise ConfigError(f"algo={cls.name} samples controllers over observation indices and needs discrete "
+                              f"observations, but env={info.name} has continuous {info.obs_dim}-dimensional ones.")
         super().check_env(info)
 
 
