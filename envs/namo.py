@@ -25,12 +25,14 @@ coordinate; the light route (about 10 steps) does not, and is the trap an early-
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import torch
 
 from dectl.schema import param, prob
 from envs.base import BatchedDecPOMDP
+from envs.explicit import alias_tables
 
 S, H, L, G = range(4)
 GO_HEAVY, GO_LIGHT, PUSH, GO_GOAL = range(4)
@@ -54,30 +56,61 @@ class NamoConfig:
     obs_noise: float = prob(0.1, "probability that an agent at H or L reads the obstacle's state wrongly")
 
 
-def macro_action_table() -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-    """Per (place, action, heavy cleared, light cleared), flattened in that order: the macro-action's steps without
-    a slip, the place it ends at, and whether it is a walk (which may slip) — the module docstring's rules."""
-    steps, destination, walks = [], [], []
-    for place in (S, H, L, G):
-        for action in range(4):
-            for heavy in (0, 1):
-                for light in (0, 1):
-                    if place == G:  # arrived: stays and waits
-                        step, where, walk = 0, G, 0
-                    elif action in (GO_HEAVY, GO_LIGHT):
-                        target = H if action == GO_HEAVY else L
-                        distance = DISTANCE[place][target]
-                        step, where, walk = (1, place, 0) if distance == 0 else (distance, target, 1)
-                    elif action == GO_GOAL and (heavy or light):
-                        routes = ([DISTANCE[place][H] + THROUGH_HEAVY] if heavy else []) + \
-                                 ([DISTANCE[place][L] + THROUGH_LIGHT] if light else [])
-                        step, where, walk = min(routes), G, 1
-                    else:  # a push, or no cleared gap to walk through
-                        step, where, walk = 1, place, 0
-                    steps.append(step)
-                    destination.append(where)
-                    walks.append(walk)
-    return torch.tensor(steps), torch.tensor(destination), torch.tensor(walks)
+def macro_action(place: int, action: int, heavy: bool, light: bool) -> tuple[int, int, bool]:
+    """One agent's macro-action by the module docstring's rules: (steps without a slip, the place it ends at,
+    whether it is a walk, which may slip)."""
+    if place == G:  # arrived: stays and waits
+        return 0, G, False
+    if action in (GO_HEAVY, GO_LIGHT):
+        target = H if action == GO_HEAVY else L
+        distance = DISTANCE[place][target]
+        return (1, place, False) if distance == 0 else (distance, target, True)
+    if action == GO_GOAL and (heavy or light):
+        routes = ([DISTANCE[place][H] + THROUGH_HEAVY] if heavy else []) + \
+                 ([DISTANCE[place][L] + THROUGH_LIGHT] if light else [])
+        return min(routes), G, True
+    return 1, place, False  # a push, or no cleared gap to walk through
+
+
+def encode(places: tuple[int, int], heavy: bool, light: bool) -> int:
+    """The episode's state as one number: both places and both obstacles."""
+    return ((places[0] * 4 + places[1]) * 2 + int(heavy)) * 2 + int(light)
+
+
+def compiled_dynamics(config: NamoConfig) -> dict[str, torch.Tensor]:
+    """The rules compiled into tables over the 64 states × 16 joint actions (rows) and their 32 outcomes (two slips,
+    the heavy push, two light pushes): each outcome's probability, next state and epoch length (steps, ≥ 1), and
+    per state and pair of misreadings the agents' observations — so a step is a few table lookups."""
+    probs = torch.zeros(64 * 16, 32, dtype=torch.float64)
+    following = torch.zeros(64 * 16, 32, dtype=torch.long)
+    epoch = torch.zeros(64 * 16, 32, dtype=torch.long)
+    for code in range(64):
+        p0, p1, heavy, light = code // 16, (code // 4) % 4, bool((code // 2) % 2), bool(code % 2)
+        for a0 in range(4):
+            for a1 in range(4):
+                row = code * 16 + a0 * 4 + a1
+                moves = [macro_action(p, a, heavy, light) for p, a in ((p0, a0), (p1, a1))]
+                for outcome in range(32):
+                    bits = [(outcome >> k) & 1 for k in range(5)]  # slip₀, slip₁, heavy push, light push₀, ₁
+                    chance = [config.slip, config.slip, config.heavy_push, config.light_push, config.light_push]
+                    probs[row, outcome] = math.prod(c if b else 1 - c for b, c in zip(bits, chance, strict=True))
+                    steps = [m[0] + (bits[i] if m[2] else 0) for i, m in enumerate(moves)]
+                    cleared_heavy = heavy or (a0 == a1 == PUSH and p0 == p1 == H and bits[2])
+                    cleared_light = light or any(a == PUSH and p == L and bits[3 + i]
+                                                 for i, (p, a) in enumerate(((p0, a0), (p1, a1))))
+                    following[row, outcome] = encode((moves[0][1], moves[1][1]), cleared_heavy, cleared_light)
+                    epoch[row, outcome] = max(max(steps), 1)
+    seen = torch.zeros(64 * 4, 2, dtype=torch.long)
+    for code in range(64):
+        places, heavy, light = (code // 16, (code // 4) % 4), (code // 2) % 2, code % 2
+        for wrong in range(4):
+            for i, place in enumerate(places):
+                flip = (wrong >> (1 - i)) & 1
+                seen[code * 4 + wrong, i] = {S: 0, G: 1, H: 2 + (heavy ^ flip), L: 4 + (light ^ flip)}[place]
+    keep, alias = alias_tables(probs)
+    return {"keep": keep.reshape(-1), "alias": alias.reshape(-1), "following": following.reshape(-1),
+            "epoch": epoch.reshape(-1), "seen": seen, "arrived": torch.tensor([c // 16 == G and (c // 4) % 4 == G
+                                                                                for c in range(64)])}
 
 
 class NamoEnv(BatchedDecPOMDP):
@@ -89,51 +122,55 @@ class NamoEnv(BatchedDecPOMDP):
     def __init__(self, config: NamoConfig, num_envs: int = 1, device="cpu", seed=None):
         self.config, self.name = config, config.name
         dev = torch.device(device)
-        self.place = torch.zeros(num_envs, 2, dtype=torch.long, device=dev)
-        self.heavy = torch.zeros(num_envs, dtype=torch.bool, device=dev)
-        self.light = torch.zeros(num_envs, dtype=torch.bool, device=dev)
+        self.tables = {k: v.to(dev) for k, v in compiled_dynamics(config).items()}
+        self.keep = self.tables["keep"].float()
+        self.code = torch.zeros(num_envs, dtype=torch.long, device=dev)
         self.elapsed = torch.zeros(num_envs, dtype=torch.long, device=dev)
         self.seen = torch.full((num_envs, 2), len(OBSERVATIONS), dtype=torch.long, device=dev)
         self.duration = torch.zeros(num_envs, device=dev)
-        self.base_steps, self.destination, self.walks = (t.to(dev) for t in macro_action_table())
-        self.first_seen = torch.tensor([0, 2, 4, 1], device=dev)  # S, H (blocked), L (blocked), G
-        self.reads_gap = torch.tensor([0, 1, 1, 0], device=dev)
         super().__init__(n_agents=2, n_actions=(4, 4), obs_dim=len(OBSERVATIONS) + 1,
                          obs_cardinality=len(OBSERVATIONS) + 1, horizon=config.horizon, gamma=1.0, num_envs=num_envs,
                          device=dev, seed=seed)
 
+    @property
+    def place(self) -> torch.Tensor:
+        """[B, 2] where each agent is (S, H, L, G = 0..3)."""
+        return torch.stack([self.code // 16, (self.code // 4) % 4], -1)
+
+    @property
+    def heavy(self) -> torch.Tensor:
+        return (self.code // 2) % 2 == 1
+
+    @property
+    def light(self) -> torch.Tensor:
+        return self.code % 2 == 1
+
     def state_tensors(self):
-        return {"t": self.t, "place": self.place, "heavy": self.heavy, "light": self.light, "elapsed": self.elapsed,
-                "seen": self.seen, "duration": self.duration}
+        return {"t": self.t, "code": self.code, "elapsed": self.elapsed, "seen": self.seen, "duration": self.duration}
 
     def step_values(self, reset):
         return {"duration": torch.zeros_like(self.duration) if reset else self.duration}
 
     def _init_state(self, idx):
         rows = slice(None) if idx is None else idx
-        self.place[rows] = S
-        self.heavy[rows] = False
-        self.light[rows] = False
+        self.code[rows] = encode((S, S), False, False)
         self.elapsed[rows] = 0
         self.seen[rows] = len(OBSERVATIONS)
 
     def _transition(self, action):
-        c, B = self.config, self.batch_size[0]
-        place = self.place
-        key = ((place * 4 + action) * 2 + self.heavy.long().unsqueeze(-1)) * 2 + self.light.long().unsqueeze(-1)
-        u = self.rand(B, 5)  # two slips, the heavy push, two light pushes
-        steps = self.base_steps[key] + (u[:, :2] < c.slip).long() * self.walks[key]
-        pushing_here = action == PUSH
-        self.heavy = self.heavy | ((pushing_here & (place == H)).all(-1) & (u[:, 2] < c.heavy_push))
-        self.light = self.light | (pushing_here & (place == L) & (u[:, 3:] < c.light_push)).any(-1)
-        self.place = self.destination[key]
-        spent = torch.minimum(steps.max(-1).values.clamp(min=1), c.horizon - self.elapsed)
+        c, B, tables = self.config, self.batch_size[0], self.tables
+        row = self.code * 16 + action[:, 0] * 4 + action[:, 1]
+        u = self.rand(B) * 32
+        column = u.long().clamp_(max=31)
+        slot = row * 32 + column
+        outcome = row * 32 + torch.where(u - column < self.keep[slot], column, tables["alias"][slot])
+        self.code = tables["following"][outcome]
+        spent = torch.minimum(tables["epoch"][outcome], c.horizon - self.elapsed)
         self.elapsed = self.elapsed + spent
         self.duration = spent.float()
-        arrived = (self.place == G).all(-1)
         wrong = (self.rand(B, 2) < c.obs_noise).long()
-        gap = torch.where(self.place == H, self.heavy.long().unsqueeze(-1), self.light.long().unsqueeze(-1))
-        self.seen = self.first_seen[self.place] + self.reads_gap[self.place] * (gap ^ wrong)
+        self.seen = tables["seen"][self.code * 4 + wrong[:, 0] * 2 + wrong[:, 1]]
+        arrived = tables["arrived"][self.code]
         return -self.duration, arrived, arrived, (self.elapsed >= c.horizon) & ~arrived
 
     def observation_index(self):

@@ -10,6 +10,8 @@
     python experiments/bench.py advising   # a training step (act, step, learn) of every teaching baseline vs none
     python experiments/bench.py workers    # env=pettingzoo with its copies on 0, 1 and 2 Ray actors
     python experiments/bench.py launchers  # wall-clock of one small sweep with the basic, joblib and Ray launchers
+    python experiments/bench.py fsc        # finite-state controllers: exact evaluations/s, Monte Carlo steps/s,
+                                           # a G-DICE iteration on NAMO
 
 An env-step is one joint step of one episode, measured through ``step_and_maybe_reset`` (the collectors' path,
 auto-reset included) with pre-drawn random actions. Each figure is the median of ``--repeats`` timings.
@@ -36,12 +38,22 @@ import torch  # noqa: E402
 import yaml  # noqa: E402
 
 from algorithms.distillation import Distill  # noqa: E402
+from algorithms.fsc.controllers import ControllerSpace, FSCDistribution, FSCPolicy  # noqa: E402
+from algorithms.fsc.evaluation import RolloutEvaluator, exact_value  # noqa: E402
 from algorithms.recurrent.teacher_store import STORE  # noqa: E402
 from algorithms.teaching.baselines import TEACHING_ALGORITHMS  # noqa: E402
 from dectl.loading import load_object  # noqa: E402
 from dectl.outputs import read_metrics, resident_mb  # noqa: E402
-from envs import env_config, env_names, make_env, pettingzoo_env  # noqa: E402
+from envs import (  # noqa: E402
+    env_config,
+    env_info,  # noqa: E402
+    env_names,
+    make_env,
+    pettingzoo_env,
+)
 from envs.base import GROUP  # noqa: E402
+from envs.evaluation import discounted_returns  # noqa: E402
+from envs.explicit import DecTigerConfig, RecyclingConfig  # noqa: E402
 from envs.highway.parallel_env import HighwayParallelEnv  # noqa: E402
 from envs.quadrotor.env import QuadrotorConfig  # noqa: E402
 from runtime.config import compose, validate  # noqa: E402
@@ -492,6 +504,54 @@ def bench_launchers(args) -> list[dict]:
     return rows
 
 
+def bench_fsc(args) -> list[dict]:
+    """Finite-state controller evaluation: exact evaluations/s, Monte Carlo joint steps/s at each batch size, and the
+    wall-clock of one G-DICE iteration on NAMO (50 controllers × 1,000 rollouts) alone and seed-batched."""
+    rows = []
+    exact_cases = (("dectiger h=3, 7-node tree", DecTigerConfig(horizon=3), 7, False),
+                   ("dectiger h=4, 3-node Mealy", DecTigerConfig(horizon=4), 3, True),
+                   ("recycling γ=0.9, 3-node Moore", RecyclingConfig(), 3, False))
+    for label, cfg, nodes, mealy in exact_cases:
+        info = env_info(cfg)
+        space = ControllerSpace(info.n_actions, info.obs_cardinality, nodes, mealy)
+        fsc = FSCDistribution.uniform(space, 1).sample(args.controllers, [torch.Generator().manual_seed(0)])
+        model = cfg.model()
+        rate = _timed(lambda fsc=fsc, model=model: exact_value(model, fsc), args.seconds, 1, args.repeats)
+        rows.append({"bench": "fsc exact", "case": label, "controllers": args.controllers,
+                     "evaluations_per_s": rate * args.controllers})
+    for name, horizon in (("dectiger", 25), ("namo", 25)):
+        cfg = {"name": name, "horizon": horizon}
+        info = env_info(cfg)
+        space = ControllerSpace(info.n_actions, info.obs_cardinality, 5, True)
+        for batch in args.batches:
+            K = max(1, batch // 1000)
+            env = make_env(cfg, num_envs=batch, device=args.device, seed=0)
+            fsc = FSCDistribution.uniform(space, 1, device=env.device).sample(K, [torch.Generator(env.device)])
+            policy_of = torch.arange(batch, device=env.device) // max(1, batch // K)
+            policy_of = policy_of.clamp(max=K - 1)
+            steps = {"n": 0}
+
+            def rollout(env=env, fsc=fsc, policy_of=policy_of, info=info, steps=steps):
+                discounted_returns(FSCPolicy(fsc, policy_of).act, env, info.gamma, 0)
+                steps["n"] = int(env.t[0]) * env.batch_size[0]  # every slot steps until the last episode ends
+
+            rate = _timed(rollout, args.seconds, 1, args.repeats)
+            rows.append({"bench": "fsc monte carlo", "case": f"{name} (5-node Mealy, h={horizon})", "batch": batch,
+                         "joint_steps_per_s": rate * steps["n"], "episodes_per_s": rate * batch})
+    for seeds in args.fsc_seeds:
+        evaluator = RolloutEvaluator({"name": "namo"}, 50, 1000, list(range(seeds)), 1.0, args.device)
+        space = ControllerSpace((4, 4), 7, 5, True)
+        fsc = FSCDistribution.uniform(space, seeds).sample(50, [torch.Generator().manual_seed(s) for s in range(seeds)])
+        rate = _timed(lambda evaluator=evaluator, fsc=fsc: evaluator(fsc, 1), args.seconds, 1, args.repeats)
+        rows.append({"bench": "gdice namo iteration", "case": "50 × 1000 rollouts, 5-node Mealy", "seeds": seeds,
+                     "seconds_per_iteration": 1 / rate, "seconds_per_seed_iteration": 1 / rate / seeds})
+    for bench in dict.fromkeys(r["bench"] for r in rows):
+        part = [{k: v for k, v in r.items() if k != "bench"} for r in rows if r["bench"] == bench]
+        print(f"\n{bench}")
+        print_table(part, list(part[0]))
+    return rows
+
+
 def print_table(rows: list[dict], keys: list[str]) -> None:
     def cell(v):
         if isinstance(v, float) and not math.isfinite(v):
@@ -510,7 +570,7 @@ def print_table(rows: list[dict], keys: list[str]) -> None:
 def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("what", choices=("envs", "driving", "external", "memory", "train", "advising", "launchers",
-                                         "workers"))
+                                         "workers", "fsc"))
     parser.add_argument("--json", type=Path, default=None, help="also write the rows as JSON to this path")
     parser.add_argument("--device", default="cpu")
     parser.add_argument("--batches", type=int, nargs="+", default=None,
@@ -536,13 +596,16 @@ def main(argv=None) -> None:
                         help="train --distill: sessions (seeds) per job")
     parser.add_argument("--sweep-sample", type=int, default=2,
                         help="train --sweep: seeds per cell timed alone (scaled to --sweep-seeds)")
+    parser.add_argument("--controllers", type=int, default=1000, help="fsc: controllers per exact evaluation")
+    parser.add_argument("--fsc-seeds", type=int, nargs="+", default=[1, 10], help="fsc: seed-batched G-DICE runs")
     args = parser.parse_args(argv)
-    args.batches = args.batches or ([1024] if args.what == "advising" else list(BATCHES))
+    args.batches = args.batches or ([1024] if args.what == "advising" else
+                                    [10_000, 100_000, 1_000_000] if args.what == "fsc" else list(BATCHES))
     if args.threads:
         torch.set_num_threads(args.threads)
     print(f"# bench {args.what}: torch {torch.__version__}, {torch.get_num_threads()} threads, device {args.device}")
     benches = {"envs": bench_envs, "driving": bench_driving, "external": bench_external, "memory": bench_memory, "train": bench_train,
-               "advising": bench_advising, "launchers": bench_launchers, "workers": bench_workers}
+               "advising": bench_advising, "launchers": bench_launchers, "workers": bench_workers, "fsc": bench_fsc}
     rows = benches[args.what](args)
     if args.json:
         args.json.write_text(json.dumps(rows, indent=2))
