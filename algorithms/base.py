@@ -39,15 +39,15 @@ MAX_TABLE_ENTRIES = 100_000_000
 
 
 @dataclass
-class Session:
+class BatchedRun:
     """One of the independent runs that a seed-batched job trains together: its seed, its own config (the job's,
-    with the session's ``values`` set) and its label (the name of its run directory, e.g. ``beta=0.2,seed=3``)."""
+    with the run's ``values`` set) and its label (the name of its run directory, e.g. ``beta=0.2,seed=3``)."""
 
     label: str
     seed: int
     config: Any
     values: dict[str, Any] = field(default_factory=dict)
-    """The algorithm options this session sets differently from the job (``algo.vary``)."""
+    """The algorithm options this run sets differently from the job (``algo.vary``)."""
 
 
 class Procedure:
@@ -83,8 +83,8 @@ class Algorithm:
     """Columns this algorithm adds to metrics.csv (means of ``learn`` outputs and ``diagnostics``)."""
     procedure: ClassVar[type[Procedure] | None] = None
     """An outer loop of its own (see the module docstring); None: the runtime's standard training loop."""
-    batches_sessions: ClassVar[bool] = False
-    """Whether one instance can train several independent runs at once (``seeds`` > 1; see :meth:`sessions_of`)."""
+    batches_runs: ClassVar[bool] = False
+    """Whether one instance can train several independent runs at once (``seeds`` > 1; see :meth:`runs_of`)."""
     smoke: ClassVar[dict[str, Any]] = {}
     """Settings that ``budget=smoke`` imposes on an algorithm whose lengths are its own options (a procedure's
     rounds and sessions), so that every algorithm runs for seconds under the smoke budget."""
@@ -125,12 +125,12 @@ class Algorithm:
         """Raise ConfigError where the algorithm's options do not fit this environment (after ``check_env``)."""
 
     @classmethod
-    def sessions_of(cls, config: Any, seed: int, seeds: int) -> list[Session]:
+    def runs_of(cls, config: Any, seed: int, seeds: int) -> list[BatchedRun]:
         """The runs one job trains: ``seeds`` consecutive seeds from ``seed`` (× an algorithm's own variations)."""
         if seeds > 1:
             raise ConfigError(f"algo={cls.name} cannot train several seeds in one process (seeds={seeds}); run them "
                               f"as a sweep instead: -m seed='range({seed},{seed + seeds})'.")
-        return [Session("", seed, config)]
+        return [BatchedRun("", seed, config)]
 
     @property
     def num_envs(self) -> int:

@@ -8,13 +8,13 @@ Loads each run's composed config and ``checkpoints/last.pt``, plays ``--episodes
 the run's seed, different from its training and evaluation episodes) and writes ``final_eval.json`` into the run
 directory; prints one row per run and the mean [95% bootstrap CI] over runs. It replays runs of the standard training
 loop; a run of an algorithm with a procedure of its own (LeCTR) evaluates its policies in that run (``report.md``)
-and is skipped with a note. A seed-batched job (``seeds`` > 1, ``algo.vary``) replays all its sessions in one batch
-and writes each session's ``final_eval.json`` into that session's run directory.
+and is skipped with a note. A seed-batched job (``seeds`` > 1, ``algo.vary``) replays all its runs in one batch
+and writes each run's ``final_eval.json`` into that run's directory.
 
 ``--probe`` reads a LeCTR run's ``advisers.pt`` and prints how its request and advice depend on the student's
 observation, its own values and the teacher's (``algorithms/teaching/lectr/probe.py``; also ``probe.json``).
 
-``--video`` records the greedy policy of one run (of a seed-batched job: its first session) on fresh episodes as a
+``--video`` records the greedy policy of one run (of a seed-batched job: its first run) on fresh episodes as a
 GIF or MP4, for a domain that renders frames (the driving domains, rendered by highway-env; the quadrotors, where
 MuJoCo's offscreen rendering works).
 """
@@ -48,46 +48,46 @@ SEED_OFFSET = 2_000_003
 
 
 def load_policy(run: Path):
-    """The run's validated config, its sessions and its trained algorithm (None where its checkpoint does not fit
+    """The run's validated config, its runs and its trained algorithm (None where its checkpoint does not fit
     this version, or its procedure evaluates itself)."""
     exp = validate(OmegaConf.load(run / ".hydra" / "config.yaml"))
     if exp.algorithm.procedure is not None and not getattr(exp.algorithm, "replays_policy", False):
         print(f"{run.name}: a run of algo={exp.algo.name}, whose own procedure evaluates its policies (see its "
               "report.md): skipped", file=sys.stderr)
         return exp, [], None
-    sessions = exp.algorithm.sessions_of(exp.algo, exp.top.seed, exp.top.seeds)
+    runs = exp.algorithm.runs_of(exp.algo, exp.top.seed, exp.top.seeds)
     cpu = torch.device("cpu")
-    if len(sessions) > 1:
-        algo = exp.algorithm(exp.algo, exp.info, cpu, exp.top.seed, sessions=sessions)
+    if len(runs) > 1:
+        algo = exp.algorithm(exp.algo, exp.info, cpu, exp.top.seed, runs=runs)
     else:
-        algo = exp.algorithm(sessions[0].config, exp.info, cpu, exp.top.seed)
+        algo = exp.algorithm(runs[0].config, exp.info, cpu, exp.top.seed)
     try:
         algo.load_state_dict(checkpoint.load(run / "checkpoints" / "last.pt")["procedure"]["algo"])
     except (KeyError, ValueError, RuntimeError) as err:
         print(f"{run.name}: its checkpoint does not fit this version's {exp.algo.name} ({err}): skipped",
               file=sys.stderr)
-        return exp, sessions, None
-    return exp, sessions, algo
+        return exp, runs, None
+    return exp, runs, algo
 
 
 def evaluate_run(run: Path, episodes: int) -> list[tuple[str, dict[str, float]]]:
-    """The final greedy policy of the run (of each session of a seed-batched job) on ``episodes`` fresh episodes
+    """The final greedy policy of the run (of each run of a seed-batched job) on ``episodes`` fresh episodes
     (``final_eval.json``): (name, metrics) per run; none for a run whose procedure evaluates itself."""
-    exp, sessions, algo = load_policy(run)
+    exp, runs, algo = load_policy(run)
     if algo is None:
         return []
-    seeds = [s.seed + SEED_OFFSET for s in sessions]
-    env = make_env(exp.env, num_envs=episodes * len(sessions), seed=seeds if len(seeds) > 1 else seeds[0])
+    seeds = [r.seed + SEED_OFFSET for r in runs]
+    env = make_env(exp.env, num_envs=episodes * len(runs), seed=seeds if len(seeds) > 1 else seeds[0])
     try:
         stats = evaluate(lambda td: algo.act(td, explore=False), env, exp.info.gamma,
                          seeds if len(seeds) > 1 else seeds[0])
     finally:
         env.close()
     out = []
-    for session, part in zip(sessions, stats.split(len(sessions)), strict=True):
+    for one, part in zip(runs, stats.split(len(runs)), strict=True):
         metrics = part.means()
-        write_json(run / session.label / "final_eval.json", {"episodes": episodes, **metrics})
-        out.append((f"{run.name}/{session.label}" if session.label else run.name, metrics))
+        write_json(run / one.label / "final_eval.json", {"episodes": episodes, **metrics})
+        out.append((f"{run.name}/{one.label}" if one.label else run.name, metrics))
     return out
 
 
@@ -99,12 +99,12 @@ def rendering_config(env_config):
 
 
 def record_video(run: Path, path: Path, episodes: int = 1, fps: float = 4.0) -> Path:
-    """The greedy policy of ``run`` (its first session) on ``episodes`` fresh episodes, written to ``path``."""
-    exp, sessions, algo = load_policy(run)
+    """The greedy policy of ``run`` (its first run) on ``episodes`` fresh episodes, written to ``path``."""
+    exp, runs, algo = load_policy(run)
     if algo is None:
         raise SystemExit(f"error: {run} has no policy of the standard training loop to record.")
-    seeds = [s.seed + SEED_OFFSET for s in sessions]
-    env = make_env(rendering_config(exp.env), num_envs=len(sessions), seed=seeds if len(seeds) > 1 else seeds[0])
+    seeds = [r.seed + SEED_OFFSET for r in runs]
+    env = make_env(rendering_config(exp.env), num_envs=len(runs), seed=seeds if len(seeds) > 1 else seeds[0])
     try:
         if not hasattr(env, "render_frame"):
             raise SystemExit(f"error: env={exp.info.name} renders no frames (the driving and quadrotor domains do).")

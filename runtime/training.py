@@ -9,11 +9,11 @@ counters and running sums, so ``resume`` continues exactly where the checkpoint 
 that carried step itself (``BatchedDecPOMDP.carried_step``) and returns it from its next reset after a restore
 (``resume_episodes``), which the collector's public ``reset()`` then carries: no private collector state is used.
 
-A seed-batched job (``seeds`` > 1 or ``algo.vary``; algorithms with ``batches_sessions``) trains its K sessions in
-one loop: one environment of K × B episodes, one evaluation environment of K × M, and per session its own counters,
+A seed-batched job (``seeds`` > 1 or ``algo.vary``; algorithms with ``batches_runs``) trains its K runs in
+one loop: one environment of K × B episodes, one evaluation environment of K × M, and per run its own counters,
 windows and run directory ``<job>/<label>/`` (``.hydra/config.yaml`` and ``overrides.yaml`` of the equivalent
-single run, ``metrics.csv``, ``summary.json``), so ``report.py`` reads the sessions as the runs they stand for. The
-job's own directory holds the checkpoint (all sessions), a summary listing the sessions and their ``curve.png``.
+single run, ``metrics.csv``, ``summary.json``), so ``report.py`` reads them as the runs they stand for. The
+job's own directory holds the checkpoint (all runs), a summary listing the runs and their ``curve.png``.
 """
 
 from __future__ import annotations
@@ -27,7 +27,7 @@ import torch
 import yaml
 from torchrl.collectors import Collector
 
-from algorithms.base import Procedure, Session
+from algorithms.base import BatchedRun, Procedure
 from dectl.context import Outcome, RunContext
 from dectl.outputs import Table, versions, write_json, write_text
 from dectl.plots import Panel
@@ -88,11 +88,11 @@ class TrainingLoop(Procedure):
 
     @classmethod
     def check(cls, exp) -> None:
-        sessions = exp.algorithm.sessions_of(exp.algo, exp.top.seed, exp.top.seeds)
-        if len(sessions) > 1 and not getattr(ENVS[exp.env.name][1], "supports_sessions", False):
+        runs = exp.algorithm.runs_of(exp.algo, exp.top.seed, exp.top.seeds)
+        if len(runs) > 1 and not getattr(ENVS[exp.env.name][1], "supports_sessions", False):
             arms = " and algo.vary" if getattr(exp.algo, "vary", None) else ""
             raise ConfigError(f"env={exp.info.name} cannot hold several runs' episodes in one batch "
-                              f"({len(sessions)} sessions from seeds={exp.top.seeds}{arms}); run them as "
+                              f"({len(runs)} runs from seeds={exp.top.seeds}{arms}); run them as "
                               "separate jobs (-m seed=...).")
         tasks = len(getattr(exp.env, "tasks", None) or [])
         if exp.budget.eval_episodes < tasks:
@@ -108,11 +108,11 @@ class TrainingLoop(Procedure):
         self.device = exp.device()
         seed = exp.top.seed
         torch.manual_seed(seed)
-        runs = exp.algorithm.sessions_of(exp.algo, seed, exp.top.seeds)
+        runs = exp.algorithm.runs_of(exp.algo, seed, exp.top.seeds)
         K = self.K = len(runs)
         self.runs = runs
         if K > 1:
-            self.algo = exp.algorithm(exp.algo, exp.info, self.device, seed, sessions=runs)
+            self.algo = exp.algorithm(exp.algo, exp.info, self.device, seed, runs=runs)
         else:
             self.algo = exp.algorithm(runs[0].config, exp.info, self.device, seed)
         seeds = [r.seed for r in runs] if K > 1 else seed
@@ -133,8 +133,8 @@ class TrainingLoop(Procedure):
         self.ep_success = torch.zeros(B, dtype=torch.bool, device=self.device)
         self._reset_window()
 
-    def _session_table(self, run: Session, columns: list[str]) -> Table:
-        """Session ``run``'s directory: the config and overrides of its equivalent single run, and its metrics."""
+    def _session_table(self, run: BatchedRun, columns: list[str]) -> Table:
+        """BatchedRun ``run``'s directory: the config and overrides of its equivalent single run, and its metrics."""
         path = self.ctx.run_dir / run.label
         hydra_dir = path / ".hydra"
         hydra_dir.mkdir(parents=True, exist_ok=True)
@@ -208,8 +208,8 @@ class TrainingLoop(Procedure):
         rngs, idle_state = getattr(self.algo, "rngs", []) if K > 1 else [], {}
 
         def on_step(env, t, running):
-            # a single run stops evaluating when its episodes have ended: a session's generator must not keep
-            # drawing (greedy tie-breaks) for the other sessions' longer episodes
+            # a single run stops evaluating when its episodes have ended: a run's generator must not keep
+            # drawing (greedy tie-breaks) for the other runs' longer episodes
             if rngs:
                 for k, idle in enumerate((~running.view(K, -1).any(1)).tolist()):
                     if idle and k not in idle_state:
@@ -275,7 +275,7 @@ class TrainingLoop(Procedure):
                 for key, value in self.algo.learn(out).items():
                     sums, counts = self.learn_sums[key], self.learn_counts[key]
                     for k, v in enumerate(value if isinstance(value, list) else [value]):
-                        if v is not None:  # None: this session made no update at this step
+                        if v is not None:  # None: this run made no update at this step
                             sums[k] += v
                             counts[k] += 1
                 self._count_episodes(out)

@@ -252,7 +252,7 @@ def test_each_sessions_gradient_is_clipped_to_its_own_norm(tmp_path):
     run_experiment(validate(distill_config(seeds=2)), tmp_path / "job")
     dirs = [str(tmp_path / "job" / "specialists" / t) for t in ("wrap=False", "wrap=True")]
     exp = validate(distill_config(specialists=dirs, grad_clip=1e-3, seeds=2))
-    student = Distill(exp.algo, exp.info, "cpu", 0, sessions=Distill.sessions_of(exp.algo, 0, 2))
+    student = Distill(exp.algo, exp.info, "cpu", 0, runs=Distill.runs_of(exp.algo, 0, 2))
     student.update()
     grad, n = student.net.flat.grad, exp.info.n_agents
     norms = [float(torch.linalg.vector_norm(grad[k * n : (k + 1) * n])) for k in range(2)]

@@ -36,7 +36,7 @@ SWEEPS = {  # preset: (env, algo, budget, sweeper params)
 }
 
 
-SEED_BATCHED = {  # preset: the arms of each job's sessions
+SEED_BATCHED = {  # preset: the arms of each job's runs
     "c1_hysteresis": [{}], "c1_grids": [{"beta": 0.4}, {"beta": 1.0}],
     "c2_cert": [{"concurrent": True}, {"concurrent": False}],
     "c3_beta": [{"beta": b} for b in (0.1, 0.2, 0.4, 0.6, 0.8, 1.0)], "c3_beta_schedule": [{}],
@@ -64,10 +64,10 @@ def test_preset_composes_validates_and_sweeps_its_comparison(preset):
     assert params == sweep
     exp = validate(cfg)
     assert (exp.env.name, exp.algo.name, exp.budget.name) == (env, algo, budget)
-    if preset in SEED_BATCHED:  # their seeds are the sessions of each job
+    if preset in SEED_BATCHED:  # their seeds are the runs of each job
         assert exp.top.seeds == 10
-        sessions = exp.algorithm.sessions_of(exp.algo, exp.top.seed, exp.top.seeds)
-        assert [s.values for s in sessions[::10]] == SEED_BATCHED[preset]
+        runs = exp.algorithm.runs_of(exp.algo, exp.top.seed, exp.top.seeds)
+        assert [r.values for r in runs[::10]] == SEED_BATCHED[preset]
     for key in ("algo", "env", "scenario"):  # every swept option of a group composes with the preset
         for name in sweep.get(key, "").split(",") if "," in sweep.get(key, "") else []:
             with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):

@@ -11,7 +11,7 @@ import yaml
 from conftest import run_cli, run_killed_in_checkpoint, smoke_config
 
 from algorithms.recurrent.cert import CERTBuffer
-from algorithms.recurrent.sessions import SessionAdam
+from algorithms.recurrent.per_run import PerRunAdam
 from dectl import checkpoint
 from dectl.outputs import read_metrics
 from dectl.schema import ConfigError
@@ -156,7 +156,7 @@ def test_cert_sessions_keep_their_own_slots_and_draws():
 
 def test_session_adam_leaves_an_inactive_session_untouched():
     p = torch.nn.Parameter(torch.randn(4, 6))
-    opt = SessionAdam(p, 2, [1e-2, 1e-2])
+    opt = PerRunAdam(p, 2, [1e-2, 1e-2])
     before = p.detach().clone()
     p.grad = torch.randn(4, 6)
     opt.step(torch.tensor([True, False]))

@@ -17,7 +17,7 @@ Two phases, both through the one runtime (``runtime/training.py``):
    frames are the student's frames, ``algo.updates_per_frame`` distillation updates each.
 
 Seed-batched (``seeds`` > 1): the students of all seeds are the row blocks of one network, each with its own
-generators, Adam state and stores (session s distils the specialists of seed s), one run directory per seed.
+generators, Adam state and stores (run s distils the specialists of seed s), one run directory per seed.
 Resume: a job killed among the specialists continues the unfinished one; killed while distilling, it continues from
 the distillation checkpoint (the stores are re-read from the specialists' directories).
 """
@@ -33,11 +33,11 @@ from typing import Any
 import torch
 import yaml
 
-from algorithms.base import Algorithm, Procedure, Session
+from algorithms.base import Algorithm, BatchedRun, Procedure
 from algorithms.distillation.loss import LOSSES, distillation_loss
 from algorithms.recurrent.dec_hdrqn import DecHDRQN
 from algorithms.recurrent.network import BACKWARDS, RecurrentQNetwork
-from algorithms.recurrent.sessions import SessionAdam, clip_per_session
+from algorithms.recurrent.per_run import PerRunAdam, clip_per_run
 from algorithms.recurrent.teacher_store import STORE, load_store
 from dectl.schema import ConfigError, param, prob
 from envs import env_config, task_configs
@@ -222,30 +222,30 @@ class Distill(DecHDRQN):
                               f"not env={info.name}.")
 
     @classmethod
-    def sessions_of(cls, config: DistillConfig, seed: int, seeds: int) -> list[Session]:
+    def runs_of(cls, config: DistillConfig, seed: int, seeds: int) -> list[BatchedRun]:
         if seeds == 1:
-            return [Session("", seed, config)]
-        return [Session(f"seed={s}", s, config) for s in range(seed, seed + seeds)]
+            return [BatchedRun("", seed, config)]
+        return [BatchedRun(f"seed={s}", s, config) for s in range(seed, seed + seeds)]
 
     def __init__(self, config: DistillConfig, info: EnvInfo, device, seed: int,
-                 sessions: list[Session] | None = None):
+                 runs: list[BatchedRun] | None = None):
         Algorithm.__init__(self, config, info, device, seed)
-        self.sessions = sessions or [Session("", seed, config)]
-        K, n = self.K, self.n = len(self.sessions), info.n_agents
-        self.rngs = [self.rng] + [torch.Generator(device=self.device) for _ in self.sessions[1:]]
-        self.samplers = [torch.Generator(device=self.device) for _ in self.sessions]
-        for g, sampler, s in zip(self.rngs, self.samplers, self.sessions, strict=True):
+        self.runs = runs or [BatchedRun("", seed, config)]
+        K, n = self.K, self.n = len(self.runs), info.n_agents
+        self.rngs = [self.rng] + [torch.Generator(device=self.device) for _ in self.runs[1:]]
+        self.samplers = [torch.Generator(device=self.device) for _ in self.runs]
+        for g, sampler, s in zip(self.rngs, self.samplers, self.runs, strict=True):
             g.manual_seed(int(s.seed))
             sampler.manual_seed(int(s.seed) * 7919 + 1)
         flats = []
-        for s in self.sessions:
+        for s in self.runs:
             torch.manual_seed(int(s.seed))
             flats.append(RecurrentQNetwork(n, info.obs_dim, info.max_actions).flat.data)
         self.net = RecurrentQNetwork(K * n, info.obs_dim, info.max_actions, backward=config.backward).to(self.device)
         with torch.no_grad():
             self.net.flat.copy_(torch.cat(flats))
         self._valid = self.valid_actions()
-        self.optimizer = SessionAdam(self.net.flat, K, [config.lr] * K)
+        self.optimizer = PerRunAdam(self.net.flat, K, [config.lr] * K)
         self.updates = [0] * K
         self._credit = 0.0
         self.stores = None  # a replayed student acts without its stores
@@ -253,9 +253,9 @@ class Distill(DecHDRQN):
             self._load_stores(config.specialists)
 
     def _load_stores(self, dirs: list[str]) -> None:
-        """Per session: every task's store in one tensor (padded to the longest horizon), and each task's block."""
+        """Per run: every task's store in one tensor (padded to the longest horizon), and each task's block."""
         self.stores = []
-        for s in self.sessions:
+        for s in self.runs:
             parts = [load_store(store_run(d, s.seed, f"algo.specialists[{k}]") / STORE) for k, d in enumerate(dirs)]
             for k, part in enumerate(parts):
                 if part["n_agents"] != self.n or part["obs_dim"] != self.info.obs_dim:
@@ -276,7 +276,7 @@ class Distill(DecHDRQN):
             })
 
     def _sample(self) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-        """Traces of every session: obs [batch, τ, K·n, d], teacher Q [batch, τ, K·n, |A|], mask [batch, τ, K·n]."""
+        """Traces of every run: obs [batch, τ, K·n, d], teacher Q [batch, τ, K·n, |A|], mask [batch, τ, K·n]."""
         c = self.config
         batch, trace = c.batch_size, c.trace_length
         obs, q, mask = [], [], []
@@ -315,8 +315,8 @@ class Distill(DecHDRQN):
         return self._per_run({"loss": means[0], "agreement": means[1]})
 
     def update(self, active=None) -> torch.Tensor:
-        """One supervised step of every session; returns [2, K] (loss, agreement of the student's greedy action
-        with the teacher's) per session."""
+        """One supervised step of every run; returns [2, K] (loss, agreement of the student's greedy action
+        with the teacher's) per run."""
         c, K = self.config, self.K
         obs, teacher, mask = self._sample()
         q, _ = self.net(obs)
@@ -325,7 +325,7 @@ class Distill(DecHDRQN):
         self.net.flat.grad = None
         rows.sum().backward()
         if c.grad_clip > 0:
-            clip_per_session(self.net.flat.grad, K, c.grad_clip)
+            clip_per_run(self.net.flat.grad, K, c.grad_clip)
         self.optimizer.step(torch.ones(K, dtype=torch.bool))
         self.updates = [u + 1 for u in self.updates]
         with torch.no_grad():
@@ -351,7 +351,7 @@ class Distill(DecHDRQN):
     def load_state_dict(self, state):
         Algorithm.load_state_dict(self, state)
         if len(state["updates"]) != self.K:
-            raise ValueError(f"the checkpoint holds {len(state['updates'])} sessions, this job {self.K}")
+            raise ValueError(f"the checkpoint holds {len(state['updates'])} runs, this job {self.K}")
         for g, saved in zip(self.rngs, state["rngs"], strict=True):
             g.set_state(saved)
         for g, saved in zip(self.samplers, state["samplers"], strict=True):

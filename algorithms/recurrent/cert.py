@@ -11,7 +11,7 @@ episode for the last next-observation, so the footprint is capacity × (horizon 
   the same seed — no data is exchanged. ``concurrent=False`` gives each agent its own seed (the ablation).
 * A trace of length τ that runs past its episode's end is zero-padded; padded steps have ``mask`` 0.
 
-* Sessions: one buffer may hold K independent runs' buffers (``seed`` and ``concurrent`` lists of K): session k's
+* Runs: one buffer may hold K independent runs' buffers (``seed`` and ``concurrent`` lists of K): run k's
   agents are the agent columns ``[k·n, (k+1)·n)``, its streams the k-th block of the streams, and it keeps its own
   episode slots, FIFO pointer and samplers, so its slots and draws are those of a buffer of its own.
 
@@ -28,13 +28,13 @@ class CERTBuffer:
     def __init__(self, capacity: int, horizon: int, n_agents: int, obs_dim: int, streams: int,
                  seed: int | list[int], concurrent: bool | list[bool] = True, device="cpu", state_size: int = 0):
         seeds = [int(seed)] if isinstance(seed, int) else [int(x) for x in seed]
-        K = self.sessions = len(seeds)
+        K = self.runs = len(seeds)
         flags = [bool(concurrent)] * K if isinstance(concurrent, bool) else [bool(c) for c in concurrent]
         if capacity < streams + 1:
             raise ValueError(f"a CERT buffer of {capacity} episodes cannot hold {streams} episode streams "
                              "plus one finished episode")
         if len(flags) != K:
-            raise ValueError(f"{len(flags)} concurrent flags for {K} sessions")
+            raise ValueError(f"{len(flags)} concurrent flags for {K} runs")
         self.capacity, self.horizon, self.n = capacity, horizon, n_agents
         self.device = torch.device(device)
         E, H, n = capacity, horizon, n_agents
@@ -51,7 +51,7 @@ class CERTBuffer:
         self.next_slot = [streams] * K  # FIFO pointers
         self.concurrent = flags if K > 1 else flags[0]
         self._columns = (torch.arange(K, device=device).view(K, 1, 1) * n + torch.arange(n, device=device))
-        self.samplers = []  # per session: one generator (concurrent) or one per agent
+        self.samplers = []  # per run: one generator (concurrent) or one per agent
         for s, conc in zip(seeds, flags, strict=True):
             gens = [torch.Generator(device=device) for _ in range(1 if conc else n)]
             for i, g in enumerate(gens):
@@ -69,28 +69,28 @@ class CERTBuffer:
         return int(self.complete.sum())
 
     def finished(self) -> list[int]:
-        """Finished (sampleable) episodes held, per session."""
+        """Finished (sampleable) episodes held, per run."""
         return self.complete.sum(0).tolist()
 
     def add(self, obs, action, reward, next_obs, terminated, done, next_state=None) -> None:
         """One step of every stream: obs/next_obs [S, n, d], action [S, n], reward/terminated [S, n], done [S]
-        (with K sessions, S = K × streams, session-major); with stored states, ``next_state`` [S, n, 2·hidden] is
+        (with K runs, S = K × streams, run-major); with stored states, ``next_state`` [S, n, 2·hidden] is
         the recurrent state after this step's observation."""
         K, streams = self.slot.shape
         e = self.slot.unsqueeze(-1)  # [K, streams, 1]
         t = self.step.clamp(max=self.horizon - 1).unsqueeze(-1)
         col = self._columns  # [K, 1, n]
 
-        def per_session(x):
+        def per_run(x):
             return x.reshape(K, streams, *x.shape[1:])
 
         if self.state is not None:
-            self.state[e, t + 1, col] = per_session(next_state)
-        self.obs[e, t, col] = per_session(obs)
-        self.action[e, t, col] = per_session(action)
-        self.reward[e, t, col] = per_session(reward)
-        self.terminated[e, t, col] = per_session(terminated)
-        self.obs[e, t + 1, col] = per_session(next_obs)
+            self.state[e, t + 1, col] = per_run(next_state)
+        self.obs[e, t, col] = per_run(obs)
+        self.action[e, t, col] = per_run(action)
+        self.reward[e, t, col] = per_run(reward)
+        self.terminated[e, t, col] = per_run(terminated)
+        self.obs[e, t + 1, col] = per_run(next_obs)
         self.step += 1
         finished = done.nonzero().squeeze(-1)
         for flat in finished.tolist():  # few per step: episodes end rarely relative to steps
@@ -117,19 +117,19 @@ class CERTBuffer:
         """Drop the episodes being filled (their environment restarted them): every stream starts its slot anew."""
         self.step.zero_()
         if self.state is not None:
-            for k in range(self.sessions):
+            for k in range(self.runs):
                 self.state[self.slot[k], 0, k * self.n : (k + 1) * self.n] = 0.0
 
     def sample(self, batch: int, trace: int, burn_in: int = 0, active: list[bool] | None = None
                ) -> dict[str, torch.Tensor]:
         """Traces of length τ: obs [batch, τ+1, K·n, d], action/reward/terminated/mask [batch, τ, K·n], plus the
-        sampled ``episode`` and ``start`` indices [batch, K·n]. ``active`` (per session) leaves a session's samplers
-        untouched and gives it episode 0, step 0 (a session that does not learn this step). With ``burn_in`` b > 0
+        sampled ``episode`` and ``start`` indices [batch, K·n]. ``active`` (per run) leaves a run's samplers
+        untouched and gives it episode 0, step 0 (a run that does not learn this step). With ``burn_in`` b > 0
         (stored states only), also the b observations before the start, ``burn_obs`` [batch, b, K·n, d], the stored
         state entering the first of them, ``burn_state`` [batch, K·n, 2·hidden], and ``burn_reset`` [batch, b, K·n]
         (True at an episode's first step; the prefix of a trace starting before step b is left-padded, the
         padding's output discarded by that reset)."""
-        K, n = self.sessions, self.n
+        K, n = self.runs, self.n
         picks, starts = [], []
         for k, gens in enumerate(self.samplers):
             if active is not None and not active[k]:
@@ -153,10 +153,10 @@ class CERTBuffer:
         ep = torch.cat(picks, -1)  # [batch, K·n]
         start = torch.cat(starts, -1)
         agent = torch.arange(K * n, device=self.device)
-        session = agent // n
+        run = agent // n
         offsets = torch.arange(trace + 1, device=self.device)
         t = start.unsqueeze(1) + offsets.view(1, -1, 1)  # [batch, τ+1, K·n]
-        length = self.length[ep, session].unsqueeze(1)
+        length = self.length[ep, run].unsqueeze(1)
         valid = t[:, :trace] < length  # [batch, τ, K·n]
         obs_valid = t <= length  # the observation after the last step is still real
         t_obs = torch.minimum(t, length)

@@ -7,11 +7,11 @@ the team reward only. Per collected frame it makes ``updates_per_frame`` gradien
 target network is hard-updated every ``target_update_every`` updates. ε decays linearly; β may follow a linear
 schedule from ``beta`` to ``beta_end``. ``algo=dec_drqn`` is the same learner with β = 1.
 
-Seed-batched (``seeds`` = S > 1, optionally ``algo.vary``): one instance trains K independent runs ("sessions") —
+Seed-batched (``seeds`` = S > 1, optionally ``algo.vary``): one instance trains K independent runs —
 their networks are the row blocks of one stacked parameter (K·n agent rows), their buffers the column blocks of
 one CERT buffer, their episodes the K blocks of one batched environment — while each keeps its own generators
 (network initialisation, exploration, CERT sampling), warm-up, update credit, Adam state, target-update schedule,
-ε and β (``algorithms/recurrent/sessions.py``). Session k therefore computes exactly what a run of its own with
+ε and β (``algorithms/recurrent/per_run.py``). Run k therefore computes exactly what a run of its own with
 its seed computes; every tensor operation of acting and learning serves all K.
 
 The policy carries its recurrent state in the TensorDict (``("agents", "rnn_h")``, ``("agents", "rnn_c")`` at the
@@ -29,18 +29,18 @@ import torch
 from tensordict import TensorDict, TensorDictBase
 from torchrl.data import Unbounded
 
-from algorithms.base import Algorithm, Session
+from algorithms.base import Algorithm, BatchedRun
 from algorithms.exploration import epsilon_greedy, linear_schedule
 from algorithms.recurrent.cert import CERTBuffer
 from algorithms.recurrent.hysteretic_loss import HystereticDQNLoss
 from algorithms.recurrent.network import BACKWARDS, RecurrentQNetwork
-from algorithms.recurrent.sessions import SessionAdam, SessionHardUpdate, clip_per_session
+from algorithms.recurrent.per_run import PerRunAdam, PerRunHardUpdate, clip_per_run
 from algorithms.recurrent.teacher_store import STORE, record_stores
 from dectl.schema import ConfigError, check_ranges, param, prob
 from envs.base import GROUP, EnvInfo
 
 VARIABLE = ("beta", "beta_end", "beta_frames", "epsilon_start", "epsilon_end", "epsilon_frames", "concurrent", "lr")
-"""Options that may differ between the sessions of one seed-batched job (everything else fixes shapes or the
+"""Options that may differ between the runs of one seed-batched job (everything else fixes shapes or the
 update schedule of the shared tensors)."""
 
 
@@ -83,7 +83,7 @@ class DecHDRQNConfig:
     def check(self, prefix: str) -> None:
         for key, values in (self.vary or {}).items():
             if key not in VARIABLE:
-                raise ConfigError(f"{prefix}.vary.{key}: only {', '.join(VARIABLE)} may differ between the sessions "
+                raise ConfigError(f"{prefix}.vary.{key}: only {', '.join(VARIABLE)} may differ between the runs "
                                   f"of one job; runs that differ in {key} must be separate jobs.")
             if not isinstance(values, list) or not values:
                 raise ConfigError(f"{prefix}.vary.{key} must be a non-empty list of values (got {values!r}).")
@@ -114,35 +114,35 @@ class DecHDRQN(Algorithm):
     name = "dec_hdrqn"
     Config = DecHDRQNConfig
     metric_keys = ("loss", "td_error", "q", "updates", "epsilon", "beta")
-    batches_sessions = True
+    batches_runs = True
 
     @classmethod
-    def sessions_of(cls, config: DecHDRQNConfig, seed: int, seeds: int) -> list[Session]:
+    def runs_of(cls, config: DecHDRQNConfig, seed: int, seeds: int) -> list[BatchedRun]:
         vary = config.vary or {}
         arms = [dict(zip(vary, values, strict=True)) for values in itertools.product(*vary.values())]
         if (seeds > 1 or len(arms) > 1) and config.share_params:
             raise ConfigError("algo.share_params=true trains one network per team and cannot be seed-batched; "
                               "run the seeds as a sweep (-m seed=...) with seeds=1 and no algo.vary.")
         if seeds == 1 and len(arms) == 1:  # one run: an ordinary run directory
-            return [Session("", seed, dataclasses.replace(config, vary=None, **arms[0]), arms[0])]
-        sessions = []
+            return [BatchedRun("", seed, dataclasses.replace(config, vary=None, **arms[0]), arms[0])]
+        runs = []
         for values in arms:
             for s in range(seed, seed + seeds):
                 label = ",".join([*(f"{k}={v}" for k, v in values.items()), f"seed={s}"])
-                sessions.append(Session(label, s, dataclasses.replace(config, vary=None, **values), values))
-        return sessions
+                runs.append(BatchedRun(label, s, dataclasses.replace(config, vary=None, **values), values))
+        return runs
 
     def __init__(self, config: DecHDRQNConfig, info: EnvInfo, device, seed: int,
-                 sessions: list[Session] | None = None):
+                 runs: list[BatchedRun] | None = None):
         super().__init__(config, info, device, seed)
-        self.sessions = sessions or [Session("", seed, config)]
-        K, n = self.K, self.n = len(self.sessions), info.n_agents
-        self.configs = [s.config for s in self.sessions]
-        self.rngs = [self.rng] + [torch.Generator(device=self.device) for _ in self.sessions[1:]]
-        for g, s in zip(self.rngs, self.sessions, strict=True):
+        self.runs = runs or [BatchedRun("", seed, config)]
+        K, n = self.K, self.n = len(self.runs), info.n_agents
+        self.configs = [s.config for s in self.runs]
+        self.rngs = [self.rng] + [torch.Generator(device=self.device) for _ in self.runs[1:]]
+        for g, s in zip(self.rngs, self.runs, strict=True):
             g.manual_seed(int(s.seed))
         flats = []
-        for s in self.sessions:  # each session's networks are initialised as its own run's would be
+        for s in self.runs:  # each run's networks are initialised as they would be alone
             torch.manual_seed(int(s.seed))
             flats.append(RecurrentQNetwork(n, info.obs_dim, info.max_actions, config.share_params).flat.data)
         self.net = RecurrentQNetwork(K * n, info.obs_dim, info.max_actions, config.share_params,
@@ -151,12 +151,12 @@ class DecHDRQN(Algorithm):
             self.net.flat.copy_(torch.cat(flats))
         self._valid = self.valid_actions()
         self.loss = HystereticDQNLoss(self.net, info.gamma, 1.0, self._valid.repeat(K, 1), config.backward,
-                                      sessions=K).to(self.device)
-        self.optimizer = SessionAdam(self.net.flat, K, [c.lr for c in self.configs])
-        self.target_updater = SessionHardUpdate(self.net.flat, self.loss.target_value_network_params.get("flat"), K,
+                                      runs=K).to(self.device)
+        self.optimizer = PerRunAdam(self.net.flat, K, [c.lr for c in self.configs])
+        self.target_updater = PerRunHardUpdate(self.net.flat, self.loss.target_value_network_params.get("flat"), K,
                                                 config.target_update_every)
         self.buffer = CERTBuffer(config.buffer_episodes, info.horizon, n, info.obs_dim, streams=config.num_envs,
-                                 seed=[s.seed for s in self.sessions], concurrent=[c.concurrent for c in self.configs],
+                                 seed=[s.seed for s in self.runs], concurrent=[c.concurrent for c in self.configs],
                                  device=self.device, state_size=self.net.hidden if config.burn_in else 0)
         self.updates = [0] * K
         self._credit = [0.0] * K
@@ -181,7 +181,7 @@ class DecHDRQN(Algorithm):
         return self._betas()[0]
 
     def _to_rows(self, x: torch.Tensor) -> torch.Tensor:
-        """[K·B, n, ...] (session-major episodes) → [B, K·n, ...] (the network's agent rows)."""
+        """[K·B, n, ...] (run-major episodes) → [B, K·n, ...] (the network's agent rows)."""
         K, n = self.K, self.n
         return x.reshape(K, -1, n, *x.shape[2:]).transpose(0, 1).reshape(-1, K * n, *x.shape[2:])
 
@@ -199,7 +199,7 @@ class DecHDRQN(Algorithm):
 
     @torch.no_grad()
     def q_values(self, td: TensorDictBase) -> torch.Tensor:
-        """[K, B, n, |A|]: each session's Q-values after this step's observations (from the recurrent state the
+        """[K, B, n, |A|]: each run's Q-values after this step's observations (from the recurrent state the
         step carries, zeroed where ``is_init``); writes the new recurrent state into ``td``."""
         obs = td.get((GROUP, "observation"))
         rows = self._to_rows(obs)
@@ -224,8 +224,8 @@ class DecHDRQN(Algorithm):
         self.buffer.abandon_in_flight()
 
     def learn(self, td: TensorDictBase) -> dict[str, float | list[float]]:
-        """One step of every session's episodes; returns each statistic's mean over this step's updates, per
-        session (None for a session without updates; plain numbers when the job has one session)."""
+        """One step of every run's episodes; returns each statistic's mean over this step's updates, per run
+        (None for a run without updates; plain numbers when the job has one run)."""
         self.store(td)
         finished = self.buffer.finished()
         B = int(self.config.num_envs)
@@ -260,12 +260,12 @@ class DecHDRQN(Algorithm):
         )
 
     def _per_run(self, out: dict[str, list]) -> dict:
-        """Per-session lists as they are, or plain values when the job has one session."""
+        """Per-run lists as they are, or plain values when the job has one run."""
         return out if self.K > 1 else {key: v[0] for key, v in out.items()}
 
     def update(self, active: list[bool] | None = None) -> torch.Tensor:
-        """One gradient step of the ``active`` sessions (all: None) on concurrent minibatches of traces; returns
-        [3, K] (loss, |δ|, Q taken) per session (float64 on the CPU)."""
+        """One gradient step of the ``active`` runs (all: None) on concurrent minibatches of traces; returns
+        [3, K] (loss, |δ|, Q taken) per run (float64 on the CPU)."""
         c, K = self.config, self.K
         active = [True] * K if active is None else active
         sample = self.buffer.sample(c.batch_size, c.trace_length, c.burn_in, active=active)
@@ -277,20 +277,20 @@ class DecHDRQN(Algorithm):
         self.net.flat.grad = None
         out["loss"].backward()
         if c.grad_clip > 0:
-            clip_per_session(self.net.flat.grad, K, c.grad_clip)
+            clip_per_run(self.net.flat.grad, K, c.grad_clip)
         self.optimizer.step(torch.tensor(active))  # the optimiser's step counts live on the CPU
         self.target_updater.step(active)
         self.updates = [u + int(on) for u, on in zip(self.updates, active, strict=True)]
         return torch.stack([out["loss_value"], out["td_error"], out["q"]]).double().cpu()
 
     def artifacts(self, env_config) -> list[tuple[str, Any]]:
-        """With ``teacher_store_episodes`` > 0: every session's teacher store (``teacher_store.py``)."""
+        """With ``teacher_store_episodes`` > 0: every run's teacher store (``teacher_store.py``)."""
         episodes = self.config.teacher_store_episodes
         if not episodes:
             return []
-        stores = record_stores(self, env_config, episodes, self.config.store_epsilon, [s.seed for s in self.sessions])
+        stores = record_stores(self, env_config, episodes, self.config.store_epsilon, [s.seed for s in self.runs])
         return [(f"{s.label}/{STORE}" if s.label else STORE, store)
-                for s, store in zip(self.sessions, stores, strict=True)]
+                for s, store in zip(self.runs, stores, strict=True)]
 
     def diagnostics(self) -> dict[str, float | list[float]]:
         return self._per_run({"epsilon": self._epsilons(), "beta": self._betas(),
@@ -310,7 +310,7 @@ class DecHDRQN(Algorithm):
 
     def load_state_dict(self, state):
         if "rngs" not in state:
-            raise ValueError("the checkpoint was written by an earlier DecTL version, before per-session learner "
+            raise ValueError("the checkpoint was written by an earlier DecTL version, before per-run learner "
                              "state; it cannot be continued or replayed by this one")
         super().load_state_dict(state)
         for g, s in zip(self.rngs, state["rngs"], strict=True):
@@ -322,7 +322,7 @@ class DecHDRQN(Algorithm):
         self._credit = [float(x) for x in state["credit"]]
         self.target_updater.counter = [int(x) for x in state["target_counter"]]
         if len(self.updates) != self.K:
-            raise ValueError(f"the checkpoint holds {len(self.updates)} sessions, this job {self.K}")
+            raise ValueError(f"the checkpoint holds {len(self.updates)} runs, this job {self.K}")
 
 
 class DecDRQN(DecHDRQN):

@@ -9,12 +9,12 @@ The returned ``loss`` is Σ_i L⁽ⁱ⁾: with parameters stacked per agent, age
 its own L⁽ⁱ⁾. β = 1 is the plain double-DQN squared loss (Dec-DRQN). Both networks run on the trace's τ + 1
 observations from a zero recurrent state — or, when the batch carries a burn-in prefix (``burn_obs``,
 ``burn_state``, ``burn_reset``), from the stored state run through the prefix without gradient (as R2D2). The
-target network is TorchRL's target-parameter copy, updated with ``torchrl.objectives.HardUpdate``; it runs in the
-same call as the online network, as constant parameter rows that receive no gradient. The TD part's gradient is
+target network is TorchRL's target-parameter copy, updated on ``torchrl.objectives.HardUpdate``'s schedule per run
+(``per_run.py``'s :class:`PerRunHardUpdate`); it runs in the same call as the online network, as constant parameter rows that receive no gradient. The TD part's gradient is
 written out (``backward="written"``, one autograd node); ``backward="autograd"`` computes the same loss with plain
 differentiable operations (:func:`hysteretic_td`). β is a number or one value per agent row [n] (seed-batched
-sessions with different β); with ``sessions`` K the agent rows are K sessions' teams and the statistics are per
-session ([K], each summed over its own rows only).
+runs with different β); with ``runs`` K the agent rows are K runs' teams and the statistics are per run ([K],
+each summed over its own rows only).
 """
 
 from __future__ import annotations
@@ -23,12 +23,12 @@ import torch
 from tensordict import TensorDict, TensorDictBase
 from torchrl.objectives import LossModule
 
-from algorithms.recurrent.sessions import session_sums
+from algorithms.recurrent.per_run import run_sums
 
 
 class HystereticDQNLoss(LossModule):
     """Inputs (TensorDict [batch]): ``obs`` [b, τ+1, n, d], ``action``/``reward``/``terminated``/``mask``
-    [b, τ, n]. Outputs: ``loss`` (to minimise), and per session [K]: ``loss_value``, ``td_error`` (mean |δ| over
+    [b, τ, n]. Outputs: ``loss`` (to minimise), and per run [K]: ``loss_value``, ``td_error`` (mean |δ| over
     valid steps), ``q`` (mean Q taken)."""
 
     value_network: torch.nn.Module
@@ -36,9 +36,9 @@ class HystereticDQNLoss(LossModule):
     target_value_network_params: TensorDictBase
 
     def __init__(self, value_network: torch.nn.Module, gamma: float, beta: float = 1.0,
-                 valid_actions: torch.Tensor | None = None, backward: str = "written", sessions: int = 1):
+                 valid_actions: torch.Tensor | None = None, backward: str = "written", runs: int = 1):
         super().__init__()
-        self.sessions = sessions
+        self.runs = runs
         self.td_loss = _HystereticTD.apply if backward == "written" else hysteretic_td
         self.convert_to_functional(value_network, "value_network", create_target_params=True)
         self._param_keys = {".".join(k) if isinstance(k, tuple) else k: k  # name the network takes → TensorDict key
@@ -76,12 +76,12 @@ class HystereticDQNLoss(LossModule):
             best = q_next.argmax(-1, keepdim=True)
             target = reward + self.gamma * (~terminated).float() * q_target[:, 1:].gather(-1, best).squeeze(-1)
         loss, taken, delta = self.td_loss(q, target, action, mask, self.beta)  # taken, δ: [b, τ, n]
-        K = self.sessions
+        K = self.runs
         with torch.no_grad():
-            valid = session_sums(mask, K).clamp(min=1.0)
+            valid = run_sums(mask, K).clamp(min=1.0)
             per_step = torch.where(delta < 0, self.beta * delta, delta) * delta * mask / mask.sum((0, 1)).clamp(min=1.0)
-            stats = {"loss_value": session_sums(per_step, K), "td_error": session_sums(delta.abs() * mask, K) / valid,
-                     "q": session_sums(taken * mask, K) / valid}
+            stats = {"loss_value": run_sums(per_step, K), "td_error": run_sums(delta.abs() * mask, K) / valid,
+                     "q": run_sums(taken * mask, K) / valid}
         return TensorDict({"loss": loss, **stats}, batch_size=[])
 
 

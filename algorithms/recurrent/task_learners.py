@@ -28,7 +28,7 @@ import torch
 from tensordict import TensorDictBase
 from torchrl.data import Unbounded
 
-from algorithms.base import Session
+from algorithms.base import BatchedRun
 from algorithms.exploration import epsilon_greedy
 from algorithms.recurrent.dec_hdrqn import DecHDRQN, DecHDRQNConfig
 from algorithms.tabular.learners import LearnerConfig, TaskLearner
@@ -60,8 +60,8 @@ class RecurrentTeam:
                               target_update_every=d.target_update_every)
         with torch.random.fork_rng(devices=[]):  # the sessions' network initialisation seeds the global generator
             self.core = DecHDRQN(core, info, device, seed,
-                                 sessions=[Session(f"session={k}", seed * sessions + k, core)
-                                           for k in range(sessions)])  # distinct over consecutive seeds
+                                 runs=[BatchedRun(f"session={k}", seed * sessions + k, core)
+                                       for k in range(sessions)])  # distinct over consecutive seeds
         self.info, self.n, self.S, self.device = info, info.n_agents, sessions, torch.device(device)
         self.rng = generator
         self.version = 0  # gradient steps so far (values cached at an older version are recomputed)

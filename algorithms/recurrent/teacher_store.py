@@ -1,6 +1,6 @@
 """Teacher stores: a specialist's experience as ⟨o_t, Q(h_t, ·)⟩ traces for distillation (docs/SPEC.md §3.3).
 
-A trained recurrent Q-learner (Dec-HDRQN or Dec-DRQN, one session or a seed-batched job) plays ``episodes`` fresh
+A trained recurrent Q-learner (Dec-HDRQN or Dec-DRQN, one run or a seed-batched job) plays ``episodes`` fresh
 episodes of its own task with an ε-greedy policy (``store_epsilon``, 0.1 by default: the learner's final training
 exploration, so the store resembles the end of its CERT buffer and also covers states just off the greedy path),
 and records per episode and agent every observation and the Q-vector its network gives after reading it — the
@@ -28,7 +28,7 @@ STORE_SEED_OFFSET = 3_000_017
 
 @torch.no_grad()
 def record_stores(algo, env_config, episodes: int, epsilon: float, seeds: list[int]) -> list[dict[str, Any]]:
-    """One store per session of ``algo`` (its ``q_values``), each of ``episodes`` episodes of ``env_config``."""
+    """One store per run of ``algo`` (its ``q_values``), each of ``episodes`` episodes of ``env_config``."""
     K = len(seeds)
     env_seeds = [s + STORE_SEED_OFFSET for s in seeds]
     env = make_env(env_config, num_envs=K * episodes, device=algo.device,
