@@ -29,7 +29,7 @@ import torch
 from tensordict import TensorDictBase
 from torchrl.data import Categorical, Composite
 
-from algorithms.exploration import random_valid
+from algorithms.exploration import random_valid, valid_actions
 from dectl.context import Outcome, RunContext
 from dectl.schema import ConfigError
 from envs.base import GROUP, EnvInfo
@@ -137,10 +137,15 @@ class Algorithm:
         """How many episodes the training environment steps at once."""
         return int(self.config.num_envs)
 
+    @property
+    def run_generators(self) -> list[torch.Generator]:
+        """Each batched run's acting generator (one per run of :meth:`runs_of`): the evaluation sets a run's back
+        once that run's episodes have ended, as a job of that run alone stops drawing."""
+        return [self.rng]
+
     def valid_actions(self) -> torch.Tensor:
         """[n, max_actions] bool: which actions each agent has (agents may have fewer than the maximum)."""
-        counts = torch.tensor(self.info.n_actions, device=self.device)
-        return torch.arange(self.info.max_actions, device=self.device) < counts.unsqueeze(-1)
+        return valid_actions(self.info, self.device)
 
     def random_actions(self, batch: int) -> torch.Tensor:
         """[batch, n] uniformly random valid actions."""

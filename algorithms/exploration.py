@@ -1,4 +1,5 @@
-"""Action selection shared by every learner: greedy with random tie-breaking, ε-greedy, linear schedules.
+"""Action selection shared by every learner: valid actions, greedy with random tie-breaking, ε-greedy, linear
+schedules.
 
 TorchRL's ``EGreedyModule`` draws from the global random generator with one ε per call; DecTL's learners draw from
 their own ``torch.Generator`` (one stream per learner, so that a seed fixes a learner's every decision whatever else
@@ -8,6 +9,14 @@ runs in the process) and mask each agent's own action set, hence this one helper
 from __future__ import annotations
 
 import torch
+
+from envs.base import EnvInfo
+
+
+def valid_actions(info: EnvInfo, device=None) -> torch.Tensor:
+    """[n, max_actions] bool: which actions each agent has (agents may have fewer than the maximum)."""
+    counts = torch.tensor(info.n_actions, device=device)
+    return torch.arange(info.max_actions, device=device) < counts.unsqueeze(-1)
 
 
 def linear_schedule(start: float, end: float, duration: int, step: int) -> float:

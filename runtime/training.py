@@ -205,7 +205,7 @@ class TrainingLoop(Procedure):
         ctx, K = self.ctx, self.K
         ctx.logger.begin_eval(self.c["frames"])
         policy = lambda td: self.algo.act(td, explore=False)  # noqa: E731
-        rngs, idle_state = getattr(self.algo, "rngs", []) if K > 1 else [], {}
+        rngs, idle_state = self.algo.run_generators if K > 1 else [], {}
 
         def on_step(env, t, running):
             # a single run stops evaluating when its episodes have ended: a run's generator must not keep

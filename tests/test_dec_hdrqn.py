@@ -441,7 +441,8 @@ def test_both_backward_paths_train_dec_hdrqn_to_the_same_parameters():
                                           "warmup_episodes": 2, "updates_per_frame": 0.5, "backward": backward}))
         torch.manual_seed(0)
         algos.append(exp.algorithm(exp.algo, exp.info, "cpu", 0))
-    assert algos[1].net.backward == "autograd" and algos[1].loss.td_loss is not algos[0].loss.td_loss
+    losses = [algo.training.loss for algo in algos]
+    assert algos[1].core.net.backward == "autograd" and losses[1].td_loss is not losses[0].td_loss
     env_ = make_env(env, num_envs=4, seed=0)
     td = env_.reset()
     updates = 0
@@ -449,10 +450,10 @@ def test_both_backward_paths_train_dec_hdrqn_to_the_same_parameters():
         out, td = env_.step_and_maybe_reset(algos[0].act(td, explore=True))
         for algo in algos:
             algo.learn(out.clone())
-        updates = algos[0].updates[0]
-    assert algos[1].updates[0] == updates
-    assert torch.allclose(algos[0].net.flat, algos[1].net.flat, atol=1e-5)
-    assert not torch.allclose(algos[0].net.flat, algos[1].loss.target_value_network_params["flat"])  # it learned
+        updates = algos[0].training.updates[0]
+    assert algos[1].training.updates[0] == updates
+    assert torch.allclose(algos[0].core.net.flat, algos[1].core.net.flat, atol=1e-5)
+    assert not torch.allclose(algos[0].core.net.flat, losses[1].target_value_network_params["flat"])  # it learned
 
 
 def test_backward_autograd_acts_and_learns_through_forward_autograd(monkeypatch):
@@ -475,7 +476,7 @@ def test_backward_autograd_acts_and_learns_through_forward_autograd(monkeypatch)
         algo = exp.algorithm(exp.algo, exp.info, "cpu", 0)
         env = make_env(exp.env, num_envs=4, seed=0)
         td = env.reset()
-        while algo.updates[0] == 0:
+        while algo.training.updates[0] == 0:
             out, td = env.step_and_maybe_reset(algo.act(td, explore=True))
             algo.learn(out)
         assert (False in calls, True in calls) == ((True, True) if backward == "autograd" else (False, False))

@@ -96,7 +96,7 @@ def test_a_student_reproduces_a_fixed_teachers_greedy_actions(tmp_path):
     own, other = torch.meshgrid(torch.arange(9), torch.arange(9), indexing="ij")  # every (own, target) cell pair
     own, other = own.reshape(-1), other.reshape(-1)
     probe = torch.stack([own // 3, own % 3, other // 3, other % 3], -1).float() / 2
-    greedy = student.net(probe.view(81, 1, 1, 4).expand(81, 1, 2, 4))[0][:, 0].argmax(-1)  # [81 pairs, 2 agents]
+    greedy = student.core.net(probe.view(81, 1, 1, 4).expand(81, 1, 2, 4))[0][:, 0].argmax(-1)  # [81 pairs, 2 agents]
     wanted = ((3 * (own // 3) + own % 3) % 5).unsqueeze(-1).expand(81, 2)
     assert torch.equal(greedy, wanted)
 
@@ -116,7 +116,7 @@ def test_a_teacher_store_holds_the_specialists_q_values_of_its_observation_histo
     for e in range(6):
         T = int(store["length"][e])
         assert 1 <= T <= 50 and not store["obs"][e, T:].any()
-        q, _ = learner.net(store["obs"][e : e + 1, :T])
+        q, _ = learner.core.net(store["obs"][e : e + 1, :T])
         assert torch.allclose(q[0], store["q"][e, :T], atol=1e-5)
 
 
@@ -254,7 +254,7 @@ def test_each_sessions_gradient_is_clipped_to_its_own_norm(tmp_path):
     exp = validate(distill_config(specialists=dirs, grad_clip=1e-3, seeds=2))
     student = Distill(exp.algo, exp.info, "cpu", 0, runs=Distill.runs_of(exp.algo, 0, 2))
     student.update()
-    grad, n = student.net.flat.grad, exp.info.n_agents
+    grad, n = student.core.net.flat.grad, exp.info.n_agents
     norms = [float(torch.linalg.vector_norm(grad[k * n : (k + 1) * n])) for k in range(2)]
     assert norms == pytest.approx([1e-3, 1e-3], rel=1e-3), "each session's rows clipped to the norm on their own"
 
@@ -267,7 +267,7 @@ def test_a_store_is_played_at_its_exploration_rate(transfer_run):
     from algorithms.recurrent.teacher_store import record_stores
 
     exp, _, algo = load_policy(transfer_run / "specialists" / "wrap=True")
-    greedy, random = (record_stores(algo, exp.env, 300, eps, [5])[0] for eps in (0.0, 1.0))
+    greedy, random = (record_stores(algo.core, exp.env, 300, eps, [5])[0] for eps in (0.0, 1.0))
     assert (greedy["epsilon"], random["epsilon"]) == (0.0, 1.0)
     assert greedy["success"] > random["success"] + 0.2
     assert greedy["length"].float().mean() < random["length"].float().mean()

@@ -80,7 +80,7 @@ def test_values_depend_on_the_history_and_restart_with_the_episode():
 def test_values_read_after_a_gradient_step_use_the_new_parameters():
     env, team = mast_team()
     td = env.reset()
-    while not team.core.updates[0]:
+    while not team.training.updates[0]:
         td.set((GROUP, "action"), team.act(td, explore=True))
         before = team.learners[0].q_values(None).clone()
         out, td = env.step_and_maybe_reset(td)
@@ -98,7 +98,7 @@ def test_the_executed_advised_action_is_what_recurrent_learners_store():
     assert advised.all()  # early advising: every student is told its teammate's greedy action
     out, _ = env.step_and_maybe_reset(td)
     algo.learn(out)
-    buffer = algo.learners[0].team.core.buffer
+    buffer = algo.learners[0].team.training.buffer
     stored = torch.stack([buffer.action[buffer.slot[k, 0], 0, 2 * k : 2 * k + 2] for k in range(4)])  # [E, T, K·n]
     assert torch.equal(stored, td.get((GROUP, "action")))
     assert not torch.equal(td.get((GROUP, "action")), td.get((GROUP, "intended_action")))

@@ -35,9 +35,9 @@ import yaml
 
 from algorithms.base import Algorithm, BatchedRun, Procedure
 from algorithms.distillation.loss import LOSSES, distillation_loss
-from algorithms.recurrent.dec_hdrqn import DecHDRQN
-from algorithms.recurrent.network import BACKWARDS, RecurrentQNetwork
-from algorithms.recurrent.per_run import PerRunAdam, clip_per_run
+from algorithms.recurrent.network import BACKWARDS
+from algorithms.recurrent.per_run import PerRunAdam, UpdateCredit, clip_per_run
+from algorithms.recurrent.stacked_q import StackedRecurrentQ
 from algorithms.recurrent.teacher_store import STORE, load_store
 from dectl.schema import ConfigError, param, prob
 from envs import env_config, task_configs
@@ -204,8 +204,9 @@ class DistillProcedure(Procedure):
         return ctx.train(replace(self.exp, algo=replace(self.exp.algo, specialists=list(dirs))))
 
 
-class Distill(DecHDRQN):
-    """Students of the standard training loop: greedy (``algo.epsilon``) acting as Dec-HDRQN, learning from stores."""
+class Distill(Algorithm):
+    """Students of the standard training loop: they act as Dec-HDRQN's networks do (a
+    :class:`~algorithms.recurrent.stacked_q.StackedRecurrentQ`, ε = ``algo.epsilon``) and learn from the stores."""
 
     name = "distill"
     Config = DistillConfig
@@ -213,10 +214,11 @@ class Distill(DecHDRQN):
     procedure = DistillProcedure
     replays_policy = True
     smoke = {"specialist_frames": 400, "store_episodes": 16}
+    batches_runs = True
 
     @classmethod
     def check_env(cls, info: EnvInfo) -> None:
-        Algorithm.check_env.__func__(cls, info)
+        super().check_env(info)
         if info.name != "multitask":
             raise ConfigError(f"algo=distill distils a family of tasks: use env=multitask (env.tasks lists them), "
                               f"not env={info.name}.")
@@ -229,28 +231,34 @@ class Distill(DecHDRQN):
 
     def __init__(self, config: DistillConfig, info: EnvInfo, device, seed: int,
                  runs: list[BatchedRun] | None = None):
-        Algorithm.__init__(self, config, info, device, seed)
+        super().__init__(config, info, device, seed)
         self.runs = runs or [BatchedRun("", seed, config)]
-        K, n = self.K, self.n = len(self.runs), info.n_agents
-        self.rngs = [self.rng] + [torch.Generator(device=self.device) for _ in self.runs[1:]]
+        K = self.K = len(self.runs)
+        self.n = info.n_agents
         self.samplers = [torch.Generator(device=self.device) for _ in self.runs]
-        for g, sampler, s in zip(self.rngs, self.samplers, self.runs, strict=True):
-            g.manual_seed(int(s.seed))
-            sampler.manual_seed(int(s.seed) * 7919 + 1)
-        flats = []
-        for s in self.runs:
-            torch.manual_seed(int(s.seed))
-            flats.append(RecurrentQNetwork(n, info.obs_dim, info.max_actions).flat.data)
-        self.net = RecurrentQNetwork(K * n, info.obs_dim, info.max_actions, backward=config.backward).to(self.device)
-        with torch.no_grad():
-            self.net.flat.copy_(torch.cat(flats))
-        self._valid = self.valid_actions()
-        self.optimizer = PerRunAdam(self.net.flat, K, [config.lr] * K)
+        for sampler, run in zip(self.samplers, self.runs, strict=True):
+            sampler.manual_seed(int(run.seed) * 7919 + 1)
+        self.core = StackedRecurrentQ(self.runs, info, self.device, self.rng, backward=config.backward)
+        self.optimizer = PerRunAdam(self.core.net.flat, K, [config.lr] * K)
         self.updates = [0] * K
-        self._credit = 0.0
+        self.credit = UpdateCredit(K, per_run=False)  # no warm-up: every run updates at every owed update
         self.stores = None  # a replayed student acts without its stores
         if config.specialists is not None:
             self._load_stores(config.specialists)
+
+    @property
+    def num_envs(self) -> int:
+        return self.K * int(self.config.num_envs)
+
+    @property
+    def run_generators(self) -> list[torch.Generator]:
+        return self.core.rngs
+
+    def act(self, td, explore: bool):
+        return self.core.act(td, [float(self.config.epsilon) if explore else 0.0] * self.K)
+
+    def output_spec(self, batch: int):
+        return self.core.output_spec(super().output_spec(batch), batch)
 
     def _load_stores(self, dirs: list[str]) -> None:
         """Per run: every task's store in one tensor (padded to the longest horizon), and each task's block."""
@@ -303,10 +311,8 @@ class Distill(DecHDRQN):
         self.frames += B
         if self.stores is None:
             raise RuntimeError("a student without teacher stores cannot learn (algo.specialists is not set)")
-        self._credit += B * self.config.updates_per_frame
         sums, count = torch.zeros(2, self.K, dtype=torch.float64), 0
-        while self._credit >= 1.0:
-            self._credit -= 1.0
+        for _ in self.credit.updates(B, [self.config.updates_per_frame], [True] * self.K):
             sums += self.update()
             count += 1
         if not count:
@@ -314,18 +320,22 @@ class Distill(DecHDRQN):
         means = (sums / count).tolist()
         return self._per_run({"loss": means[0], "agreement": means[1]})
 
-    def update(self, active=None) -> torch.Tensor:
+    def _per_run(self, out: dict[str, list]) -> dict:
+        """Per-run lists as they are, or plain values when the job has one run."""
+        return out if self.K > 1 else {key: v[0] for key, v in out.items()}
+
+    def update(self) -> torch.Tensor:
         """One supervised step of every run; returns [2, K] (loss, agreement of the student's greedy action
         with the teacher's) per run."""
-        c, K = self.config, self.K
+        c, K, net = self.config, self.K, self.core.net
         obs, teacher, mask = self._sample()
-        q, _ = self.net(obs)
-        valid = self._valid.repeat(K, 1)
+        q, _ = net(obs)
+        valid = self.core.valid.repeat(K, 1)
         rows = distillation_loss(q, teacher, mask, c.loss, c.temperature, valid)  # [K·n]
-        self.net.flat.grad = None
+        net.flat.grad = None
         rows.sum().backward()
         if c.grad_clip > 0:
-            clip_per_run(self.net.flat.grad, K, c.grad_clip)
+            clip_per_run(net.flat.grad, K, c.grad_clip)
         self.optimizer.step(torch.ones(K, dtype=torch.bool))
         self.updates = [u + 1 for u in self.updates]
         with torch.no_grad():
@@ -339,34 +349,24 @@ class Distill(DecHDRQN):
 
     def state_dict(self):
         return {
-            **Algorithm.state_dict(self),
-            "rngs": [g.get_state() for g in self.rngs],
+            **super().state_dict(),
+            **self.core.state_dict(),
             "samplers": [g.get_state() for g in self.samplers],
-            "net": self.net.flat.detach().clone(),
+            "net": self.core.net.flat.detach().clone(),
             "optimizer": self.optimizer.state_dict(),
             "updates": list(self.updates),
-            "credit": self._credit,
+            "credit": self.credit.state_dict(),
         }
 
     def load_state_dict(self, state):
-        Algorithm.load_state_dict(self, state)
+        super().load_state_dict(state)
         if len(state["updates"]) != self.K:
             raise ValueError(f"the checkpoint holds {len(state['updates'])} runs, this job {self.K}")
-        for g, saved in zip(self.rngs, state["rngs"], strict=True):
-            g.set_state(saved)
+        self.core.load_state_dict(state)
         for g, saved in zip(self.samplers, state["samplers"], strict=True):
             g.set_state(saved)
         with torch.no_grad():
-            self.net.flat.copy_(state["net"])
+            self.core.net.flat.copy_(state["net"])
         self.optimizer.load_state_dict(state["optimizer"])
         self.updates = [int(u) for u in state["updates"]]
-        self._credit = float(state["credit"])
-
-    def _epsilons(self) -> list[float]:
-        return [float(self.config.epsilon)] * self.K
-
-    def artifacts(self, env_config) -> list:
-        return []
-
-    def restart_episodes(self) -> None:
-        pass
+        self.credit.load_state_dict(state["credit"])

@@ -14,6 +14,10 @@ one CERT buffer, their episodes the K blocks of one batched environment — whil
 ε and β (``algorithms/recurrent/per_run.py``). Run k therefore computes exactly what a run of its own with
 its seed computes; every tensor operation of acting and learning serves all K.
 
+:class:`DecHDRQN` holds the runs' networks and acting (``stacked_q.py``: :class:`StackedRecurrentQ`), their learning
+(:class:`CertTraining`, which the recurrent task-level learners of ``task_learners.py`` hold too) and their
+update credit (``per_run.py``: :class:`UpdateCredit`, per run).
+
 The policy carries its recurrent state in the TensorDict (``("agents", "rnn_h")``, ``("agents", "rnn_c")`` at the
 root, kept across steps by TorchRL's step_mdp) and zeroes it where ``is_init`` marks an episode start.
 """
@@ -27,14 +31,14 @@ from typing import Any
 
 import torch
 from tensordict import TensorDict, TensorDictBase
-from torchrl.data import Unbounded
 
 from algorithms.base import Algorithm, BatchedRun
-from algorithms.exploration import epsilon_greedy, linear_schedule
+from algorithms.exploration import linear_schedule
 from algorithms.recurrent.cert import CERTBuffer
 from algorithms.recurrent.hysteretic_loss import HystereticDQNLoss
-from algorithms.recurrent.network import BACKWARDS, RecurrentQNetwork
-from algorithms.recurrent.per_run import PerRunAdam, PerRunHardUpdate, clip_per_run
+from algorithms.recurrent.network import BACKWARDS
+from algorithms.recurrent.per_run import PerRunAdam, PerRunHardUpdate, UpdateCredit, clip_per_run
+from algorithms.recurrent.stacked_q import StackedRecurrentQ
 from algorithms.recurrent.teacher_store import STORE, record_stores
 from dectl.schema import ConfigError, check_ranges, param, prob
 from envs.base import GROUP, EnvInfo
@@ -110,7 +114,80 @@ class DecDRQNConfig(DecHDRQNConfig):
     beta: float = param(1.0, "β = 1: no hysteresis", gt=0.0, le=1.0)
 
 
+class CertTraining:
+    """Dec-HDRQN's learning on a :class:`~algorithms.recurrent.stacked_q.StackedRecurrentQ` (docs/SPEC.md
+    §3.1–3.2): the runs' CERT buffers (one buffer, a column block per run), the hysteretic double-DQN loss and
+    per-run Adam, gradient clipping and target updates (``per_run.py``). ``configs`` are the runs' own configs (the
+    options of ``VARIABLE`` may differ); ``config`` fixes everything else."""
+
+    def __init__(self, core: StackedRecurrentQ, config: DecHDRQNConfig, configs: list[DecHDRQNConfig]):
+        info, K, device = core.info, core.K, core.device
+        self.core, self.config, self.configs = core, config, configs
+        self.loss = HystereticDQNLoss(core.net, info.gamma, 1.0, core.valid.repeat(K, 1), config.backward,
+                                      runs=K).to(device)
+        self.optimizer = PerRunAdam(core.net.flat, K, [c.lr for c in configs])
+        self.target_updater = PerRunHardUpdate(core.net.flat, self.loss.target_value_network_params.get("flat"), K,
+                                               config.target_update_every)
+        self.buffer = CERTBuffer(config.buffer_episodes, info.horizon, core.n, info.obs_dim, streams=config.num_envs,
+                                 seed=[r.seed for r in core.runs], concurrent=[c.concurrent for c in configs],
+                                 device=device, state_size=core.hidden if config.burn_in else 0)
+        self.updates = [0] * K
+
+    def store(self, td: TensorDictBase) -> None:
+        """Add one step's transitions of every run's episodes [K·B] to the CERT buffers."""
+        nxt = td.get("next")
+        self.buffer.add(
+            td.get((GROUP, "observation")), td.get((GROUP, "action")), nxt.get((GROUP, "reward")).squeeze(-1),
+            nxt.get((GROUP, "observation")), nxt.get((GROUP, "terminated")).squeeze(-1), nxt.get("done").view(-1),
+            torch.cat([td.get((GROUP, "rnn_h")), td.get((GROUP, "rnn_c"))], -1) if self.config.burn_in else None,
+        )
+
+    def ready(self) -> list[bool]:
+        """Per run: enough finished episodes to learn from (``warmup_episodes``)."""
+        return [f >= c.warmup_episodes for f, c in zip(self.buffer.finished(), self.configs, strict=True)]
+
+    def update(self, active: list[bool], betas: list[float]) -> torch.Tensor:
+        """One gradient step of the ``active`` runs (β per run) on concurrent minibatches of traces; returns [3, K]
+        (loss, |δ|, Q taken) per run (float64 on the CPU)."""
+        c, K, device = self.config, self.core.K, self.core.device
+        sample = self.buffer.sample(c.batch_size, c.trace_length, c.burn_in, active=active)
+        keys = ("obs", "action", "reward", "terminated", "mask") + (
+            ("burn_obs", "burn_state", "burn_reset") if c.burn_in else ())
+        batch = TensorDict({k: sample[k] for k in keys}, batch_size=[c.batch_size])
+        self.loss.beta = torch.tensor(betas, device=device).repeat_interleave(self.core.n)
+        out = self.loss(batch)
+        flat = self.core.net.flat
+        flat.grad = None
+        out["loss"].backward()
+        if c.grad_clip > 0:
+            clip_per_run(flat.grad, K, c.grad_clip)
+        self.optimizer.step(torch.tensor(active))  # the optimiser's step counts live on the CPU
+        self.target_updater.step(active)
+        self.updates = [u + int(on) for u, on in zip(self.updates, active, strict=True)]
+        return torch.stack([out["loss_value"], out["td_error"], out["q"]]).double().cpu()
+
+    def restart_episodes(self) -> None:
+        self.buffer.abandon_in_flight()
+
+    def state_dict(self) -> dict:
+        return {"loss": self.loss.state_dict(), "optimizer": self.optimizer.state_dict(),
+                "buffer": self.buffer.state_dict(), "updates": list(self.updates),
+                "target_counter": list(self.target_updater.counter)}
+
+    def load_state_dict(self, state: dict) -> None:
+        self.loss.load_state_dict(state["loss"])
+        self.optimizer.load_state_dict(state["optimizer"])
+        self.buffer.load_state_dict(state["buffer"])
+        self.updates = [int(u) for u in state["updates"]]
+        self.target_updater.counter = [int(x) for x in state["target_counter"]]
+        if len(self.updates) != self.core.K:
+            raise ValueError(f"the checkpoint holds {len(self.updates)} runs, this job {self.core.K}")
+
+
 class DecHDRQN(Algorithm):
+    """Acting by a :class:`~algorithms.recurrent.stacked_q.StackedRecurrentQ` (``core``), learning by a
+    :class:`CertTraining` (``training``), ``updates_per_frame`` updates per frame owed per run."""
+
     name = "dec_hdrqn"
     Config = DecHDRQNConfig
     metric_keys = ("loss", "td_error", "q", "updates", "epsilon", "beta")
@@ -136,34 +213,19 @@ class DecHDRQN(Algorithm):
                  runs: list[BatchedRun] | None = None):
         super().__init__(config, info, device, seed)
         self.runs = runs or [BatchedRun("", seed, config)]
-        K, n = self.K, self.n = len(self.runs), info.n_agents
-        self.configs = [s.config for s in self.runs]
-        self.rngs = [self.rng] + [torch.Generator(device=self.device) for _ in self.runs[1:]]
-        for g, s in zip(self.rngs, self.runs, strict=True):
-            g.manual_seed(int(s.seed))
-        flats = []
-        for s in self.runs:  # each run's networks are initialised as they would be alone
-            torch.manual_seed(int(s.seed))
-            flats.append(RecurrentQNetwork(n, info.obs_dim, info.max_actions, config.share_params).flat.data)
-        self.net = RecurrentQNetwork(K * n, info.obs_dim, info.max_actions, config.share_params,
-                                     backward=config.backward).to(self.device)
-        with torch.no_grad():
-            self.net.flat.copy_(torch.cat(flats))
-        self._valid = self.valid_actions()
-        self.loss = HystereticDQNLoss(self.net, info.gamma, 1.0, self._valid.repeat(K, 1), config.backward,
-                                      runs=K).to(self.device)
-        self.optimizer = PerRunAdam(self.net.flat, K, [c.lr for c in self.configs])
-        self.target_updater = PerRunHardUpdate(self.net.flat, self.loss.target_value_network_params.get("flat"), K,
-                                                config.target_update_every)
-        self.buffer = CERTBuffer(config.buffer_episodes, info.horizon, n, info.obs_dim, streams=config.num_envs,
-                                 seed=[s.seed for s in self.runs], concurrent=[c.concurrent for c in self.configs],
-                                 device=self.device, state_size=self.net.hidden if config.burn_in else 0)
-        self.updates = [0] * K
-        self._credit = [0.0] * K
+        self.K = len(self.runs)
+        self.configs = [r.config for r in self.runs]
+        self.core = StackedRecurrentQ(self.runs, info, self.device, self.rng, config.share_params, config.backward)
+        self.training = CertTraining(self.core, config, self.configs)
+        self.credit = UpdateCredit(self.K, per_run=True)
 
     @property
     def num_envs(self) -> int:
         return self.K * int(self.config.num_envs)
+
+    @property
+    def run_generators(self) -> list[torch.Generator]:
+        return self.core.rngs
 
     def _epsilons(self) -> list[float]:
         return [linear_schedule(c.epsilon_start, c.epsilon_end, c.epsilon_frames, self.frames) for c in self.configs]
@@ -180,67 +242,26 @@ class DecHDRQN(Algorithm):
     def beta(self) -> float:
         return self._betas()[0]
 
-    def _to_rows(self, x: torch.Tensor) -> torch.Tensor:
-        """[K·B, n, ...] (run-major episodes) → [B, K·n, ...] (the network's agent rows)."""
-        K, n = self.K, self.n
-        return x.reshape(K, -1, n, *x.shape[2:]).transpose(0, 1).reshape(-1, K * n, *x.shape[2:])
-
-    def _from_rows(self, x: torch.Tensor) -> torch.Tensor:
-        K, n = self.K, self.n
-        return x.reshape(-1, K, n, *x.shape[2:]).transpose(0, 1).reshape(-1, n, *x.shape[2:])
-
-    @torch.no_grad()
     def act(self, td: TensorDictBase, explore: bool) -> TensorDictBase:
-        q = self.q_values(td)
-        eps = self._epsilons() if explore else [0.0] * self.K
-        action = torch.cat([epsilon_greedy(q[k], self._valid, eps[k], self.rngs[k]) for k in range(self.K)])
-        td.set((GROUP, "action"), action)
-        return td
-
-    @torch.no_grad()
-    def q_values(self, td: TensorDictBase) -> torch.Tensor:
-        """[K, B, n, |A|]: each run's Q-values after this step's observations (from the recurrent state the
-        step carries, zeroed where ``is_init``); writes the new recurrent state into ``td``."""
-        obs = td.get((GROUP, "observation"))
-        rows = self._to_rows(obs)
-        B = rows.shape[0]
-        h, c = td.get((GROUP, "rnn_h"), None), td.get((GROUP, "rnn_c"), None)
-        h, c = self.net.initial_state(B, self.device) if h is None else (self._to_rows(h), self._to_rows(c))
-        is_init = td.get("is_init", None)
-        reset = None if is_init is None else self._to_rows(is_init.view(-1, 1).expand(-1, self.n)).unsqueeze(1)
-        q, (h, c) = self.net(rows.unsqueeze(1), (h, c), reset)
-        td.set((GROUP, "rnn_h"), self._from_rows(h))
-        td.set((GROUP, "rnn_c"), self._from_rows(c))
-        return self._from_rows(q[:, 0]).view(self.K, B, self.n, -1)
+        return self.core.act(td, self._epsilons() if explore else [0.0] * self.K)
 
     def output_spec(self, batch: int):
-        spec = super().output_spec(batch)
-        shape = (batch, self.info.n_agents, self.net.hidden)
-        for key in ("rnn_h", "rnn_c"):
-            spec[GROUP, key] = Unbounded(shape=shape, device=self.device)
-        return spec
+        return self.core.output_spec(super().output_spec(batch), batch)
 
     def restart_episodes(self) -> None:
-        self.buffer.abandon_in_flight()
+        self.training.restart_episodes()
 
     def learn(self, td: TensorDictBase) -> dict[str, float | list[float]]:
         """One step of every run's episodes; returns each statistic's mean over this step's updates, per run
         (None for a run without updates; plain numbers when the job has one run)."""
-        self.store(td)
-        finished = self.buffer.finished()
-        B = int(self.config.num_envs)
-        for k, c in enumerate(self.configs):
-            if finished[k] >= c.warmup_episodes:
-                self._credit[k] += B * c.updates_per_frame
+        self.frames += td.batch_size[0] // self.K
+        self.training.store(td)
         sums = torch.zeros(3, self.K, dtype=torch.float64)
         counts = torch.zeros(self.K, dtype=torch.float64)
-        while True:
-            active = [credit >= 1.0 for credit in self._credit]
-            if not any(active):
-                break
-            self._credit = [credit - 1.0 if on else credit for credit, on in zip(self._credit, active, strict=True)]
+        rates = [c.updates_per_frame for c in self.configs]
+        for active in self.credit.updates(int(self.config.num_envs), rates, self.training.ready()):
             on = torch.tensor(active)
-            sums += torch.where(on, self.update(active), 0.0)
+            sums += torch.where(on, self.training.update(active, self._betas()), 0.0)
             counts += on
         if not counts.any():
             return {}
@@ -249,80 +270,36 @@ class DecHDRQN(Algorithm):
                for i, key in enumerate(("loss", "td_error", "q"))}
         return self._per_run(out)
 
-    def store(self, td: TensorDictBase) -> None:
-        """Count the step's frames and add its transitions to the CERT buffers (no update)."""
-        self.frames += td.batch_size[0] // self.K
-        nxt = td.get("next")
-        self.buffer.add(
-            td.get((GROUP, "observation")), td.get((GROUP, "action")), nxt.get((GROUP, "reward")).squeeze(-1),
-            nxt.get((GROUP, "observation")), nxt.get((GROUP, "terminated")).squeeze(-1), nxt.get("done").view(-1),
-            torch.cat([td.get((GROUP, "rnn_h")), td.get((GROUP, "rnn_c"))], -1) if self.config.burn_in else None,
-        )
-
     def _per_run(self, out: dict[str, list]) -> dict:
         """Per-run lists as they are, or plain values when the job has one run."""
         return out if self.K > 1 else {key: v[0] for key, v in out.items()}
-
-    def update(self, active: list[bool] | None = None) -> torch.Tensor:
-        """One gradient step of the ``active`` runs (all: None) on concurrent minibatches of traces; returns
-        [3, K] (loss, |δ|, Q taken) per run (float64 on the CPU)."""
-        c, K = self.config, self.K
-        active = [True] * K if active is None else active
-        sample = self.buffer.sample(c.batch_size, c.trace_length, c.burn_in, active=active)
-        keys = ("obs", "action", "reward", "terminated", "mask") + (
-            ("burn_obs", "burn_state", "burn_reset") if c.burn_in else ())
-        batch = TensorDict({k: sample[k] for k in keys}, batch_size=[c.batch_size])
-        self.loss.beta = torch.tensor(self._betas(), device=self.device).repeat_interleave(self.n)
-        out = self.loss(batch)
-        self.net.flat.grad = None
-        out["loss"].backward()
-        if c.grad_clip > 0:
-            clip_per_run(self.net.flat.grad, K, c.grad_clip)
-        self.optimizer.step(torch.tensor(active))  # the optimiser's step counts live on the CPU
-        self.target_updater.step(active)
-        self.updates = [u + int(on) for u, on in zip(self.updates, active, strict=True)]
-        return torch.stack([out["loss_value"], out["td_error"], out["q"]]).double().cpu()
 
     def artifacts(self, env_config) -> list[tuple[str, Any]]:
         """With ``teacher_store_episodes`` > 0: every run's teacher store (``teacher_store.py``)."""
         episodes = self.config.teacher_store_episodes
         if not episodes:
             return []
-        stores = record_stores(self, env_config, episodes, self.config.store_epsilon, [s.seed for s in self.runs])
-        return [(f"{s.label}/{STORE}" if s.label else STORE, store)
-                for s, store in zip(self.runs, stores, strict=True)]
+        stores = record_stores(self.core, env_config, episodes, self.config.store_epsilon,
+                               [r.seed for r in self.runs])
+        return [(f"{r.label}/{STORE}" if r.label else STORE, store)
+                for r, store in zip(self.runs, stores, strict=True)]
 
     def diagnostics(self) -> dict[str, float | list[float]]:
         return self._per_run({"epsilon": self._epsilons(), "beta": self._betas(),
-                              "updates": [float(u) for u in self.updates]})
+                              "updates": [float(u) for u in self.training.updates]})
 
     def state_dict(self):
-        return {
-            **super().state_dict(),
-            "rngs": [g.get_state() for g in self.rngs],
-            "loss": self.loss.state_dict(),
-            "optimizer": self.optimizer.state_dict(),
-            "buffer": self.buffer.state_dict(),
-            "updates": list(self.updates),
-            "credit": list(self._credit),
-            "target_counter": list(self.target_updater.counter),
-        }
+        return {**super().state_dict(), **self.core.state_dict(), **self.training.state_dict(),
+                "credit": self.credit.state_dict()}
 
     def load_state_dict(self, state):
         if "rngs" not in state:
             raise ValueError("the checkpoint was written by an earlier DecTL version, before per-run learner "
                              "state; it cannot be continued or replayed by this one")
         super().load_state_dict(state)
-        for g, s in zip(self.rngs, state["rngs"], strict=True):
-            g.set_state(s)
-        self.loss.load_state_dict(state["loss"])
-        self.optimizer.load_state_dict(state["optimizer"])
-        self.buffer.load_state_dict(state["buffer"])
-        self.updates = [int(u) for u in state["updates"]]
-        self._credit = [float(x) for x in state["credit"]]
-        self.target_updater.counter = [int(x) for x in state["target_counter"]]
-        if len(self.updates) != self.K:
-            raise ValueError(f"the checkpoint holds {len(self.updates)} runs, this job {self.K}")
+        self.core.load_state_dict(state)
+        self.training.load_state_dict(state)
+        self.credit.load_state_dict(state["credit"])
 
 
 class DecDRQN(DecHDRQN):

@@ -9,7 +9,8 @@ run in an unbatched learner is kept per run here, so that run k evolves exactly 
 * :func:`clip_per_run` — gradient-norm clipping over each run's rows (as ``clip_grad_norm_`` over one run's
   parameters);
 * :class:`PerRunHardUpdate` — TorchRL ``HardUpdate``'s schedule (copy on the update after every ``interval``
-  counted updates) kept per run.
+  counted updates) kept per run;
+* :class:`UpdateCredit` — ``updates_per_frame`` gradient updates per frame, owed per run or in phase.
 
 Per-run reductions (norms, statistics) are taken over each run's own contiguous block, one call per run, so they
 add up in the same order as in a job of one run. ``torch.optim.Adam`` holds one step count per tensor and cannot skip
@@ -17,6 +18,8 @@ rows, hence this small optimiser.
 """
 
 from __future__ import annotations
+
+from collections.abc import Iterator
 
 import torch
 
@@ -105,3 +108,41 @@ class PerRunHardUpdate:
                 self.counter[k] = 0
             else:
                 self.counter[k] += 1
+
+
+class UpdateCredit:
+    """Gradient updates owed at a rate per frame (``updates_per_frame``), and which runs take each of them.
+
+    * ``per_run`` (seed batching): each run earns credit only once it is ready (warmed up) and spends it on its own,
+      so it updates on exactly the frames where it would update alone; an update serves the runs that owe one;
+    * in phase (``per_run`` False: independent sessions of one team, distillation's students): one credit for all,
+      spent on one batched update of every run that is ready, so that K runs cost one update per step, not one per
+      run whose warm-up ended on another step.
+    """
+
+    def __init__(self, runs: int, per_run: bool):
+        self.runs, self.per_run = runs, per_run
+        self.credit: list[float] | float = [0.0] * runs if per_run else 0.0
+
+    def updates(self, frames: int, rates: list[float], ready: list[bool]) -> Iterator[list[bool]]:
+        """Earn ``frames`` × each run's rate (in phase: run 0's), then yield the runs each owed update serves."""
+        if not self.per_run:
+            self.credit += frames * rates[0]
+            while self.credit >= 1.0:
+                self.credit -= 1.0
+                if any(ready):
+                    yield list(ready)
+            return
+        self.credit = [c + frames * r if on else c for c, r, on in zip(self.credit, rates, ready, strict=True)]
+        while True:
+            active = [c >= 1.0 for c in self.credit]
+            if not any(active):
+                return
+            self.credit = [c - 1.0 if on else c for c, on in zip(self.credit, active, strict=True)]
+            yield active
+
+    def state_dict(self) -> list[float] | float:
+        return list(self.credit) if self.per_run else self.credit
+
+    def load_state_dict(self, state: list[float] | float) -> None:
+        self.credit = [float(c) for c in state] if self.per_run else float(state)

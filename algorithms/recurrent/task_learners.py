@@ -29,8 +29,10 @@ from tensordict import TensorDictBase
 from torchrl.data import Unbounded
 
 from algorithms.base import BatchedRun
-from algorithms.exploration import epsilon_greedy
-from algorithms.recurrent.dec_hdrqn import DecHDRQN, DecHDRQNConfig
+from algorithms.exploration import epsilon_greedy, linear_schedule
+from algorithms.recurrent.dec_hdrqn import CertTraining, DecHDRQNConfig
+from algorithms.recurrent.per_run import UpdateCredit
+from algorithms.recurrent.stacked_q import StackedRecurrentQ
 from algorithms.tabular.learners import LearnerConfig, TaskLearner
 from envs.base import GROUP, EnvInfo
 
@@ -53,19 +55,21 @@ class RecurrentTeam:
     def __init__(self, config: LearnerConfig, beta: float, info: EnvInfo, sessions: int, device,
                  generator: torch.Generator, seed: int):
         d = config.drqn
-        core = DecHDRQNConfig(num_envs=1, lr=d.lr, beta=beta, epsilon_start=config.epsilon_start,
-                              epsilon_end=config.epsilon_end, epsilon_frames=config.epsilon_frames,
-                              trace_length=d.trace_length, batch_size=d.batch_size, buffer_episodes=d.buffer_episodes,
-                              warmup_episodes=d.warmup_episodes, updates_per_frame=d.updates_per_frame,
-                              target_update_every=d.target_update_every)
-        with torch.random.fork_rng(devices=[]):  # the sessions' network initialisation seeds the global generator
-            self.core = DecHDRQN(core, info, device, seed,
-                                 runs=[BatchedRun(f"session={k}", seed * sessions + k, core)
-                                       for k in range(sessions)])  # distinct over consecutive seeds
+        self.config = drqn = DecHDRQNConfig(
+            num_envs=1, lr=d.lr, beta=beta, epsilon_start=config.epsilon_start, epsilon_end=config.epsilon_end,
+            epsilon_frames=config.epsilon_frames, trace_length=d.trace_length, batch_size=d.batch_size,
+            buffer_episodes=d.buffer_episodes, warmup_episodes=d.warmup_episodes,
+            updates_per_frame=d.updates_per_frame, target_update_every=d.target_update_every)
         self.info, self.n, self.S, self.device = info, info.n_agents, sessions, torch.device(device)
+        runs = [BatchedRun(f"session={k}", seed * sessions + k, drqn)  # distinct over consecutive seeds
+                for k in range(sessions)]
+        with torch.random.fork_rng(devices=[]):  # the sessions' network initialisation seeds the global generator
+            self.core = StackedRecurrentQ(runs, info, self.device, torch.Generator(device=self.device))
+            self.training = CertTraining(self.core, drqn, [drqn] * sessions)
+        self.credit = UpdateCredit(sessions, per_run=False)
         self.rng = generator
+        self.frames = 0  # frames each session has seen (the ε schedule's clock)
         self.version = 0  # gradient steps so far (values cached at an older version are recomputed)
-        self.credit = 0.0  # updates owed (updates_per_frame per frame of a session)
         self._step: tuple | None = None  # (observations, reset, entering states) of the last observed batch
         self._values: tuple[int, list[torch.Tensor]] | None = None
         self._staged: TensorDictBase | None = None
@@ -76,11 +80,12 @@ class RecurrentTeam:
 
     @property
     def hidden(self) -> int:
-        return self.core.net.hidden
+        return self.core.hidden
 
     @property
     def epsilon(self) -> float:
-        return self.core.epsilon
+        c = self.config
+        return linear_schedule(c.epsilon_start, c.epsilon_end, c.epsilon_frames, self.frames)
 
     # ------------------------------------------------------------------ recurrent states and values
     def _states_in(self, td: TensorDictBase) -> list[tuple[torch.Tensor, torch.Tensor]]:
@@ -96,10 +101,7 @@ class RecurrentTeam:
 
     def _forward(self, obs, reset, state) -> tuple[torch.Tensor, tuple[torch.Tensor, torch.Tensor]]:
         """One step of every agent's network: obs [B, n, d] (row j: what agent j's network sees), reset [B, n]."""
-        core = self.core
-        h, c = (core._to_rows(s) for s in state)
-        q, (h, c) = core.net(core._to_rows(obs).unsqueeze(1), (h, c), core._to_rows(reset).unsqueeze(1))
-        return core._from_rows(q[:, 0]), (core._from_rows(h), core._from_rows(c))
+        return self.core.step(obs, state, reset)
 
     @torch.no_grad()
     def observe(self, td: TensorDictBase) -> None:
@@ -157,7 +159,7 @@ class RecurrentTeam:
         """[B, n] each agent's ε-greedy (greedy unless ``explore``) action; observes the step first."""
         self.observe(td)
         q = self.values()[0]
-        return epsilon_greedy(q, self.core._valid, self.epsilon if explore else 0.0, self.rng)
+        return epsilon_greedy(q, self.core.valid, self.epsilon if explore else 0.0, self.rng)
 
     def stage(self, td: TensorDictBase) -> None:
         """The step's transition (after the environment step), for ``td_error`` before and after the update."""
@@ -169,7 +171,7 @@ class RecurrentTeam:
         td = self._staged
         nxt = td.get("next")
         reward, terminated = nxt.get((GROUP, "reward"))[..., 0], nxt.get((GROUP, "terminated"))[..., 0]
-        valid = self.core._valid
+        valid = self.core.valid
         target = self.next_values(td, own_only=True)[0].masked_fill(~valid, -torch.inf).max(-1).values
         taken = self.values()[0].gather(-1, td.get((GROUP, "action")).unsqueeze(-1)).squeeze(-1)
         return reward + self.info.gamma * target * (~terminated).float() - taken
@@ -182,17 +184,15 @@ class RecurrentTeam:
         for i, lrn in enumerate(self.learners):
             if index is not None and lrn.tracks_confidence:
                 lrn._record(lrn._rows(index[:, i]), delta[:, i])
-        core = self.core
-        core.store(td)
-        self.credit += td.batch_size[0] // self.S * core.config.updates_per_frame
-        while self.credit >= 1.0:  # one batched step for every session that has warmed up, all in phase
-            self.credit -= 1.0
-            active = [f >= core.config.warmup_episodes for f in core.buffer.finished()]
-            if any(active):
-                core.update(active)
-                self.version += 1
+        frames = td.batch_size[0] // self.S
+        self.frames += frames
+        self.training.store(td)
+        betas = [self.config.beta] * self.S
+        for active in self.credit.updates(frames, [self.config.updates_per_frame], self.training.ready()):
+            self.training.update(active, betas)  # one batched step for every session that has warmed up
+            self.version += 1
         for lrn in self.learners:
-            lrn.frames = self.core.frames
+            lrn.frames = self.frames
         return float(delta.abs().mean())
 
     def output_spec(self, spec, batch: int) -> None:
@@ -203,15 +203,19 @@ class RecurrentTeam:
             spec[GROUP, key] = Unbounded(shape=(batch, n, width), device=self.device)
 
     def restart_episodes(self) -> None:
-        self.core.restart_episodes()
+        self.training.restart_episodes()
 
     def state_dict(self) -> dict:
-        return {"core": self.core.state_dict(), "version": self.version, "credit": self.credit,
+        core = {"frames": self.frames, **self.core.state_dict(), **self.training.state_dict()}
+        return {"core": core, "version": self.version, "credit": self.credit.state_dict(),
                 "learners": [TaskLearner.state_dict(lrn) for lrn in self.learners]}
 
     def load_state_dict(self, state: dict) -> None:
+        self.frames = int(state["core"]["frames"])
         self.core.load_state_dict(state["core"])
-        self.version, self.credit = int(state["version"]), float(state["credit"])
+        self.training.load_state_dict(state["core"])
+        self.version = int(state["version"])
+        self.credit.load_state_dict(state["credit"])
         for lrn, s in zip(self.learners, state["learners"], strict=True):
             TaskLearner.load_state_dict(lrn, s)
 
@@ -222,7 +226,7 @@ class RecurrentLearner(TaskLearner):
     def __init__(self, team: RecurrentTeam, index: int, *args, **kwargs):
         super().__init__(*args, **kwargs)
         self.team, self.index = team, index
-        self.kind = "hdrqn" if team.core.config.beta < 1 else "drqn"
+        self.kind = "hdrqn" if team.config.beta < 1 else "drqn"
 
     @property
     def epsilon(self) -> float:

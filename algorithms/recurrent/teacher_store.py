@@ -18,6 +18,7 @@ from typing import Any
 import torch
 
 from algorithms.exploration import epsilon_greedy
+from algorithms.recurrent.stacked_q import StackedRecurrentQ
 from envs import make_env
 from envs.base import GROUP
 
@@ -27,25 +28,26 @@ STORE_SEED_OFFSET = 3_000_017
 
 
 @torch.no_grad()
-def record_stores(algo, env_config, episodes: int, epsilon: float, seeds: list[int]) -> list[dict[str, Any]]:
-    """One store per run of ``algo`` (its ``q_values``), each of ``episodes`` episodes of ``env_config``."""
+def record_stores(core: StackedRecurrentQ, env_config, episodes: int, epsilon: float,
+                  seeds: list[int]) -> list[dict[str, Any]]:
+    """One store per run of ``core`` (its ``q_values``), each of ``episodes`` episodes of ``env_config``."""
     K = len(seeds)
     env_seeds = [s + STORE_SEED_OFFSET for s in seeds]
-    env = make_env(env_config, num_envs=K * episodes, device=algo.device,
+    env = make_env(env_config, num_envs=K * episodes, device=core.device,
                    seed=env_seeds if K > 1 else env_seeds[0])
     try:
         info, H, M = env.info, env.horizon, K * episodes
-        obs = torch.zeros(M, H, info.n_agents, info.obs_dim, device=algo.device)
-        q = torch.zeros(M, H, info.n_agents, info.max_actions, device=algo.device)
-        length = torch.zeros(M, dtype=torch.long, device=algo.device)
-        ret = torch.zeros(M, device=algo.device)
-        success = torch.zeros(M, dtype=torch.bool, device=algo.device)
-        running = torch.ones(M, dtype=torch.bool, device=algo.device)
-        valid = algo.valid_actions()
-        gens = [torch.Generator(device=algo.device).manual_seed(s + STORE_SEED_OFFSET) for s in seeds]
+        obs = torch.zeros(M, H, info.n_agents, info.obs_dim, device=core.device)
+        q = torch.zeros(M, H, info.n_agents, info.max_actions, device=core.device)
+        length = torch.zeros(M, dtype=torch.long, device=core.device)
+        ret = torch.zeros(M, device=core.device)
+        success = torch.zeros(M, dtype=torch.bool, device=core.device)
+        running = torch.ones(M, dtype=torch.bool, device=core.device)
+        valid = core.valid
+        gens = [torch.Generator(device=core.device).manual_seed(s + STORE_SEED_OFFSET) for s in seeds]
         td = env.reset()
         for t in range(H):
-            values = algo.q_values(td)  # [K, episodes, n, A]
+            values = core.q_values(td)  # [K, episodes, n, A]
             keep = running.view(-1, 1, 1)
             obs[:, t] = td.get((GROUP, "observation")) * keep
             q[:, t] = values.reshape(M, *values.shape[2:]) * keep
