@@ -9,7 +9,8 @@ import pytest
 import torch
 from conftest import run_killed_in_checkpoint, smoke_config
 
-from algorithms.tabular.learners import LearnerConfig, TabularQLearner
+from algorithms.learners.kinds import LearnerConfig
+from algorithms.tabular.learners import TabularQLearner
 from algorithms.teaching.lectr.meta_rewards import qtr_reward, tdg_reward, veg_reward
 from algorithms.teaching.lectr.policies import AdvisingPolicies, make_policies
 from algorithms.teaching.lectr.procedure import LectrProcedure
@@ -108,7 +109,7 @@ def test_learners_reset_every_session_while_advisers_persist_and_learn(tmp_path,
 
     def spy(self, *args, **kwargs):
         original(self, *args, **kwargs)
-        starts.append(sum(float(lrn.q.abs().sum() + lrn.visits.sum()) for lrn in self.learners))
+        starts.append(sum(float(lrn.q.abs().sum() + lrn.visits.sum()) for lrn in self.team.learners))
 
     monkeypatch.setattr(SessionBatch, "__init__", spy)
     original_round = LectrProcedure._meta_train_round
@@ -213,10 +214,11 @@ def test_transfer_starts_every_session_from_the_pretrained_learner(tmp_path):
     source, visits = run.pretrained["q"][0], run.pretrained["visits"][0]  # the longer hallway: 5 cells
     assert source.shape == (5, 3) and visits.sum() == 400
     batch = run.batch(4, seed=1)
-    assert torch.equal(batch.learners[1].q, source[:3].expand(4, 3, 3))  # rows of cells 0..2 reused
-    assert torch.equal(batch.learners[1].visits, visits[:3].expand(4, 3))
-    assert batch.learners[0].visits.sum() == 0  # the teammate starts new
-    assert batch.learners[1].epsilon < 1.0  # and the pre-trained learner keeps its exploration schedule
+    learners = batch.team.learners
+    assert torch.equal(learners[1].q, source[:3].expand(4, 3, 3))  # rows of cells 0..2 reused
+    assert torch.equal(learners[1].visits, visits[:3].expand(4, 3))
+    assert learners[0].visits.sum() == 0  # the teammate starts new
+    assert learners[1].epsilon < 1.0  # and the pre-trained learner keeps its exploration schedule
 
 
 @pytest.mark.parametrize("env, algo", [

@@ -9,9 +9,12 @@ import math
 import pytest
 import torch
 from conftest import smoke_config
+from tensordict import TensorDict
 from torch import nn
 
-from algorithms.tabular.learners import LearnerConfig, TabularQLearner
+from algorithms.learners.kinds import LearnerConfig
+from algorithms.tabular.learners import TabularQLearner
+from algorithms.tabular.team import TabularTeam
 from algorithms.teaching.advising import AdviceStep
 from algorithms.teaching.baselines import make_heuristic
 from algorithms.teaching.controls import (
@@ -102,25 +105,29 @@ def test_the_controls_do_what_they_say():
     assert abs(d["advice_rate"] - 0.5 * 3 / 4) < 0.03  # then advice with probability 3/4 (3 actions + none)
 
 
-def step_experience(advised: list[bool], learners) -> StepExperience:
+def step_experience(advised: list[bool], team) -> tuple[StepExperience, TensorDict]:
+    """Each session's agents step from observation 0 with action 1 to observation 1, reward 1, terminal; the team
+    (if any) has staged that transition."""
     B = len(advised)
     advised_t = torch.tensor(advised).view(B, 1).expand(B, 2)
-    zeros = torch.zeros(B, 2, dtype=torch.long)
+    zeros, ones = torch.zeros(B, 2, dtype=torch.long), torch.ones(B, 2, dtype=torch.long)
     step = AdviceStep(zeros, zeros, advised_t, advised_t, torch.where(advised_t, 1 - torch.arange(2), -1))
-    trans = [(torch.zeros(B, dtype=torch.long), torch.ones(B, dtype=torch.long), torch.ones(B),
-              torch.ones(B, dtype=torch.long), torch.ones(B, dtype=torch.bool)) for _ in learners]
-    return StepExperience(learners, torch.zeros(B, 2, dtype=torch.long), zeros, step, trans)
+    td = TensorDict({("agents", "observation_index"): zeros, ("agents", "action"): ones,
+                     ("next", "agents", "observation_index"): ones, ("next", "agents", "reward"): torch.ones(B, 2, 1),
+                     ("next", "agents", "terminated"): torch.ones(B, 2, 1, dtype=torch.bool)}, batch_size=[B])
+    if team is not None:
+        team.stage(td)
+    return StepExperience(team, zeros, zeros, step), td
 
 
 @pytest.mark.parametrize("reward", [ValueEstimationGain(0.0), TDGain()])
 def test_progress_is_credited_only_where_advice_was_exchanged(reward):
     """The same value-raising update earns progress credit in the advised session and none in the other."""
-    learners = [TabularQLearner(LearnerConfig(lr=0.5), 3, 3, 0.9, sessions=2, generator=torch.Generator())
-                for _ in range(2)]
-    experience = step_experience([True, False], learners)
+    team = TabularTeam([TabularQLearner(LearnerConfig(lr=0.5), 3, 3, 0.9, sessions=2, generator=torch.Generator())
+                        for _ in range(2)])
+    experience, td = step_experience([True, False], team)
     before = reward.before(experience)
-    for lrn, t in zip(learners, experience.transitions, strict=True):
-        lrn.update(*t)
+    team.learn(td)
     credit = reward.after(experience, before)
     assert credit[0] > 0 and credit[1] == 0
 
@@ -128,7 +135,7 @@ def test_progress_is_credited_only_where_advice_was_exchanged(reward):
 def test_jvg_credits_the_teams_gain_only_in_sessions_where_advice_was_exchanged():
     estimates = iter([torch.zeros(2), torch.ones(2)])
     reward = JointValueGain(lambda: next(estimates))
-    experience = step_experience([True, False], [None, None])
+    experience, _ = step_experience([True, False], None)
     assert reward.after(experience, reward.before(experience)).tolist() == [1.0, 0.0]
 
 
@@ -278,7 +285,7 @@ def test_silent_advisers_leave_the_learners_random_numbers_alone_with_separate_s
         silent.step(policies, learn_advisers=t < 40)  # the advisers' updates draw random numbers too
         alone.step(make_heuristic("no_teaching", None, exp.info, 8, alone.adviser_rng, "cpu"), learn_advisers=False)
     assert silent.protocol.counts["requested"].sum() == 0
-    tables_equal = all(torch.equal(a.q, b.q) for a, b in zip(silent.learners, alone.learners, strict=True))
+    tables_equal = all(torch.equal(a.q, b.q) for a, b in zip(silent.team.learners, alone.team.learners, strict=True))
     assert tables_equal == same  # shared: the meta-actions' draws shift the learners' exploration
 
 

@@ -10,14 +10,14 @@ import pytest
 import torch
 from conftest import smoke_config
 
-from algorithms.recurrent.task_learners import RecurrentTeam, observation_index
-from algorithms.tabular.learners import DrqnConfig, LearnerConfig
+from algorithms.learners.kinds import DrqnConfig, LearnerConfig, check_team_env
+from algorithms.learners.team import observation_index
+from algorithms.recurrent.task_learners import RecurrentTeam
 from algorithms.teaching.advising import AdvisingProtocol
 from algorithms.teaching.baselines import HEURISTICS
 from algorithms.teaching.heuristics import NoTeaching
 from algorithms.teaching.lectr.policies import AdvisingPolicies, LectrConfig
 from algorithms.teaching.lectr.sessions import SessionBatch
-from algorithms.teaching.team import check_team_env
 from dectl.outputs import read_metrics
 from dectl.schema import ConfigError
 from envs import env_config, make_env
@@ -31,7 +31,7 @@ FAST = {"warmup_episodes": 1, "batch_size": 4, "buffer_episodes": 8, "updates_pe
 def mast_team(sessions=2, agents=2, **drqn):
     env = make_env(env_config({"name": "mast", "grid": 3, "n_agents": agents}), num_envs=sessions, seed=0)
     cfg = LearnerConfig(kind="drqn", epsilon_start=1.0, drqn=DrqnConfig(**{**FAST, **drqn}))
-    return env, RecurrentTeam(cfg, 1.0, env.info, sessions, "cpu", torch.Generator().manual_seed(0), 0)
+    return env, RecurrentTeam(cfg, env.info, sessions, "cpu", torch.Generator().manual_seed(0), 0)
 
 
 def network_alone(team, agent, observations):
@@ -54,7 +54,7 @@ def test_a_teachers_values_are_its_network_over_the_students_history():
         for j in range(3):
             for i in range(3):  # agent j's values at agent i's history = j's network alone over i's observations
                 expected = network_alone(team, j, torch.stack([o[:, i] for o in seen]))
-                assert torch.allclose(team.learners[j].q_values(None, of=i), expected, atol=1e-5), (j, i)
+                assert torch.allclose(team.values(j, i), expected, atol=1e-5), (j, i)
         td.set((GROUP, "action"), action)
         _, td = env.step_and_maybe_reset(td)
 
@@ -63,7 +63,7 @@ def test_values_depend_on_the_history_and_restart_with_the_episode():
     env, team = mast_team(sessions=1)
     first = env.reset()
     team.observe(first.clone())
-    fresh = team.learners[0].q_values(None).clone()
+    fresh = team.values(0, 0).clone()
     later = first.clone()
     later.set((GROUP, "rnn_h"), torch.ones(1, 2, team.hidden))  # the same observation after some other history
     later.set((GROUP, "rnn_c"), torch.ones(1, 2, team.hidden))
@@ -71,10 +71,10 @@ def test_values_depend_on_the_history_and_restart_with_the_episode():
     later.set((GROUP, "shadow_c"), torch.ones(1, 2, team.hidden))
     later.set("is_init", torch.zeros(1, 1, dtype=torch.bool))
     team.observe(later)
-    assert not torch.allclose(team.learners[0].q_values(None), fresh)
+    assert not torch.allclose(team.values(0, 0), fresh)
     later.set("is_init", torch.ones(1, 1, dtype=torch.bool))  # an episode start forgets the history
     team.observe(later)
-    assert torch.allclose(team.learners[0].q_values(None), fresh)
+    assert torch.allclose(team.values(0, 0), fresh)
 
 
 def test_values_read_after_a_gradient_step_use_the_new_parameters():
@@ -82,10 +82,10 @@ def test_values_read_after_a_gradient_step_use_the_new_parameters():
     td = env.reset()
     while not team.training.updates[0]:
         td.set((GROUP, "action"), team.act(td, explore=True))
-        before = team.learners[0].q_values(None).clone()
+        before = team.values(0, 0).clone()
         out, td = env.step_and_maybe_reset(td)
         team.learn(out)
-    assert not torch.allclose(team.learners[0].q_values(None), before)  # VEG's "after" sees the update
+    assert not torch.allclose(team.values(0, 0), before)  # VEG's "after" sees the update
 
 
 def test_the_executed_advised_action_is_what_recurrent_learners_store():
@@ -98,7 +98,7 @@ def test_the_executed_advised_action_is_what_recurrent_learners_store():
     assert advised.all()  # early advising: every student is told its teammate's greedy action
     out, _ = env.step_and_maybe_reset(td)
     algo.learn(out)
-    buffer = algo.learners[0].team.training.buffer
+    buffer = algo.team.training.buffer
     stored = torch.stack([buffer.action[buffer.slot[k, 0], 0, 2 * k : 2 * k + 2] for k in range(4)])  # [E, T, K·n]
     assert torch.equal(stored, td.get((GROUP, "action")))
     assert not torch.equal(td.get((GROUP, "action")), td.get((GROUP, "intended_action")))
@@ -175,17 +175,17 @@ def test_the_protocol_and_lectrs_meta_observations_read_the_students_history():
         td.set((GROUP, "action"), team.act(td, explore=True))
         _, td = env.step_and_maybe_reset(td)
     intended = team.act(td, explore=True)
-    protocol = AdvisingProtocol(team.learners, 4, None, 0.0, device="cpu")
+    protocol = AdvisingProtocol(team, 4, None, 0.0, device="cpu")
     recording = Recording()
     protocol.step(recording, observation_index(td), intended)
     for (j, i), (q_student, q_teacher) in recording.seen.items():
-        assert torch.equal(q_student, team.q(i, i)) and torch.equal(q_teacher, team.q(j, i))
-        assert not torch.allclose(q_teacher, team.q(j, j))  # not the teacher's own history
+        assert torch.equal(q_student, team.values(i, i)) and torch.equal(q_teacher, team.values(j, i))
+        assert not torch.allclose(q_teacher, team.values(j, j))  # not the teacher's own history
     batch = SessionBatch(LectrConfig(learner=LearnerConfig(kind="drqn")), env_config({"name": "mast", "grid": 3}),
                          env.info, 4, 0, "cpu", measure=False)
-    batch.learners = team.learners
+    batch.team = team
     own, teacher = batch.values(td, [(0, 1), (1, 0)])
-    assert torch.equal(own[:, 0], team.q(0, 0)) and torch.equal(teacher[:, 0], team.q(1, 0))
+    assert torch.equal(own[:, 0], team.values(0, 0)) and torch.equal(teacher[:, 0], team.values(1, 0))
 
 
 @pytest.mark.parametrize("kind", ["q", "drqn"])
@@ -214,5 +214,5 @@ def test_recurrent_td_errors_and_confidence_follow_the_transition():
     terminal.set(("next", GROUP, "terminated"), torch.ones_like(out.get(("next", GROUP, "terminated"))))
     team.stage(terminal)
     reward = out.get(("next", GROUP, "reward"))[..., 0]
-    taken = team.values()[0].gather(-1, out.get((GROUP, "action")).unsqueeze(-1)).squeeze(-1)
+    taken = torch.stack([team.values(i, i) for i in range(team.n)], 1).gather(-1, out.get((GROUP, "action")).unsqueeze(-1)).squeeze(-1)
     assert torch.allclose(team.td_errors(), reward - taken)  # no bootstrap past a terminal step

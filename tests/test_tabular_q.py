@@ -22,7 +22,7 @@ def learner(**options):
 
 def table(algo, agent: int, session: int = 0) -> torch.Tensor:
     """Agent ``agent``'s Q table [states, actions] in ``session`` (a view: writes reach the learner)."""
-    return algo.learners[agent].q[session]
+    return algo.team.learners[agent].q[session]
 
 
 def transition(s, a, r, s2, terminated, B=1):

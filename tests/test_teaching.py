@@ -7,7 +7,10 @@ import pytest
 import torch
 from conftest import smoke_config
 
-from algorithms.tabular.learners import LearnerConfig, TabularActorCritic, TabularQLearner
+from algorithms.learners.kinds import LearnerConfig, make_team
+from algorithms.learners.team import Team
+from algorithms.tabular.learners import TabularActorCritic, TabularQLearner
+from algorithms.tabular.team import TabularTeam
 from algorithms.teaching.advising import AdvisingProtocol
 from algorithms.teaching.heuristics import (
     AdHoc,
@@ -42,7 +45,7 @@ def q_learner(rows, sessions=1, n_actions=None):
 def pair(student_rows, teacher_rows, sessions=1, **protocol):
     learners = [q_learner(student_rows, sessions), q_learner(teacher_rows, sessions)]
     opts = {"budget": None, "cost": 0.0, **protocol}
-    return learners, AdvisingProtocol(learners, sessions, **opts)
+    return learners, AdvisingProtocol(TabularTeam(learners), sessions, **opts)
 
 
 def run(protocol, adviser, obs, intended):
@@ -144,7 +147,7 @@ def test_adhoc_probabilities_follow_their_formulas_on_known_counts():
 def test_budget_is_never_exceeded_and_cost_is_counted_per_advice():
     sessions, budget, cost = 64, 5, 0.25
     learners = [q_learner(torch.rand(4, 3).tolist(), sessions), q_learner(torch.rand(4, 3).tolist(), sessions)]
-    proto = AdvisingProtocol(learners, sessions, budget=budget, cost=cost)
+    proto = AdvisingProtocol(TabularTeam(learners), sessions, budget=budget, cost=cost)
     gen = torch.Generator().manual_seed(3)
     for _ in range(40):
         obs = torch.randint(4, (sessions, 2), generator=gen)
@@ -162,7 +165,7 @@ def test_heterogeneous_teacher_never_advises_an_action_the_student_lacks():
     # teacher has 4 actions and prefers the 4th (index 3), which the 3-action student does not have
     student = q_learner([[0.0, 0.0, 0.0]])
     teacher = q_learner([[0.0, 0.1, 0.5, 9.0]])
-    proto = AdvisingProtocol([student, teacher], 1, budget=None, cost=0.0)
+    proto = AdvisingProtocol(TabularTeam([student, teacher]), 1, budget=None, cost=0.0)
     step = proto.step(EarlyAdvising(GEN), torch.tensor([[0, 0]]), torch.tensor([[0, 3]]))
     assert int(step.action[0, 0]) == 2  # the best action both have
     # and the 3-action agent teaching the 4-action one advises within its own actions
@@ -172,8 +175,8 @@ def test_heterogeneous_teacher_never_advises_an_action_the_student_lacks():
 def test_incompatible_observation_spaces_need_a_mapping():
     small, large = q_learner([[0.0, 1.0]] * 3), q_learner([[0.0, 1.0]] * 5)
     with pytest.raises(ConfigError, match="cannot evaluate agent 0's observations .* algo.obs_map"):
-        AdvisingProtocol([small, large], 1, budget=None, cost=0.0)
-    proto = AdvisingProtocol([small, large], 1, budget=None, cost=0.0, obs_map=lambda i, j, o: o.clamp(max=2))
+        AdvisingProtocol(TabularTeam([small, large]), 1, budget=None, cost=0.0)
+    proto = AdvisingProtocol(TabularTeam([small, large]), 1, budget=None, cost=0.0, obs_map=lambda i, j, o: o.clamp(max=2))
     step = proto.step(EarlyAdvising(GEN), torch.tensor([[2, 4]]), torch.tensor([[0, 0]]))
     assert step.advised.all()
 
@@ -182,9 +185,10 @@ def test_priority_order_decides_which_teammate_answers():
     rows = [[0.0, 1.0, 0.0]]
     learners = [q_learner(rows), q_learner(rows), q_learner([[0.0, 0.0, 1.0]])]
     obs, intended = torch.zeros(1, 3, dtype=torch.long), torch.zeros(1, 3, dtype=torch.long)
-    default = AdvisingProtocol(learners, 1, budget=None, cost=0.0).step(EarlyAdvising(GEN), obs, intended)
+    team = TabularTeam(learners)
+    default = AdvisingProtocol(team, 1, budget=None, cost=0.0).step(EarlyAdvising(GEN), obs, intended)
     assert default.teacher.tolist() == [[1, 2, 0]]  # i+1 first
-    fixed = AdvisingProtocol(learners, 1, budget=None, cost=0.0, priority=[2, 0, 1])
+    fixed = AdvisingProtocol(team, 1, budget=None, cost=0.0, priority=[2, 0, 1])
     step = fixed.step(EarlyAdvising(GEN), obs, intended)
     assert step.teacher.tolist() == [[2, 2, 0]] and step.action.tolist() == [[2, 2, 1]]
 
@@ -192,7 +196,7 @@ def test_priority_order_decides_which_teammate_answers():
 def test_advised_actions_are_executed_in_the_environment_and_flagged():
     cfg = validate(smoke_config({"name": "hallway", "length": 4}, {"name": "early_advising", "sessions": 8}))
     algo = cfg.algorithm(cfg.algo, cfg.info, torch.device("cpu"), 0)
-    algo.learners[1].q[:, :, 2] = 1.0  # agent 1 knows "right"; agent 0's table is all zeros
+    algo.team.learners[1].q[:, :, 2] = 1.0  # agent 1 knows "right"; agent 0's table is all zeros
     env = make_env(cfg.env, num_envs=8, seed=0)
     td = algo.act(env.reset(), explore=True)
     assert td.get((GROUP, "advised"))[:, 0].all()
@@ -218,6 +222,22 @@ def test_bad_teaching_configs_are_refused():
         validate(smoke_config({"name": "hallway", "n_agents": 1}, {"name": "early_advising"}))
     with pytest.raises(ConfigError, match="multiple of algo.sessions"):
         validate(smoke_config(env, {"name": "no_teaching", "sessions": 3}))
+
+
+@pytest.mark.parametrize("kinds", [["q", "actor_critic"], ["hysteretic_q", "q"], ["drqn", "drqn"], ["hdrqn", "hdrqn"]])
+def test_make_team_builds_a_team_of_the_kinds_asked_for(kinds):
+    info = make_env({"name": "hallway", "length": 4}, num_envs=1).info
+    team = make_team(kinds, LearnerConfig(), info, 2, "cpu", torch.Generator().manual_seed(0), 0)
+    assert isinstance(team, Team)
+    assert [lrn.kind for lrn in team.learners] == kinds
+
+
+def test_a_tabular_teams_values_of_agent_j_at_agent_is_observation_are_js_table():
+    """Q_T(o_S) of teacher j for student i: j's own table at i's observation index, not i's table."""
+    team = TabularTeam([q_learner([[0.0, 1.0, 2.0]] * 4), q_learner([[5.0, 4.0, 3.0]] * 4)])
+    obs = torch.tensor([2])
+    assert team.values(1, 0, obs).tolist() == [[5.0, 4.0, 3.0]]
+    assert team.values(0, 1, obs).tolist() == [[0.0, 1.0, 2.0]]
 
 
 def test_actor_critic_learns_a_one_state_bandit():

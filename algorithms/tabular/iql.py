@@ -2,8 +2,8 @@
 §3.4's task-level learner).
 
 Each agent i has its own table Q⁽ⁱ⁾[s, a] over its own discrete observation s (``("agents", "observation_index")``)
-and learns from its own action and the team reward only — a team of the :class:`~algorithms.tabular.learners.
-TabularQLearner` that the teaching algorithms use:
+and learns from its own action and the team reward only — a :class:`~algorithms.tabular.team.TabularTeam` of the
+:class:`~algorithms.tabular.learners.TabularQLearner` that the teaching algorithms use:
 
     δ = r + γ(1 − terminated) max_a' Q⁽ⁱ⁾[s', a'] − Q⁽ⁱ⁾[s, a],   Q⁽ⁱ⁾[s, a] += α·w(δ)·δ,   w = 1 if δ ≥ 0 else β
 
@@ -21,7 +21,9 @@ from dataclasses import dataclass
 from tensordict import TensorDictBase
 
 from algorithms.base import Algorithm
-from algorithms.tabular.learners import LearnerConfig, TabularQLearner, team_act, team_update
+from algorithms.learners.kinds import LearnerConfig
+from algorithms.tabular.learners import TabularQLearner
+from algorithms.tabular.team import TabularTeam
 from dectl.schema import ConfigError, param, prob
 from envs.base import GROUP, EnvInfo
 
@@ -59,31 +61,30 @@ class TabularQ(Algorithm):
 
     def __init__(self, config: TabularQConfig, info: EnvInfo, device, seed: int):
         super().__init__(config, info, device, seed)
-        self.learners = [
+        self.team = TabularTeam([
             TabularQLearner(config.learner(), info.obs_cardinality, info.n_actions[i], info.gamma, config.sessions,
                             self.device, self.rng, beta=config.beta, confidence=False)
             for i in range(info.n_agents)
-        ]
+        ])
 
     @property
     def epsilon(self) -> float:
-        return self.learners[0].epsilon
+        return self.team.learners[0].epsilon
 
     def act(self, td: TensorDictBase, explore: bool) -> TensorDictBase:
-        td.set((GROUP, "action"), team_act(self.learners, td.get((GROUP, "observation_index")), explore))
+        td.set((GROUP, "action"), self.team.act(td, explore))
         return td
 
     def learn(self, td: TensorDictBase) -> dict[str, float]:
         super().learn(td)
-        return {"td_error": team_update(self.learners, td)}
+        return {"td_error": self.team.learn(td)}
 
     def diagnostics(self) -> dict[str, float]:
         return {"epsilon": self.epsilon}
 
     def state_dict(self):
-        return {**super().state_dict(), "learners": [lrn.state_dict() for lrn in self.learners]}
+        return {**super().state_dict(), "learners": self.team.state_dict()}
 
     def load_state_dict(self, state):
         super().load_state_dict(state)
-        for lrn, s in zip(self.learners, state["learners"], strict=True):
-            lrn.load_state_dict(s)
+        self.team.load_state_dict(state["learners"])

@@ -5,5 +5,6 @@
 * ``baselines.py`` — ``algo=<heuristic>``: task-level learners advising each other by one heuristic;
 * ``lectr/`` — LeCTR: advising policies learned across sessions, meta-rewards and its two-phase procedure.
 
-The task-level learners themselves are in ``algorithms/tabular/learners.py``.
+The task-level learners they train, and the ``Team`` interface they reach them through, are in
+``algorithms/learners/``.
 """

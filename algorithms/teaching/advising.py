@@ -9,8 +9,8 @@ Every agent can be a student and a teacher. At each step, for each student i:
    (``Adviser.advise``), and the first answer is used;
 3. the advised action replaces i's intended action in the environment, and i's experience is flagged ``advised``.
 
-A teacher evaluates its own values at the student's observation: Q_T(o_S) (a recurrent teacher: at the student's
-observation history, ``algorithms/recurrent/task_learners.py``). Observations of teammates must therefore be in one
+A teacher evaluates its own values at the student's observation: Q_T(o_S), the team's ``values(teacher, student,
+·)`` (``algorithms/learners/team.py``; a recurrent teacher: at the student's observation history). Observations of teammates must therefore be in one
 space — or ``obs_map`` maps a student's observation index into the teacher's. Actions are identified by
 index across agents; a teacher only advises actions that both it and the student have (indices below both counts).
 
@@ -31,7 +31,8 @@ from dataclasses import dataclass
 import torch
 
 from algorithms.exploration import greedy
-from algorithms.tabular.learners import TaskLearner
+from algorithms.learners.task_learner import TaskLearner
+from algorithms.learners.team import Team
 from dectl.schema import ConfigError
 
 
@@ -117,13 +118,15 @@ class AdviceStep:
 
 
 class AdvisingProtocol:
-    """Batched advising over B sessions (one episode each) and n agents; holds the per-session accounting."""
+    """Batched advising over B sessions (one episode each) and the n agents of ``team``; holds the per-session
+    accounting."""
 
     COUNTERS = ("requested", "given", "used")
 
-    def __init__(self, learners: list[TaskLearner], sessions: int, budget: int | None, cost: float,
+    def __init__(self, team: Team, sessions: int, budget: int | None, cost: float,
                  priority: list[int] | None = None, share_intended: bool = True,
                  obs_map: Callable[[int, int, torch.Tensor], torch.Tensor] | None = None, device="cpu"):
+        learners = team.learners
         n = len(learners)
         if budget is not None and budget < 0:
             raise ConfigError(f"algo.budget must be ≥ 0 or null for unlimited (got {budget}).")
@@ -139,7 +142,7 @@ class AdvisingProtocol:
                             f"agent {j}'s learner cannot evaluate agent {i}'s observations ({teacher.n_obs} vs "
                             f"{student.n_obs} observations); configure algo.obs_map to map them."
                         )
-        self.learners, self.n, self.sessions = learners, n, sessions
+        self.team, self.n, self.sessions = team, n, sessions
         self.budget, self.cost, self.share_intended, self.obs_map = budget, cost, share_intended, obs_map
         self.device = torch.device(device)
         self.order = [[j for j in (priority or self._cyclic(i)) if j != i] for i in range(n)]
@@ -157,14 +160,15 @@ class AdvisingProtocol:
         self.budget_left.fill_(math.inf if self.budget is None else float(self.budget))
 
     def step(self, adviser: Adviser, obs: torch.Tensor, intended: torch.Tensor) -> AdviceStep:
-        """Run the protocol for one step: ``obs`` [B, n] observation indices (what the learners' values are keyed
-        by: ``algorithms/teaching/team.py``'s ``team_obs``), ``intended`` [B, n] actions."""
+        """Run the protocol for one step: ``obs`` [B, n] observation indices (what the team's values are keyed
+        by: ``algorithms/learners/team.py``'s ``observation_index``), ``intended`` [B, n] actions."""
         B, n = intended.shape
         action, advised = intended.clone(), torch.zeros(B, n, dtype=torch.bool, device=self.device)
         requested = torch.zeros_like(advised)
         teacher_of = torch.full((B, n), -1, dtype=torch.long, device=self.device)
-        for i, student in enumerate(self.learners):
-            view = StudentView(i, obs[:, i], student.q_values(obs[:, i], of=i), intended[:, i], student)
+        team = self.team
+        for i, student in enumerate(team.learners):
+            view = StudentView(i, obs[:, i], team.values(i, i, obs[:, i]), intended[:, i], student)
             asks = adviser.request(view)
             requested[:, i] = asks
             open_ = torch.ones_like(asks) if adviser.teacher_initiated else asks
@@ -172,13 +176,13 @@ class AdvisingProtocol:
                 continue
             answered = torch.zeros_like(asks)
             for j in self.order[i]:
-                teacher = self.learners[j]
+                teacher = team.learners[j]
                 reachable = open_ & ~answered & (self.budget_left[:, j] >= 1)
                 if not bool(reachable.any()):
                     continue
                 t_obs = obs[:, i] if self.obs_map is None else self.obs_map(i, j, obs[:, i])
                 common = min(student.n_actions, teacher.n_actions)
-                pair = PairView(view, j, t_obs, teacher.q_values(t_obs, of=i)[:, :common], teacher,
+                pair = PairView(view, j, t_obs, team.values(j, i, t_obs)[:, :common], teacher,
                                 self.budget_left[:, j], reachable, self.share_intended)
                 give, advice = adviser.advise(pair)
                 give = give & reachable

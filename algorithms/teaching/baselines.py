@@ -17,7 +17,15 @@ from tensordict import TensorDictBase
 from torchrl.data import Categorical
 
 from algorithms.base import Algorithm
-from algorithms.tabular.learners import RECURRENT_KINDS, LearnerConfig, check_team, team_kinds
+from algorithms.learners.kinds import (
+    RECURRENT_KINDS,
+    LearnerConfig,
+    check_team,
+    check_team_env,
+    make_team,
+    team_kinds,
+)
+from algorithms.learners.team import observation_index
 from algorithms.teaching.advising import Adviser, AdvisingProtocol
 from algorithms.teaching.heuristics import (
     AdHoc,
@@ -29,18 +37,6 @@ from algorithms.teaching.heuristics import (
     ImportanceAdvising,
     NoTeaching,
     QTeaching,
-)
-from algorithms.teaching.team import (
-    check_team_env,
-    load_team_state,
-    make_team,
-    restart_team_episodes,
-    team_actions,
-    team_epsilon,
-    team_learn,
-    team_obs,
-    team_output_spec,
-    team_state_dict,
 )
 from dectl.loading import load_object
 from dectl.schema import ConfigError, check_ranges, param, prob
@@ -98,9 +94,9 @@ class TeachingAlgorithm(Algorithm):
     def __init__(self, config: TeachingConfig, info: EnvInfo, device, seed: int):
         super().__init__(config, info, device, seed)
         kinds = team_kinds(config.team, config.learner.kind, info.n_agents, info.name)
-        self.learners = make_team(kinds, config.learner, info, config.sessions, self.device, self.rng, seed)
+        self.team = make_team(kinds, config.learner, info, config.sessions, self.device, self.rng, seed)
         obs_map = load_object(config.obs_map, "algo.obs_map") if config.obs_map else None
-        self.protocol = AdvisingProtocol(self.learners, config.sessions, config.budget, config.cost,
+        self.protocol = AdvisingProtocol(self.team, config.sessions, config.budget, config.cost,
                                          config.priority, config.share_intended, obs_map, self.device)
         self.adviser = self.make_adviser()
 
@@ -120,11 +116,11 @@ class TeachingAlgorithm(Algorithm):
         return int(self.config.sessions)
 
     def act(self, td: TensorDictBase, explore: bool) -> TensorDictBase:
-        intended = team_actions(self.learners, td, explore)
+        intended = self.team.act(td, explore)
         if not explore:  # greedy evaluation of the task-level policies, no advising
             td.set((GROUP, "action"), intended)
             return td
-        step = self.protocol.step(self.adviser, team_obs(td), intended)
+        step = self.protocol.step(self.adviser, observation_index(td), intended)
         td.set((GROUP, "action"), step.action)
         td.set((GROUP, "intended_action"), step.intended)
         td.set((GROUP, "advised"), step.advised)
@@ -135,29 +131,28 @@ class TeachingAlgorithm(Algorithm):
         shape = (batch, self.info.n_agents)
         spec[GROUP, "intended_action"] = Categorical(self.info.max_actions, shape=shape, device=self.device)
         spec[GROUP, "advised"] = Categorical(2, shape=shape, dtype=torch.bool, device=self.device)
-        team_output_spec(self.learners, spec, batch)
-        return spec
+        return self.team.output_spec(spec, batch)
 
     def restart_episodes(self) -> None:
-        restart_team_episodes(self.learners)
+        self.team.restart_episodes()
 
     def learn(self, td: TensorDictBase) -> dict[str, float]:
         super().learn(td)
-        return {"td_error": team_learn(self.learners, td)}
+        return {"td_error": self.team.learn(td)}
 
     def diagnostics(self) -> dict[str, float]:
-        return {"epsilon": team_epsilon(self.learners), **self.protocol.metrics()}
+        return {"epsilon": self.team.epsilon, **self.protocol.metrics()}
 
     def session_metrics(self) -> dict[str, list[float]]:
         return {"advice_given": self.protocol.counts["given"].sum(1).tolist()}
 
     def state_dict(self):
-        return {**super().state_dict(), "learners": team_state_dict(self.learners),
+        return {**super().state_dict(), "learners": self.team.state_dict(),
                 "protocol": self.protocol.state_dict(), "adviser": self.adviser.state_dict()}
 
     def load_state_dict(self, state):
         super().load_state_dict(state)
-        load_team_state(self.learners, state["learners"])
+        self.team.load_state_dict(state["learners"])
         self.protocol.load_state_dict(state["protocol"])
         self.adviser.load_state_dict(state["adviser"])
 

@@ -25,7 +25,7 @@ from __future__ import annotations
 import torch
 
 from algorithms.exploration import epsilon_greedy
-from algorithms.tabular.learners import session_rows
+from algorithms.learners.task_learner import session_rows
 from algorithms.teaching.advising import Adviser, PairView, StudentView, importance, teacher_action
 
 

@@ -23,19 +23,19 @@ from dataclasses import dataclass
 
 import torch
 
-from algorithms.tabular.learners import TaskLearner
+from algorithms.learners.team import Team
 from algorithms.teaching.advising import AdviceStep, importance
 
 
 @dataclass
 class StepExperience:
-    """One step of a batch of B sessions, as the meta-rewards see it."""
+    """One step of a batch of B sessions, as the meta-rewards see it: the team has staged the step's transition
+    (``Team.stage``), so its ``td_errors`` are those of this step."""
 
-    learners: list[TaskLearner]
+    team: Team
     obs: torch.Tensor  # [B, n] observation indices before the step
     intended: torch.Tensor  # [B, n] the students' intended actions
     advice: AdviceStep
-    transitions: list[tuple[torch.Tensor, ...]]  # per agent (obs, action, reward, next_obs, terminated), [B] each
 
 
 def veg_reward(value_before: torch.Tensor, value_after: torch.Tensor, threshold: float) -> torch.Tensor:
@@ -64,7 +64,8 @@ def _advised_sum(step: StepExperience, per_student: list[torch.Tensor]) -> torch
 
 
 def _values(step: StepExperience) -> list[torch.Tensor]:
-    return [lrn.q_values(step.obs[:, i], of=i).max(-1).values for i, lrn in enumerate(step.learners)]
+    """V̂_i(o_i) = max_a Q_i(o_i, a) of every student at its own observation (history)."""
+    return [step.team.values(i, i, step.obs[:, i]).max(-1).values for i in range(len(step.team.learners))]
 
 
 class ValueEstimationGain:
@@ -82,7 +83,8 @@ class ValueEstimationGain:
 class TDGain:
     @staticmethod
     def _td(step: StepExperience) -> list[torch.Tensor]:
-        return [lrn.td_error(*t).abs() for lrn, t in zip(step.learners, step.transitions, strict=True)]
+        delta = step.team.td_errors().abs()
+        return [delta[:, i] for i in range(delta.shape[1])]
 
     def before(self, step: StepExperience) -> list[torch.Tensor]:
         return self._td(step)
@@ -93,13 +95,13 @@ class TDGain:
 
 class QTeachingReward:
     def before(self, step: StepExperience) -> torch.Tensor:
-        learners, obs = step.learners, step.obs
+        team, obs = step.team, step.obs
         reward = torch.zeros(obs.shape[0], device=obs.device)
-        for i, student in enumerate(learners):
-            for j, teacher in enumerate(learners):
+        for i, student in enumerate(team.learners):
+            for j, teacher in enumerate(team.learners):
                 if i != j:
                     common = min(student.n_actions, teacher.n_actions)
-                    q_t = teacher.q_values(obs[:, i], of=i)[:, :common]
+                    q_t = team.values(j, i, obs[:, i])[:, :common]
                     reward += qtr_reward(q_t, step.intended[:, i], step.advice.teacher[:, i] == j)
         return reward
 

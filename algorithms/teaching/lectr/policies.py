@@ -34,7 +34,7 @@ from torch import nn
 from torch.nn import functional as F
 from torchrl.objectives import LossModule, SoftUpdate
 
-from algorithms.tabular.learners import LearnerConfig, check_team
+from algorithms.learners.kinds import LearnerConfig, check_team
 from algorithms.teaching.advising import Adviser
 from algorithms.teaching.baselines import HEURISTICS
 from algorithms.teaching.controls import CONTROLS

@@ -38,13 +38,12 @@ import numpy as np
 import torch
 
 from algorithms.base import Algorithm, Procedure
-from algorithms.tabular.learners import RECURRENT_KINDS, team_kinds
+from algorithms.learners.kinds import RECURRENT_KINDS, check_team_env, team_kinds
 from algorithms.teaching.baselines import INDEXED, make_heuristic
 from algorithms.teaching.controls import CONTROLS, best_label, constant_play, make_control
 from algorithms.teaching.heuristics import NoTeaching
 from algorithms.teaching.lectr.policies import AdvisingPolicies, LectrConfig, linear, make_policies
 from algorithms.teaching.lectr.sessions import SessionBatch
-from algorithms.teaching.team import check_team_env
 from dectl.context import Outcome
 from dectl.outputs import resident_mb
 from dectl.plots import Panel, plot_curves
@@ -115,7 +114,7 @@ class LectrProcedure(Procedure):
                              measure=False)
         for _ in range(cfg.pretrain_frames):
             batch.step(NoTeaching(), learn_advisers=False)
-        return batch.learners[cfg.pretrain_agent].state_dict()
+        return batch.team.learners[cfg.pretrain_agent].state_dict()
 
     def batch(self, sessions: int, seed: int, measure: bool = False) -> SessionBatch:
         """Fresh sessions, each on a task of its phase's split; ``measure``: meta-training (with the meta-reward, on

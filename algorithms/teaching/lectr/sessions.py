@@ -16,7 +16,8 @@ from __future__ import annotations
 
 import torch
 
-from algorithms.tabular.learners import team_kinds
+from algorithms.learners.kinds import make_team, team_kinds
+from algorithms.learners.team import observation_index
 from algorithms.teaching.advising import Adviser, AdvisingProtocol
 from algorithms.teaching.lectr.meta_rewards import (
     JointValueGain,
@@ -26,14 +27,6 @@ from algorithms.teaching.lectr.meta_rewards import (
     ValueEstimationGain,
 )
 from algorithms.teaching.lectr.policies import AdvisingPolicies, LectrConfig, MetaActions
-from algorithms.teaching.team import (
-    make_team,
-    recurrent_team,
-    team_actions,
-    team_learn,
-    team_obs,
-    team_transitions,
-)
 from envs import make_env
 from envs.base import GROUP, EnvInfo
 from envs.evaluation import evaluate
@@ -61,10 +54,10 @@ class SessionBatch:
             self.adviser_rng = torch.Generator(device=device)
             self.adviser_rng.manual_seed(seed + ADVISER_SEED_OFFSET)
         kinds = team_kinds(cfg.team, cfg.learner.kind, info.n_agents, info.name)
-        self.learners = make_team(kinds, cfg.learner, info, sessions, device, self.rng, seed)
+        self.team = make_team(kinds, cfg.learner, info, sessions, device, self.rng, seed)
         if pretrained is not None:
-            self.learners[cfg.pretrain_agent].transplant(pretrained)
-        self.protocol = AdvisingProtocol(self.learners, sessions, cfg.budget, cfg.cost, cfg.priority, True, None,
+            self.team.learners[cfg.pretrain_agent].transplant(pretrained)
+        self.protocol = AdvisingProtocol(self.team, sessions, cfg.budget, cfg.cost, cfg.priority, True, None,
                                          device)
         self.env = make_env(env_cfg, num_envs=sessions, device=device, seed=seed)
         self.eval_env = self._session_env(env_cfg, cfg.eval_episodes, seed + 1)
@@ -99,25 +92,24 @@ class SessionBatch:
         """Own values [B, n, A] and each pair's teacher values at the student's observation [B, P, A] (zero-padded,
         the teacher's restricted to the actions both have), at the step's observations or, ``after_step``, at its
         next ones (``td["next"]``)."""
-        team = recurrent_team(self.learners)
-        if team is not None and after_step:
-            shifted = team.next_values(td)
-            value = lambda j, i: team.pick(shifted, j, i)  # noqa: E731
+        team = self.team
+        if after_step:
+            value = team.next_values(td)
         else:
-            index = team_obs(td.get("next") if after_step else td)
-            value = lambda j, i: self.learners[j].q_values(index[:, i], of=i)  # noqa: E731
+            index = observation_index(td)
+            value = lambda j, i: team.values(j, i, index[:, i])  # noqa: E731
         B, A = td.batch_size[0], self.info.max_actions
         own = torch.zeros(B, self.info.n_agents, A, device=self.device)
-        for i, lrn in enumerate(self.learners):
+        for i, lrn in enumerate(team.learners):
             own[:, i, : lrn.n_actions] = value(i, i)
         teacher = torch.zeros(B, len(pairs), A, device=self.device)
         for p, (i, j) in enumerate(pairs):
-            common = min(self.learners[i].n_actions, self.learners[j].n_actions)
+            common = min(team.learners[i].n_actions, team.learners[j].n_actions)
             teacher[:, p, :common] = value(j, i)[:, :common]
         return own, teacher
 
     def greedy_policy(self, td):
-        td.set((GROUP, "action"), team_actions(self.learners, td, False))
+        td.set((GROUP, "action"), self.team.act(td, False))
         return td
 
     def greedy_return(self, env, seed) -> torch.Tensor:
@@ -137,8 +129,8 @@ class SessionBatch:
         """Act (advised by LeCTR's ``policies`` or a heuristic adviser), step, update the learners; with
         ``learn_advisers``, also train the advising policies."""
         td, cfg = self.td, self.cfg
-        intended = team_actions(self.learners, td, True)
-        obs = team_obs(td)
+        intended = self.team.act(td, True)
+        obs = observation_index(td)
         if isinstance(policies, AdvisingPolicies):
             own, teach = self.values(td, policies.pairs)
             s_obs, p_obs = policies.meta_obs(td.get((GROUP, "observation")), own, teach)
@@ -150,15 +142,15 @@ class SessionBatch:
         self._count(obs, step)
         td.set((GROUP, "action"), step.action)
         out, self.td = self.env.step_and_maybe_reset(td)
-        transitions = team_transitions(self.learners, out)
+        self.team.stage(out)
         if not learn_advisers:
-            team_learn(self.learners, out)
+            self.team.learn(out)
             return {}
         if self.meta_reward is None:
             raise RuntimeError("this session batch was built without a meta-reward (measure=False)")
-        experience = StepExperience(self.learners, obs, intended, step, transitions)
+        experience = StepExperience(self.team, obs, intended, step)
         before = self.meta_reward.before(experience)
-        team_learn(self.learners, out)
+        self.team.learn(out)
         reward = self.meta_reward.after(experience, before) - cfg.cost * step.advised.float().sum(1)
         own2, teach2 = self.values(out, policies.pairs, after_step=True)
         s_next, p_next = policies.meta_obs(out.get(("next", GROUP, "observation")), own2, teach2)
@@ -177,15 +169,16 @@ class SessionBatch:
         c["requested"] += step.requested.sum()
         c["advised"] += advised.sum()
         optimal = self.env.optimal_actions() if hasattr(self.env, "optimal_actions") else None
-        for i, student in enumerate(self.learners):
+        team = self.team
+        for i, student in enumerate(team.learners):
             a = step.action[:, i]
-            own = student.q_values(obs[:, i], of=i)
+            own = team.values(i, i, obs[:, i])
             told = advised[:, i] & (own.max(-1).values > own.min(-1).values)  # a greedy action to agree with
             c["student_told"] += told.sum()
             c["agree_student"] += (told & (_value_of(own, a) == own.max(-1).values)).sum()
-            for j, teacher in enumerate(self.learners):
+            for j, teacher in enumerate(team.learners):
                 if j != i:
-                    q = teacher.q_values(obs[:, i], of=i)[:, : min(student.n_actions, teacher.n_actions)]
+                    q = team.values(j, i, obs[:, i])[:, : min(student.n_actions, teacher.n_actions)]
                     told = advised[:, i] & (step.teacher[:, i] == j) & (q.max(-1).values > q.min(-1).values)
                     c["teacher_told"] += told.sum()
                     c["agree_teacher"] += (told & (_value_of(q, a) == q.max(-1).values)).sum()
