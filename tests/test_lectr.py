@@ -11,7 +11,7 @@ from conftest import run_killed_in_checkpoint, smoke_config
 
 from algorithms.learners.kinds import LearnerConfig
 from algorithms.tabular.learners import TabularQLearner
-from algorithms.teaching.lectr.meta_rewards import qtr_reward, tdg_reward, veg_reward
+from algorithms.teaching.lectr.meta_rewards import META_REWARDS, qtr_reward, tdg_reward, veg_reward
 from algorithms.teaching.lectr.policies import AdvisingPolicies, make_policies
 from algorithms.teaching.lectr.procedure import LectrProcedure
 from algorithms.teaching.lectr.sessions import SessionBatch
@@ -193,6 +193,13 @@ def test_resume_after_a_crash_reproduces_the_uninterrupted_run_exactly(tmp_path,
     advisers = [torch.load(tmp_path / d / "advisers.pt", weights_only=True)["policies"] for d in ("split", "whole")]
     assert all(torch.equal(advisers[0][k], advisers[1][k]) for k in advisers[1])
     assert (advisers[1]["entropy_dual"] > 0).all()  # the adapted bonus is part of what resume restores
+
+
+@pytest.mark.parametrize("name", list(META_REWARDS))
+def test_algo_meta_reward_names_the_class_that_measures_the_sessions(name):
+    exp = experiment(meta_reward=name)
+    batch = SessionBatch(exp.algo, exp.env, exp.info, 2, 0, "cpu")
+    assert type(batch.meta_reward) is META_REWARDS[name]
 
 
 def test_bad_lectr_configs_are_refused(tmp_path):

@@ -16,7 +16,8 @@ from algorithms.recurrent.task_learners import RecurrentTeam
 from algorithms.teaching.advising import AdvisingProtocol
 from algorithms.teaching.baselines import HEURISTICS
 from algorithms.teaching.heuristics import NoTeaching
-from algorithms.teaching.lectr.policies import AdvisingPolicies, LectrConfig
+from algorithms.teaching.lectr.config import LectrConfig
+from algorithms.teaching.lectr.policies import AdvisingPolicies
 from algorithms.teaching.lectr.sessions import SessionBatch
 from dectl.outputs import read_metrics
 from dectl.schema import ConfigError

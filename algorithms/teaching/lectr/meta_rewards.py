@@ -14,12 +14,16 @@ without any advice earns no progress credit. Per session, with students i:
 * ``tdg`` — TD gain on the advised transition: Σ_i d_i · (|δ_i| before − |δ_i| after).
 
 The communication cost c per advice is subtracted by the caller: r̃ = (meta-reward) − c · Σ_i d_i.
+
+``META_REWARDS`` maps ``algo.meta_reward`` to its class (a :class:`MetaReward`): a new meta-reward is one class here,
+its entry, and its definition in docs/SPEC.md §3.5.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any, Protocol
 
 import torch
 
@@ -36,6 +40,21 @@ class StepExperience:
     obs: torch.Tensor  # [B, n] observation indices before the step
     intended: torch.Tensor  # [B, n] the students' intended actions
     advice: AdviceStep
+
+
+class MetaReward(Protocol):
+    """A pair of measurements around the learners' update on one step; neither updates a learner."""
+
+    @classmethod
+    def from_config(cls, cfg, rollout: Callable[[int], Callable[[], torch.Tensor]]) -> MetaReward:
+        """The meta-reward of LeCTR's options ``cfg``; ``rollout(episodes)`` gives an estimator of each session's
+        greedy discounted return [B] over that many fresh episodes per session (JVG's Ĵ)."""
+
+    def before(self, step: StepExperience) -> Any:
+        """What to keep of the step before the update."""
+
+    def after(self, step: StepExperience, before: Any) -> torch.Tensor:
+        """[B] the step's meta-reward per session (before the communication cost)."""
 
 
 def veg_reward(value_before: torch.Tensor, value_after: torch.Tensor, threshold: float) -> torch.Tensor:
@@ -72,6 +91,10 @@ class ValueEstimationGain:
     def __init__(self, threshold: float):
         self.threshold = threshold
 
+    @classmethod
+    def from_config(cls, cfg, rollout) -> ValueEstimationGain:
+        return cls(cfg.veg_threshold)
+
     def before(self, step: StepExperience) -> list[torch.Tensor]:
         return _values(step)
 
@@ -81,6 +104,10 @@ class ValueEstimationGain:
 
 
 class TDGain:
+    @classmethod
+    def from_config(cls, cfg, rollout) -> TDGain:
+        return cls()
+
     @staticmethod
     def _td(step: StepExperience) -> list[torch.Tensor]:
         delta = step.team.td_errors().abs()
@@ -94,6 +121,10 @@ class TDGain:
 
 
 class QTeachingReward:
+    @classmethod
+    def from_config(cls, cfg, rollout) -> QTeachingReward:
+        return cls()
+
     def before(self, step: StepExperience) -> torch.Tensor:
         team, obs = step.team, step.obs
         reward = torch.zeros(obs.shape[0], device=obs.device)
@@ -116,6 +147,10 @@ class JointValueGain:
         self.rollout = rollout
         self.value = rollout()
 
+    @classmethod
+    def from_config(cls, cfg, rollout) -> JointValueGain:
+        return cls(rollout(cfg.jvg_episodes))
+
     def before(self, step: StepExperience) -> None:
         return None
 
@@ -123,3 +158,7 @@ class JointValueGain:
         value = self.rollout()
         gain, self.value = value - self.value, value
         return gain * step.advice.advised.any(1).float()
+
+
+META_REWARDS: dict[str, type[MetaReward]] = {
+    "veg": ValueEstimationGain, "jvg": JointValueGain, "qtr": QTeachingReward, "tdg": TDGain}

@@ -42,7 +42,8 @@ from algorithms.learners.kinds import RECURRENT_KINDS, check_team_env, team_kind
 from algorithms.teaching.baselines import INDEXED, make_heuristic
 from algorithms.teaching.controls import CONTROLS, best_label, constant_play, make_control
 from algorithms.teaching.heuristics import NoTeaching
-from algorithms.teaching.lectr.policies import AdvisingPolicies, LectrConfig, linear, make_policies
+from algorithms.teaching.lectr.config import LectrConfig
+from algorithms.teaching.lectr.policies import AdvisingPolicies, linear, make_policies
 from algorithms.teaching.lectr.sessions import SessionBatch
 from dectl.context import Outcome
 from dectl.outputs import resident_mb

@@ -14,19 +14,16 @@ every method see the same random numbers until advice changes what they do.
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import torch
 
 from algorithms.learners.kinds import make_team, team_kinds
 from algorithms.learners.team import observation_index
 from algorithms.teaching.advising import Adviser, AdvisingProtocol
-from algorithms.teaching.lectr.meta_rewards import (
-    JointValueGain,
-    QTeachingReward,
-    StepExperience,
-    TDGain,
-    ValueEstimationGain,
-)
-from algorithms.teaching.lectr.policies import AdvisingPolicies, LectrConfig, MetaActions
+from algorithms.teaching.lectr.config import LectrConfig
+from algorithms.teaching.lectr.meta_rewards import META_REWARDS, StepExperience
+from algorithms.teaching.lectr.policies import AdvisingPolicies, MetaActions
 from envs import make_env
 from envs.base import GROUP, EnvInfo
 from envs.evaluation import evaluate
@@ -46,7 +43,7 @@ class SessionBatch:
 
     def __init__(self, cfg: LectrConfig, env_cfg, info: EnvInfo, sessions: int, seed: int, device,
                  pretrained: dict | None = None, measure: bool = True):
-        self.cfg, self.info, self.B, self.device = cfg, info, sessions, device
+        self.cfg, self.env_cfg, self.info, self.B, self.device = cfg, env_cfg, info, sessions, device
         self.rng = torch.Generator(device=device)  # the learners' (and the environment's resets') random numbers
         self.rng.manual_seed(seed)
         self.adviser_rng = self.rng  # the advisers': meta-actions, heuristics, controls
@@ -66,18 +63,14 @@ class SessionBatch:
         self.counts = {k: torch.zeros((), device=device) for k in DIAGNOSTICS}
         self.pending: list[tuple[torch.Tensor, ...]] = []  # meta-transitions since the last adviser update
         self.td = self.env.reset()
-        self.meta_reward = self._make_meta_reward(env_cfg) if measure else None  # what step(learn_advisers) needs
+        self.meta_reward = (META_REWARDS[cfg.meta_reward].from_config(cfg, self.greedy_rollout)
+                            if measure else None)  # what step(learn_advisers) needs
 
-    def _make_meta_reward(self, env_cfg):
-        cfg = self.cfg
-        if cfg.meta_reward == "veg":
-            return ValueEstimationGain(cfg.veg_threshold)
-        if cfg.meta_reward == "tdg":
-            return TDGain()
-        if cfg.meta_reward == "qtr":
-            return QTeachingReward()
-        rollouts = self._session_env(env_cfg, cfg.jvg_episodes, self.seed + 2)
-        return JointValueGain(lambda: self.greedy_return(rollouts, self.seed + 2))
+    def greedy_rollout(self, episodes: int) -> Callable[[], torch.Tensor]:
+        """An estimator of each session's mean greedy discounted return [B] over ``episodes`` fresh episodes per
+        session, each on its session's task (JVG's Ĵ)."""
+        rollouts = self._session_env(self.env_cfg, episodes, self.seed + 2)
+        return lambda: self.greedy_return(rollouts, self.seed + 2)
 
     def _session_env(self, env_cfg, per_session: int, seed: int):
         """``per_session`` episodes for each session, consecutive, on that session's task."""
