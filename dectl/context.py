@@ -15,6 +15,10 @@ through the :class:`RunContext` it is given, so run directories, resume and logg
 * ``save(name, obj)`` — an artifact beside the outputs (``advisers.pt``), written atomically;
 * ``finish(summary, report, panels)`` — ``summary.json`` (with the fields every run has: status, algorithm,
   environment, seed, device, wall-clock, package versions), ``report.md`` and ``curve.png``;
+* ``child_run(label, config, overrides)`` — the directory ``<run>/<label>/`` of a run that this run trains or
+  stands for (a seed-batched job's runs, distillation's specialists): its ``.hydra/config.yaml`` and
+  ``overrides.yaml`` (those of the single run it equals), and through the :class:`ChildRun` its tables (cut back
+  on resume like this run's own, and checkpointed with them) and its ``summary.json``;
 * ``train(exp)`` and ``run_child(exp, directory, name, resume)`` — the standard training loop on this directory, and
   an inner run in a directory of its own (a procedure of several phases: distillation's specialists, then its
   students); ``saved_state`` / ``discard_checkpoint()`` let such a procedure resume in the right phase.
@@ -29,6 +33,7 @@ from pathlib import Path
 from typing import Any
 
 import torch
+import yaml
 from tqdm.auto import tqdm
 
 from dectl import checkpoint
@@ -60,6 +65,26 @@ class Logger:
 
     def close(self) -> None:
         pass
+
+
+class ChildRun:
+    """The directory of a run inside a run's (``RunContext.child_run``); its files are written through the parent's
+    context, whose checkpoint holds its tables' rows."""
+
+    def __init__(self, parent: RunContext, label: str):
+        self.parent, self.label = parent, label
+        self.path = parent.run_dir / label
+
+    def table(self, name: str, columns: list[str] | None = None) -> Table:
+        """The child's CSV ``name`` (created anew, or on resume cut back to the parent's checkpointed rows)."""
+        return self.parent.table(f"{self.label}/{name}", columns)
+
+    def finish(self, summary: dict[str, Any]) -> dict[str, Any]:
+        """The child's ``summary.json``: ``summary`` with the fields every run has (the parent's, ``summary``
+        overriding them: e.g. the child's own seed) and the package versions; returns what was written."""
+        full = {"status": "completed", **self.parent.fields, **summary, "versions": versions()}
+        write_json(self.path / "summary.json", full)
+        return full
 
 
 class RunContext:
@@ -111,6 +136,16 @@ class RunContext:
             table.create()
         self._tables[name] = table
         return table
+
+    def child_run(self, label: str, config: dict[str, Any], overrides: list[str]) -> ChildRun:
+        """The run directory ``<run>/<label>/`` with the composed ``config`` and command-line ``overrides`` of the
+        run it equals (``.hydra/config.yaml``, ``.hydra/overrides.yaml``, as Hydra writes them for a run it
+        launches)."""
+        child = ChildRun(self, label)
+        hydra = child.path / ".hydra"
+        write_text(hydra / "config.yaml", yaml.safe_dump(config, sort_keys=False))
+        write_text(hydra / "overrides.yaml", yaml.safe_dump(overrides))
+        return child
 
     def write(self, table: Table, row: dict[str, Any], step: int, prefix: str = "") -> None:
         table.append(row)

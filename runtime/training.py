@@ -11,9 +11,10 @@ that carried step itself (``BatchedDecPOMDP.carried_step``) and returns it from 
 
 A seed-batched job (``seeds`` > 1 or ``algo.vary``; algorithms with ``batches_runs``) trains its K runs in
 one loop: one environment of K × B episodes, one evaluation environment of K × M, and per run its own counters,
-windows and run directory ``<job>/<label>/`` (``.hydra/config.yaml`` and ``overrides.yaml`` of the equivalent
-single run, ``metrics.csv``, ``summary.json``), so ``report.py`` reads them as the runs they stand for. The
-job's own directory holds the checkpoint (all runs), a summary listing the runs and their ``curve.png``.
+windows and run directory ``<job>/<label>/`` (``RunContext.child_run``: ``.hydra/config.yaml`` and
+``overrides.yaml`` of the equivalent single run, ``metrics.csv``, ``summary.json``), so ``report.py`` reads them as
+the runs they stand for. The job's own directory holds the checkpoint (all runs, and every run's rows), a summary
+listing the runs and their ``curve.png``.
 """
 
 from __future__ import annotations
@@ -21,15 +22,14 @@ from __future__ import annotations
 import copy
 import math
 from collections import defaultdict
-from pathlib import Path
 
 import torch
 import yaml
 from torchrl.collectors import Collector
 
 from algorithms.base import BatchedRun, Procedure
-from dectl.context import Outcome, RunContext
-from dectl.outputs import Table, versions, write_json, write_text
+from dectl.checkpoint import CheckpointError
+from dectl.context import ChildRun, Outcome, RunContext
 from dectl.plots import Panel
 from dectl.schema import ConfigError
 from dectl.stats import curve_auc, curve_final
@@ -122,7 +122,12 @@ class TrainingLoop(Procedure):
                                  seed=self.eval_seed)
         columns = list(BASE_COLUMNS) + list(getattr(self.eval_env, "eval_metric_keys", ())) + list(self.algo.metric_keys)
         if K > 1:
-            self.tables = [self._session_table(run, columns) for run in runs]
+            if "session_rows" in (ctx.saved_state or {}):
+                raise CheckpointError(f"{ctx.checkpoint_path} is a seed-batched job's checkpoint written before its "
+                                      "runs' rows were checkpointed with the job's tables; this version cannot "
+                                      "resume it (rerun the job).")
+            self.children = [self._child(run) for run in runs]
+            self.tables = [child.table("metrics.csv", columns) for child in self.children]
         else:
             self.tables = [ctx.table("metrics.csv", columns)]
         self.sessions = int(getattr(exp.algo, "sessions", 1))
@@ -133,27 +138,19 @@ class TrainingLoop(Procedure):
         self.ep_success = torch.zeros(B, dtype=torch.bool, device=self.device)
         self._reset_window()
 
-    def _session_table(self, run: BatchedRun, columns: list[str]) -> Table:
-        """BatchedRun ``run``'s directory: the config and overrides of its equivalent single run, and its metrics."""
-        path = self.ctx.run_dir / run.label
-        hydra_dir = path / ".hydra"
-        hydra_dir.mkdir(parents=True, exist_ok=True)
+    def _child(self, run: BatchedRun) -> ChildRun:
+        """Run ``run``'s directory, with the config and overrides of the single run it equals."""
         cfg = copy.deepcopy(self.exp.raw or {})
         cfg.update({"seed": run.seed, "seeds": 1, "resume": None})
         if "algo" in cfg:
             cfg["algo"] = {**cfg["algo"], **run.values, "vary": None}
-        write_text(hydra_dir / "config.yaml", yaml.safe_dump(cfg, sort_keys=False))
         job = self.ctx.run_dir / ".hydra" / "overrides.yaml"
         overrides = (yaml.safe_load(job.read_text()) or []) if job.is_file() else []
         batched = {"seed", "seeds", "algo.vary", *(f"algo.{k}" for k in run.values)}
         kept = [o for o in overrides if o.split("=", 1)[0].lstrip("+~") not in batched
                 and not o.lstrip("+~").startswith("algo.vary.")]
         kept += [f"algo.{k}={override_value(v)}" for k, v in run.values.items()] + [f"seed={run.seed}"]
-        write_text(hydra_dir / "overrides.yaml", yaml.safe_dump(kept))
-        table = Table(path / "metrics.csv", columns)
-        if not self.ctx.resuming:
-            table.create()
-        return table
+        return self.ctx.child_run(run.label, cfg, kept)
 
     def _reset_window(self):
         K = self.K
@@ -175,7 +172,6 @@ class TrainingLoop(Procedure):
                         "win_success": self.win_success, "win_episodes": self.win_episodes,
                         "learn_sums": dict(self.learn_sums), "learn_counts": dict(self.learn_counts),
                         "session_returns": self.session_returns},
-            "session_rows": [t.rows for t in self.tables] if self.K > 1 else [],
             "torch_rng": torch.get_rng_state(),
         }
 
@@ -186,9 +182,6 @@ class TrainingLoop(Procedure):
         self.c.update(state["counters"])
         if isinstance(self.c["episodes"], int):
             self.c["episodes"] = [self.c["episodes"]]
-        if self.K > 1:
-            for table, rows in zip(self.tables, state["session_rows"], strict=True):
-                table.truncate(int(rows))
         run = state["running"]
         self.ep_return.copy_(run["ep_return"])
         self.ep_success.copy_(run["ep_success"])
@@ -326,7 +319,7 @@ class TrainingLoop(Procedure):
             self.ctx.save(name, obj)
         wall = self.ctx.wall()
         if self.K > 1:
-            return self._finish_sessions(wall)
+            return self._finish_runs(wall)
         rows = self.tables[0].read()
         summary = self._summary(rows, 0, wall)
         if self.session_returns:  # independent sessions: report.py counts each one as a sample
@@ -342,16 +335,16 @@ class TrainingLoop(Procedure):
         return self.ctx.finish(summary, panels=panels, title=f"{self.exp.algo.name} on {self.exp.info.name}",
                                headline=headline)
 
-    def _finish_sessions(self, wall: float) -> Outcome:
-        """Each session's summary.json in its own directory; the job's lists them, with one curve per arm."""
+    def _finish_runs(self, wall: float) -> Outcome:
+        """Each run's summary.json in its own directory; the job's lists them, with one curve per arm (the summaries
+        keep the key ``sessions`` for the runs, as report.py reads them)."""
         per_arm: dict[str, list[list[dict]]] = defaultdict(list)
         finals = []
-        for k, (run, table) in enumerate(zip(self.runs, self.tables, strict=True)):
+        for k, (run, child, table) in enumerate(zip(self.runs, self.children, self.tables, strict=True)):
             rows = table.read()
-            summary = {"status": "completed", "algo": self.exp.algo.name, "env": self.exp.info.name,
-                       "seed": run.seed, "device": str(self.device), **self._summary(rows, k, wall),
-                       "batched": {"job": str(self.ctx.run_dir), "sessions": self.K}, "versions": versions()}
-            write_json(Path(table.path).parent / "summary.json", summary)
+            summary = child.finish({"algo": self.exp.algo.name, "env": self.exp.info.name, "seed": run.seed,
+                                    "device": str(self.device), **self._summary(rows, k, wall),
+                                    "batched": {"job": str(self.ctx.run_dir), "sessions": self.K}})
             arm = ",".join(f"{key}={v}" for key, v in run.values.items()) or "seeds"
             per_arm[arm].append(rows)
             finals.append(summary["final_return"])
@@ -362,8 +355,8 @@ class TrainingLoop(Procedure):
         summary = {"frames": self.c["frames"], "sessions": [run.label for run in self.runs], "wall_time_s": wall,
                    "session_frames_per_s": total / wall if wall > 0 else math.nan,
                    "final_return": sum(finals) / len(finals)}
-        headline = (f"{self.K} sessions × {self.c['frames']} frames in {wall:.1f} s "
+        headline = (f"{self.K} runs × {self.c['frames']} frames in {wall:.1f} s "
                     f"({summary['session_frames_per_s']:.0f} frames/s in all); mean final return "
-                    f"{summary['final_return']:.3f}; one run directory per session in {self.ctx.run_dir}")
+                    f"{summary['final_return']:.3f}; one run directory per run in {self.ctx.run_dir}")
         return self.ctx.finish(summary, panels=panels, title=f"{self.exp.algo.name} on {self.exp.info.name}",
                                headline=headline)

@@ -181,16 +181,13 @@ class DistillProcedure(Procedure):
                 except ConfigError:
                     pass
             sub = self._specialist_experiment(exp, k)
-            hydra = directory / ".hydra"
-            hydra.mkdir(parents=True, exist_ok=True)
-            (hydra / "config.yaml").write_text(yaml.safe_dump(sub.raw, sort_keys=False))
             task = exp.raw["env"]["tasks"][k]
             overrides = [f"algo={sub.algo.name}", f"env={task['name']}",
                          *(f"env.{key}={value}" for key, value in task.items() if key != "name"),
                          f"budget.frames={specialist_frames(exp)}", f"seed={exp.top.seed}"]
-            (hydra / "overrides.yaml").write_text(yaml.safe_dump(overrides))
-            again = resumed and (directory / "checkpoints" / "last.pt").is_file()
-            ctx.run_child(sub, directory, f"specialist {label}", again)
+            child = ctx.child_run(f"specialists/{label}", sub.raw, overrides)
+            again = resumed and (child.path / "checkpoints" / "last.pt").is_file()
+            ctx.run_child(sub, child.path, f"specialist {label}", again)
         return dirs
 
     def run(self):
