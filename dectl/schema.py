@@ -3,7 +3,8 @@
 Every config group option (an environment, an algorithm, a logger, a budget) is a dataclass whose fields are declared
 with :func:`param`: a default, a one-line help text and an allowed range. :func:`build` merges a user's mapping into
 the dataclass — an unknown key or a wrong type is refused by OmegaConf — then checks every range and raises
-:class:`ConfigError` with one sentence naming the key and what is allowed.
+:class:`ConfigError` with one sentence naming the key and what is allowed. A schema that renamed a field lists
+the old names in ``aliases`` (old name → new name); :func:`build` accepts them (see :func:`renamed`).
 """
 
 from __future__ import annotations
@@ -72,11 +73,25 @@ def check_ranges(obj: Any, prefix: str) -> None:
         post(prefix)
 
 
+def renamed(schema: type, values: Mapping, prefix: str) -> dict:
+    """``values`` with the old names of ``schema.aliases`` (old → new) given as their new names. An old name holding
+    null is dropped (the composed config lists it, null, so that the command line accepts it)."""
+    values = dict(values)
+    for old, new in getattr(schema, "aliases", {}).items():
+        value = values.pop(old, None)
+        if value is None:
+            continue
+        if values.get(new) is not None:
+            raise ConfigError(f"{prefix}.{old} is the earlier name of {prefix}.{new}: set only one of them.")
+        values[new] = value
+    return values
+
+
 def build(schema: type[T], values: Mapping | None, prefix: str) -> T:
     """Merge ``values`` into ``schema`` (types and keys checked), then check ranges; return the dataclass."""
     base = OmegaConf.structured(schema)
     try:
-        merged = OmegaConf.merge(base, OmegaConf.create(dict(values or {})))
+        merged = OmegaConf.merge(base, OmegaConf.create(renamed(schema, values or {}, prefix)))
         obj = OmegaConf.to_object(merged)
     except OmegaConfBaseException as err:
         key = str(getattr(err, "full_key", None) or getattr(err, "key", None) or "?")

@@ -140,8 +140,9 @@ def compose(overrides: Sequence[str] = (), with_hydra: bool = False) -> DictConf
 
 
 def schema_defaults(schema: type, **values) -> dict[str, Any]:
-    """A schema's defaults as plain values (``values`` set fields such as the option's ``name``)."""
-    return dataclasses.asdict(schema(**values))
+    """A schema's defaults as plain values (``values`` set fields such as the option's ``name``), and its old field
+    names (``aliases``) as null, so that the command line still accepts them."""
+    return {**dataclasses.asdict(schema(**values)), **dict.fromkeys(getattr(schema, "aliases", {}))}
 
 
 def schemas() -> dict[str, dict[str, Any]]:

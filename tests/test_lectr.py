@@ -17,7 +17,7 @@ from algorithms.teaching.lectr.procedure import LectrProcedure
 from algorithms.teaching.lectr.sessions import SessionBatch
 from dectl.context import RunContext
 from dectl.schema import ConfigError
-from runtime.config import validate
+from runtime.config import compose, validate
 from runtime.run import run_experiment
 
 TINY = {"name": "lectr", "sessions": 8, "rounds": 1, "session_frames": 60, "test_sessions": 4, "test_frames": 60,
@@ -132,7 +132,7 @@ def test_learners_reset_every_session_while_advisers_persist_and_learn(tmp_path,
 
 def test_advisers_save_and_load_round_trip(tmp_path):
     run_experiment(experiment(), tmp_path / "a")
-    loaded = procedure(experiment(rounds=0, advisors=str(tmp_path / "a")), tmp_path / "b")
+    loaded = procedure(experiment(rounds=0, advisers=str(tmp_path / "a")), tmp_path / "b")
     saved = torch.load(tmp_path / "a" / "advisers.pt", weights_only=True)["policies"]
     for k, v in loaded.policies.state_dict().items():
         assert torch.equal(v, saved[k])
@@ -140,11 +140,18 @@ def test_advisers_save_and_load_round_trip(tmp_path):
     # the same frozen advisers on the same held-out seeds give the same meta-test
     assert (tmp_path / "a" / "metrics.csv").read_text() == (tmp_path / "b" / "metrics.csv").read_text()
     with pytest.raises(ConfigError, match="holds no advisers.pt"):
-        procedure(experiment(advisors=str(tmp_path)), tmp_path / "c")
+        procedure(experiment(advisers=str(tmp_path)), tmp_path / "c")
     older = torch.load(tmp_path / "a" / "advisers.pt", weights_only=True)  # saved before the adapted bonus
     del older["policies"]["entropy_dual"]
     torch.save(older, tmp_path / "old.pt")
-    assert procedure(experiment(rounds=0, advisors=str(tmp_path / "old.pt")), tmp_path / "d").policies.entropy_dual.eq(0).all()
+    assert procedure(experiment(rounds=0, advisers=str(tmp_path / "old.pt")), tmp_path / "d").policies.entropy_dual.eq(0).all()
+
+
+def test_algo_advisors_is_still_accepted_as_algo_advisers():
+    assert validate(compose(["algo=lectr", "algo.advisors=runs/a"])).algo.advisers == "runs/a"  # the command line
+    assert experiment(advisors="runs/a").algo.advisers == "runs/a"  # a config saved with the earlier spelling
+    with pytest.raises(ConfigError, match="algo.advisors is the earlier name of algo.advisers"):
+        experiment(advisors="runs/a", advisers="runs/b")
 
 
 def test_a_large_communication_cost_lowers_the_learned_advising_rate(tmp_path):

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import ClassVar
 
 from algorithms.learners.kinds import LearnerConfig, check_team
 from algorithms.teaching.baselines import HEURISTICS
@@ -15,6 +16,7 @@ from dectl.schema import ConfigError, check_ranges, param, prob
 class LectrConfig:
     """LeCTR: advising policies learned across sessions of task-level learning (docs/SPEC.md §3.5)."""
 
+    aliases: ClassVar[dict[str, str]] = {"advisors": "advisers"}  # algo.advisors: the earlier spelling, accepted
     name: str = param("lectr", "algorithm name")
     learner: LearnerConfig = param(help="the task-level learners' hyperparameters (ε over 2,000 steps per session: "
                                         "sessions are shorter than a standard run)",
@@ -68,7 +70,7 @@ class LectrConfig:
                                 choices=("expected", "sampled"))
     normalize_advantages: bool = param(True, "divide each actor group's counterfactual advantages by their standard "
                                              "deviation over the update's batch (the entropy bonus keeps its scale)")
-    advisors: str | None = param(None, "a LeCTR run directory whose advisers.pt initialises the advising policies")
+    advisers: str | None = param(None, "a LeCTR run directory whose advisers.pt initialises the advising policies")
     pretrain_agent: int | None = param(None, "transfer: this agent's learner starts every session pre-trained", ge=0)
     pretrain_env: dict = param(help="transfer: env options of the related task it is pre-trained on (e.g. length)",
                                factory=dict)

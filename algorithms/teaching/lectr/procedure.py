@@ -20,7 +20,7 @@ With ``randomize`` (default) every session draws a task of the domain's family (
 meta-training from its training tasks, meta-testing from the held-out ones, so that a memorized answer does not
 carry over. The entropy bonus and the meta-exploration ε follow their schedules over the rounds.
 
-``advisors=<run dir>`` loads a previous run's ``advisers.pt`` before meta-training (``rounds=0``: meta-test only).
+``advisers=<run dir>`` loads a previous run's ``advisers.pt`` before meta-training (``rounds=0``: meta-test only).
 The budget group is not used except for its ``progress`` flag and ``budget=smoke``, which sets the lengths to
 ``Lectr.smoke`` (seconds): LeCTR's lengths are its own options. Everything is written through the runtime's
 :class:`~dectl.context.RunContext`.
@@ -59,7 +59,7 @@ EVAL_KEYS = ("eval_return", "eval_discounted_return", "eval_success", "eval_leng
 ADVICE_KEYS = ("advice_requested", "advice_given", "advice_used", "comm_cost")
 
 
-def load_advisers(path: Path, policies: AdvisingPolicies, option: str = "algo.advisors") -> None:
+def load_advisers(path: Path, policies: AdvisingPolicies, option: str = "algo.advisers") -> None:
     """Load a run's ``advisers.pt`` (advisers saved before the adapted entropy bonus existed start it at 0)."""
     file = path / "advisers.pt" if path.is_dir() else path
     if not file.is_file():
@@ -82,8 +82,8 @@ class LectrProcedure(Procedure):
         self.device, self.seed = exp.device(), exp.top.seed
         torch.manual_seed(self.seed)
         self.policies = make_policies(self.cfg, self.info, self.device)
-        if self.cfg.advisors:
-            load_advisers(Path(self.cfg.advisors), self.policies)
+        if self.cfg.advisers:
+            load_advisers(Path(self.cfg.advisers), self.policies)
         self.train_env, self.test_env, self.family_note = task_splits(exp.env, self.cfg, self.info)
         self.pretrained = self._pretrain() if self.cfg.pretrain_agent is not None else None
         self.compare, self.fixed_action, self.notes = list(self.cfg.compare), None, []
