@@ -9,7 +9,9 @@ cannot handle is refused at start-up by :meth:`Algorithm.check_env`, in one sent
   - ``act(td, explore)`` reads ``("agents", "observation")`` / ``("agents", "observation_index")`` [B, n, ...] and
     writes ``("agents", "action")`` [B, n] (int64);
   - ``learn(td)`` receives the transitions of one environment step, shape [B], with ``"next"`` filled as
-    ``step_and_maybe_reset`` returns it, and returns a dict of scalar diagnostics;
+    ``step_and_maybe_reset`` returns it, and returns a dict of scalar diagnostics (of an algorithm that trains a
+    seed-batched job's runs at once, ``batches_runs``: a list with one value per run of :meth:`Algorithm.runs_of`,
+    None for a run that made no update at this step);
   - ``state_dict()`` / ``load_state_dict()`` hold everything resuming needs (tensors and plain Python values only,
     so checkpoints load with ``torch.load(weights_only=True)``);
 
