@@ -9,7 +9,9 @@ cannot handle is refused at start-up by :meth:`Algorithm.check_env`, in one sent
   - ``act(td, explore)`` reads ``("agents", "observation")`` / ``("agents", "observation_index")`` [B, n, ...] and
     writes ``("agents", "action")`` [B, n] (int64);
   - ``learn(td)`` receives the transitions of one environment step, shape [B], with ``"next"`` filled as
-    ``step_and_maybe_reset`` returns it, and returns a dict of scalar diagnostics;
+    ``step_and_maybe_reset`` returns it, and returns a dict of scalar diagnostics (of an algorithm that trains a
+    seed-batched job's runs at once, ``batches_runs``: a list with one value per run of :meth:`Algorithm.runs_of`,
+    None for a run that made no update at this step);
   - ``state_dict()`` / ``load_state_dict()`` hold everything resuming needs (tensors and plain Python values only,
     so checkpoints load with ``torch.load(weights_only=True)``);
 
@@ -29,7 +31,7 @@ import torch
 from tensordict import TensorDictBase
 from torchrl.data import Categorical, Composite
 
-from algorithms.exploration import random_valid
+from algorithms.exploration import random_valid, valid_actions
 from dectl.context import Outcome, RunContext
 from dectl.schema import ConfigError
 from envs.base import GROUP, EnvInfo
@@ -39,15 +41,15 @@ MAX_TABLE_ENTRIES = 100_000_000
 
 
 @dataclass
-class Session:
+class BatchedRun:
     """One of the independent runs that a seed-batched job trains together: its seed, its own config (the job's,
-    with the session's ``values`` set) and its label (the name of its run directory, e.g. ``beta=0.2,seed=3``)."""
+    with the run's ``values`` set) and its label (the name of its run directory, e.g. ``beta=0.2,seed=3``)."""
 
     label: str
     seed: int
     config: Any
     values: dict[str, Any] = field(default_factory=dict)
-    """The algorithm options this session sets differently from the job (``algo.vary``)."""
+    """The algorithm options this run sets differently from the job (``algo.vary``)."""
 
 
 class Procedure:
@@ -83,8 +85,8 @@ class Algorithm:
     """Columns this algorithm adds to metrics.csv (means of ``learn`` outputs and ``diagnostics``)."""
     procedure: ClassVar[type[Procedure] | None] = None
     """An outer loop of its own (see the module docstring); None: the runtime's standard training loop."""
-    batches_sessions: ClassVar[bool] = False
-    """Whether one instance can train several independent runs at once (``seeds`` > 1; see :meth:`sessions_of`)."""
+    batches_runs: ClassVar[bool] = False
+    """Whether one instance can train several independent runs at once (``seeds`` > 1; see :meth:`runs_of`)."""
     smoke: ClassVar[dict[str, Any]] = {}
     """Settings that ``budget=smoke`` imposes on an algorithm whose lengths are its own options (a procedure's
     rounds and sessions), so that every algorithm runs for seconds under the smoke budget."""
@@ -125,22 +127,27 @@ class Algorithm:
         """Raise ConfigError where the algorithm's options do not fit this environment (after ``check_env``)."""
 
     @classmethod
-    def sessions_of(cls, config: Any, seed: int, seeds: int) -> list[Session]:
+    def runs_of(cls, config: Any, seed: int, seeds: int) -> list[BatchedRun]:
         """The runs one job trains: ``seeds`` consecutive seeds from ``seed`` (× an algorithm's own variations)."""
         if seeds > 1:
             raise ConfigError(f"algo={cls.name} cannot train several seeds in one process (seeds={seeds}); run them "
                               f"as a sweep instead: -m seed='range({seed},{seed + seeds})'.")
-        return [Session("", seed, config)]
+        return [BatchedRun("", seed, config)]
 
     @property
     def num_envs(self) -> int:
         """How many episodes the training environment steps at once."""
         return int(self.config.num_envs)
 
+    @property
+    def run_generators(self) -> list[torch.Generator]:
+        """Each batched run's acting generator (one per run of :meth:`runs_of`): the evaluation sets a run's back
+        once that run's episodes have ended, as a job of that run alone stops drawing."""
+        return [self.rng]
+
     def valid_actions(self) -> torch.Tensor:
         """[n, max_actions] bool: which actions each agent has (agents may have fewer than the maximum)."""
-        counts = torch.tensor(self.info.n_actions, device=self.device)
-        return torch.arange(self.info.max_actions, device=self.device) < counts.unsqueeze(-1)
+        return valid_actions(self.info, self.device)
 
     def random_actions(self, batch: int) -> torch.Tensor:
         """[batch, n] uniformly random valid actions."""

@@ -2,7 +2,7 @@
 
 ``ENVS[name]`` is an :class:`EnvSpec`, the one record of everything DecTL knows about an environment before it builds
 one: its config schema, its class and factory, whether it is DecTL's own batched domain or an adapter around an
-external simulator, whether a batch may hold several seeds' episodes, whether it may be a task of ``env=multitask``
+external simulator, whether a batch may hold several seeds' runs, whether it may be a task of ``env=multitask``
 and whether it has a PettingZoo view. What a built environment can do beyond the contract is declared by the
 protocols of ``envs/capabilities.py``.
 
@@ -53,9 +53,9 @@ class EnvSpec:
     """The ``EnvInfo`` from the config alone (None: read off a one-episode environment)."""
 
     @property
-    def sessions(self) -> bool:
-        """Whether one batch may hold several seeds' episodes (seed-batched training)."""
-        return bool(self.env_class.supports_sessions)
+    def batches_runs(self) -> bool:
+        """Whether one batch may hold several seeds' runs (seed-batched training)."""
+        return bool(self.env_class.supports_runs)
 
     def make(self, config, num_envs: int, device, seed):
         return (self.factory or self.env_class)(config, num_envs=num_envs, device=device, seed=seed)

@@ -61,7 +61,7 @@ class BatchedDecPOMDP(EnvBase):
     name = "dec_pomdp"
     restorable = True
     """Whether ``episode_state``/``load_episode_state`` capture the in-flight episodes (exact resume)."""
-    supports_sessions = True
+    supports_runs = True
     """Whether one batch may hold several seeds' episodes (every draw goes through ``rand``/``randint`` with rows)."""
 
     def __init__(
@@ -79,9 +79,9 @@ class BatchedDecPOMDP(EnvBase):
     ):
         super().__init__(device=device, batch_size=torch.Size([num_envs]))
         seeds = [0 if seed is None else int(seed)] if not isinstance(seed, (list, tuple)) else [int(s) for s in seed]
-        if len(seeds) > 1 and (not self.supports_sessions or num_envs % len(seeds)):
+        if len(seeds) > 1 and (not self.supports_runs or num_envs % len(seeds)):
             raise ValueError(f"{type(self).__name__} cannot split {num_envs} episodes into {len(seeds)} seeds' blocks")
-        self.sessions = len(seeds)
+        self.runs = len(seeds)
         self.n_agents = n_agents
         self.info = EnvInfo(self.name, n_agents, tuple(n_actions), obs_dim, obs_cardinality, horizon, gamma)
         self.horizon = horizon
@@ -181,20 +181,20 @@ class BatchedDecPOMDP(EnvBase):
     def rand(self, *shape: int, rows: torch.Tensor | None = None) -> torch.Tensor:
         """Uniform [0, 1) numbers of ``shape``, whose first dimension runs over the episodes ``rows`` (sorted int64;
         None: all B)."""
-        if self.sessions == 1:
+        if self.runs == 1:
             return torch.rand(shape, generator=self.rng, device=self.device)
         return self._per_session(lambda g, s: torch.rand(s, generator=g, device=self.device), shape, rows)
 
     def randint(self, high: int, *shape: int, rows: torch.Tensor | None = None) -> torch.Tensor:
-        if self.sessions == 1:
+        if self.runs == 1:
             return torch.randint(0, high, shape, generator=self.rng, device=self.device)
         return self._per_session(lambda g, s: torch.randint(0, high, s, generator=g, device=self.device), shape, rows)
 
     def _per_session(self, draw, shape: tuple[int, ...], rows: torch.Tensor | None) -> torch.Tensor:
         """Each seed's block draws its own rows' numbers from its own generator, in row order."""
-        per = self.batch_size[0] // self.sessions
-        counts = [per] * self.sessions if rows is None else \
-            torch.bincount(rows // per, minlength=self.sessions).tolist()
+        per = self.batch_size[0] // self.runs
+        counts = [per] * self.runs if rows is None else \
+            torch.bincount(rows // per, minlength=self.runs).tolist()
         if sum(counts) != shape[0]:
             raise ValueError(f"a draw of shape {tuple(shape)} for {sum(counts)} episodes: pass rows=")
         return torch.cat([draw(g, (k, *shape[1:])) for g, k in zip(self.rngs, counts, strict=True) if k])
@@ -202,13 +202,13 @@ class BatchedDecPOMDP(EnvBase):
     def reseed(self, seeds: int | list[int]) -> None:
         """Seed the generator of every seed's block (an int: a batch of one block)."""
         seeds = [seeds] if isinstance(seeds, int) else list(seeds)
-        if len(seeds) != self.sessions:
-            raise ValueError(f"{len(seeds)} seeds for a batch of {self.sessions} seeds' blocks")
+        if len(seeds) != self.runs:
+            raise ValueError(f"{len(seeds)} seeds for a batch of {self.runs} seeds' blocks")
         for g, s in zip(self.rngs, seeds, strict=True):
             g.manual_seed(int(s))
 
     def episode_state(self) -> dict:
-        rng = self.rng.get_state() if self.sessions == 1 else [g.get_state() for g in self.rngs]
+        rng = self.rng.get_state() if self.runs == 1 else [g.get_state() for g in self.rngs]
         return {"rng": rng, **{k: v.clone() for k, v in self.state_tensors().items()}}
 
     def load_episode_state(self, state: dict) -> None:
@@ -347,6 +347,6 @@ class BatchedDecPOMDP(EnvBase):
         return self._output(*self.advance(tensordict.get((GROUP, "action"))))
 
     def _set_seed(self, seed: int | None) -> None:
-        if self.sessions > 1:
+        if self.runs > 1:
             raise ValueError("a batch of several seeds' blocks is seeded with reseed(seeds)")
         self.rng.manual_seed(0 if seed is None else int(seed))

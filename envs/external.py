@@ -369,7 +369,7 @@ class PettingZooBatch(BatchedDecPOMDP):
     """
 
     restorable = False
-    supports_sessions = False
+    supports_runs = False
     group_class = CopyGroup
     info_keys: dict[str, str] = {}
     """Step-info entries of the controlled agents reduced per copy (``any`` | ``mean``), exposed as ``step_info``."""

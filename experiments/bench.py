@@ -340,7 +340,7 @@ def _sweep_job(algo: str, grid: int, seed: int, seeds: int, frames: int) -> tupl
 def session_bytes(algo: str, grid: int, seeds: int) -> float:
     """Memory of one session of a ``seeds``-session job: its CERT block, parameters, target, gradient, Adam."""
     exp = validate(compose(["+experiment=c1_hysteresis", f"algo={algo}", f"env.grid={grid}", f"seeds={seeds}"]))
-    learner = exp.algorithm(exp.algo, exp.info, "cpu", 0, sessions=exp.algorithm.sessions_of(exp.algo, 0, seeds))
+    learner = exp.algorithm(exp.algo, exp.info, "cpu", 0, runs=exp.algorithm.runs_of(exp.algo, 0, seeds))
     return (learner.buffer.nbytes + 5 * learner.net.flat.numel() * 4) / seeds
 
 
@@ -401,7 +401,7 @@ def bench_distill(args) -> list[dict]:
             dirs = synthetic_specialists(Path(root), tasks, sessions, episodes=200)
             exp = validate(compose(["algo=distill", "env=multitask", f"seeds={sessions}"]))
             config = dataclasses.replace(exp.algo, specialists=dirs)
-            algo = Distill(config, exp.info, args.device, 0, sessions=Distill.sessions_of(config, 0, sessions))
+            algo = Distill(config, exp.info, args.device, 0, runs=Distill.runs_of(config, 0, sessions))
             seconds = 1 / _timed(algo.update, args.seconds, 20, args.repeats)
         traces = exp.algo.batch_size
         rows.append({"sessions": sessions, "trace_length": exp.algo.trace_length, "batch_size": traces,

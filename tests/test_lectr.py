@@ -9,14 +9,15 @@ import pytest
 import torch
 from conftest import run_killed_in_checkpoint, smoke_config
 
-from algorithms.tabular.learners import LearnerConfig, TabularQLearner
-from algorithms.teaching.lectr.meta_rewards import qtr_reward, tdg_reward, veg_reward
+from algorithms.learners.kinds import LearnerConfig
+from algorithms.tabular.learners import TabularQLearner
+from algorithms.teaching.lectr.meta_rewards import META_REWARDS, qtr_reward, tdg_reward, veg_reward
 from algorithms.teaching.lectr.policies import AdvisingPolicies, make_policies
 from algorithms.teaching.lectr.procedure import LectrProcedure
 from algorithms.teaching.lectr.sessions import SessionBatch
 from dectl.context import RunContext
 from dectl.schema import ConfigError
-from runtime.config import validate
+from runtime.config import compose, validate
 from runtime.run import run_experiment
 
 TINY = {"name": "lectr", "sessions": 8, "rounds": 1, "session_frames": 60, "test_sessions": 4, "test_frames": 60,
@@ -108,7 +109,7 @@ def test_learners_reset_every_session_while_advisers_persist_and_learn(tmp_path,
 
     def spy(self, *args, **kwargs):
         original(self, *args, **kwargs)
-        starts.append(sum(float(lrn.q.abs().sum() + lrn.visits.sum()) for lrn in self.learners))
+        starts.append(sum(float(lrn.q.abs().sum() + lrn.visits.sum()) for lrn in self.team.learners))
 
     monkeypatch.setattr(SessionBatch, "__init__", spy)
     original_round = LectrProcedure._meta_train_round
@@ -131,7 +132,7 @@ def test_learners_reset_every_session_while_advisers_persist_and_learn(tmp_path,
 
 def test_advisers_save_and_load_round_trip(tmp_path):
     run_experiment(experiment(), tmp_path / "a")
-    loaded = procedure(experiment(rounds=0, advisors=str(tmp_path / "a")), tmp_path / "b")
+    loaded = procedure(experiment(rounds=0, advisers=str(tmp_path / "a")), tmp_path / "b")
     saved = torch.load(tmp_path / "a" / "advisers.pt", weights_only=True)["policies"]
     for k, v in loaded.policies.state_dict().items():
         assert torch.equal(v, saved[k])
@@ -139,11 +140,18 @@ def test_advisers_save_and_load_round_trip(tmp_path):
     # the same frozen advisers on the same held-out seeds give the same meta-test
     assert (tmp_path / "a" / "metrics.csv").read_text() == (tmp_path / "b" / "metrics.csv").read_text()
     with pytest.raises(ConfigError, match="holds no advisers.pt"):
-        procedure(experiment(advisors=str(tmp_path)), tmp_path / "c")
+        procedure(experiment(advisers=str(tmp_path)), tmp_path / "c")
     older = torch.load(tmp_path / "a" / "advisers.pt", weights_only=True)  # saved before the adapted bonus
     del older["policies"]["entropy_dual"]
     torch.save(older, tmp_path / "old.pt")
-    assert procedure(experiment(rounds=0, advisors=str(tmp_path / "old.pt")), tmp_path / "d").policies.entropy_dual.eq(0).all()
+    assert procedure(experiment(rounds=0, advisers=str(tmp_path / "old.pt")), tmp_path / "d").policies.entropy_dual.eq(0).all()
+
+
+def test_algo_advisors_is_still_accepted_as_algo_advisers():
+    assert validate(compose(["algo=lectr", "algo.advisors=runs/a"])).algo.advisers == "runs/a"  # the command line
+    assert experiment(advisors="runs/a").algo.advisers == "runs/a"  # a config saved with the earlier spelling
+    with pytest.raises(ConfigError, match="algo.advisors is the earlier name of algo.advisers"):
+        experiment(advisors="runs/a", advisers="runs/b")
 
 
 def test_a_large_communication_cost_lowers_the_learned_advising_rate(tmp_path):
@@ -194,6 +202,13 @@ def test_resume_after_a_crash_reproduces_the_uninterrupted_run_exactly(tmp_path,
     assert (advisers[1]["entropy_dual"] > 0).all()  # the adapted bonus is part of what resume restores
 
 
+@pytest.mark.parametrize("name", list(META_REWARDS))
+def test_algo_meta_reward_names_the_class_that_measures_the_sessions(name):
+    exp = experiment(meta_reward=name)
+    batch = SessionBatch(exp.algo, exp.env, exp.info, 2, 0, "cpu")
+    assert type(batch.meta_reward) is META_REWARDS[name]
+
+
 def test_bad_lectr_configs_are_refused(tmp_path):
     with pytest.raises(ConfigError, match="algo.meta_reward must be one of veg, jvg, qtr, tdg"):
         experiment(meta_reward="joy")
@@ -213,10 +228,11 @@ def test_transfer_starts_every_session_from_the_pretrained_learner(tmp_path):
     source, visits = run.pretrained["q"][0], run.pretrained["visits"][0]  # the longer hallway: 5 cells
     assert source.shape == (5, 3) and visits.sum() == 400
     batch = run.batch(4, seed=1)
-    assert torch.equal(batch.learners[1].q, source[:3].expand(4, 3, 3))  # rows of cells 0..2 reused
-    assert torch.equal(batch.learners[1].visits, visits[:3].expand(4, 3))
-    assert batch.learners[0].visits.sum() == 0  # the teammate starts new
-    assert batch.learners[1].epsilon < 1.0  # and the pre-trained learner keeps its exploration schedule
+    learners = batch.team.learners
+    assert torch.equal(learners[1].q, source[:3].expand(4, 3, 3))  # rows of cells 0..2 reused
+    assert torch.equal(learners[1].visits, visits[:3].expand(4, 3))
+    assert learners[0].visits.sum() == 0  # the teammate starts new
+    assert learners[1].epsilon < 1.0  # and the pre-trained learner keeps its exploration schedule
 
 
 @pytest.mark.parametrize("env, algo", [

@@ -17,7 +17,7 @@ Two phases, both through the one runtime (``runtime/training.py``):
    frames are the student's frames, ``algo.updates_per_frame`` distillation updates each.
 
 Seed-batched (``seeds`` > 1): the students of all seeds are the row blocks of one network, each with its own
-generators, Adam state and stores (session s distils the specialists of seed s), one run directory per seed.
+generators, Adam state and stores (run s distils the specialists of seed s), one run directory per seed.
 Resume: a job killed among the specialists continues the unfinished one; killed while distilling, it continues from
 the distillation checkpoint (the stores are re-read from the specialists' directories).
 """
@@ -33,11 +33,11 @@ from typing import Any
 import torch
 import yaml
 
-from algorithms.base import Algorithm, Procedure, Session
+from algorithms.base import Algorithm, BatchedRun, Procedure
 from algorithms.distillation.loss import LOSSES, distillation_loss
-from algorithms.recurrent.dec_hdrqn import DecHDRQN
-from algorithms.recurrent.network import BACKWARDS, RecurrentQNetwork
-from algorithms.recurrent.sessions import SessionAdam, clip_per_session
+from algorithms.recurrent.network import BACKWARDS
+from algorithms.recurrent.per_run import PerRunAdam, UpdateCredit, clip_per_run
+from algorithms.recurrent.stacked_q import StackedRecurrentQ
 from algorithms.recurrent.teacher_store import STORE, load_store
 from dectl.schema import ConfigError, param, prob
 from envs import env_config, task_configs
@@ -181,16 +181,13 @@ class DistillProcedure(Procedure):
                 except ConfigError:
                     pass
             sub = self._specialist_experiment(exp, k)
-            hydra = directory / ".hydra"
-            hydra.mkdir(parents=True, exist_ok=True)
-            (hydra / "config.yaml").write_text(yaml.safe_dump(sub.raw, sort_keys=False))
             task = exp.raw["env"]["tasks"][k]
             overrides = [f"algo={sub.algo.name}", f"env={task['name']}",
                          *(f"env.{key}={value}" for key, value in task.items() if key != "name"),
                          f"budget.frames={specialist_frames(exp)}", f"seed={exp.top.seed}"]
-            (hydra / "overrides.yaml").write_text(yaml.safe_dump(overrides))
-            again = resumed and (directory / "checkpoints" / "last.pt").is_file()
-            ctx.run_child(sub, directory, f"specialist {label}", again)
+            child = ctx.child_run(f"specialists/{label}", sub.raw, overrides)
+            again = resumed and (child.path / "checkpoints" / "last.pt").is_file()
+            ctx.run_child(sub, child.path, f"specialist {label}", again)
         return dirs
 
     def run(self):
@@ -204,8 +201,9 @@ class DistillProcedure(Procedure):
         return ctx.train(replace(self.exp, algo=replace(self.exp.algo, specialists=list(dirs))))
 
 
-class Distill(DecHDRQN):
-    """Students of the standard training loop: greedy (``algo.epsilon``) acting as Dec-HDRQN, learning from stores."""
+class Distill(Algorithm):
+    """Students of the standard training loop: they act as Dec-HDRQN's networks do (a
+    :class:`~algorithms.recurrent.stacked_q.StackedRecurrentQ`, ε = ``algo.epsilon``) and learn from the stores."""
 
     name = "distill"
     Config = DistillConfig
@@ -213,49 +211,56 @@ class Distill(DecHDRQN):
     procedure = DistillProcedure
     replays_policy = True
     smoke = {"specialist_frames": 400, "store_episodes": 16}
+    batches_runs = True
 
     @classmethod
     def check_env(cls, info: EnvInfo) -> None:
-        Algorithm.check_env.__func__(cls, info)
+        super().check_env(info)
         if info.name != "multitask":
             raise ConfigError(f"algo=distill distils a family of tasks: use env=multitask (env.tasks lists them), "
                               f"not env={info.name}.")
 
     @classmethod
-    def sessions_of(cls, config: DistillConfig, seed: int, seeds: int) -> list[Session]:
+    def runs_of(cls, config: DistillConfig, seed: int, seeds: int) -> list[BatchedRun]:
         if seeds == 1:
-            return [Session("", seed, config)]
-        return [Session(f"seed={s}", s, config) for s in range(seed, seed + seeds)]
+            return [BatchedRun("", seed, config)]
+        return [BatchedRun(f"seed={s}", s, config) for s in range(seed, seed + seeds)]
 
     def __init__(self, config: DistillConfig, info: EnvInfo, device, seed: int,
-                 sessions: list[Session] | None = None):
-        Algorithm.__init__(self, config, info, device, seed)
-        self.sessions = sessions or [Session("", seed, config)]
-        K, n = self.K, self.n = len(self.sessions), info.n_agents
-        self.rngs = [self.rng] + [torch.Generator(device=self.device) for _ in self.sessions[1:]]
-        self.samplers = [torch.Generator(device=self.device) for _ in self.sessions]
-        for g, sampler, s in zip(self.rngs, self.samplers, self.sessions, strict=True):
-            g.manual_seed(int(s.seed))
-            sampler.manual_seed(int(s.seed) * 7919 + 1)
-        flats = []
-        for s in self.sessions:
-            torch.manual_seed(int(s.seed))
-            flats.append(RecurrentQNetwork(n, info.obs_dim, info.max_actions).flat.data)
-        self.net = RecurrentQNetwork(K * n, info.obs_dim, info.max_actions, backward=config.backward).to(self.device)
-        with torch.no_grad():
-            self.net.flat.copy_(torch.cat(flats))
-        self._valid = self.valid_actions()
-        self.optimizer = SessionAdam(self.net.flat, K, [config.lr] * K)
+                 runs: list[BatchedRun] | None = None):
+        super().__init__(config, info, device, seed)
+        self.runs = runs or [BatchedRun("", seed, config)]
+        K = self.K = len(self.runs)
+        self.n = info.n_agents
+        self.samplers = [torch.Generator(device=self.device) for _ in self.runs]
+        for sampler, run in zip(self.samplers, self.runs, strict=True):
+            sampler.manual_seed(int(run.seed) * 7919 + 1)
+        self.core = StackedRecurrentQ(self.runs, info, self.device, self.rng, backward=config.backward)
+        self.optimizer = PerRunAdam(self.core.net.flat, K, [config.lr] * K)
         self.updates = [0] * K
-        self._credit = 0.0
+        self.credit = UpdateCredit(K, per_run=False)  # no warm-up: every run updates at every owed update
         self.stores = None  # a replayed student acts without its stores
         if config.specialists is not None:
             self._load_stores(config.specialists)
 
+    @property
+    def num_envs(self) -> int:
+        return self.K * int(self.config.num_envs)
+
+    @property
+    def run_generators(self) -> list[torch.Generator]:
+        return self.core.rngs
+
+    def act(self, td, explore: bool):
+        return self.core.act(td, [float(self.config.epsilon) if explore else 0.0] * self.K)
+
+    def output_spec(self, batch: int):
+        return self.core.output_spec(super().output_spec(batch), batch)
+
     def _load_stores(self, dirs: list[str]) -> None:
-        """Per session: every task's store in one tensor (padded to the longest horizon), and each task's block."""
+        """Per run: every task's store in one tensor (padded to the longest horizon), and each task's block."""
         self.stores = []
-        for s in self.sessions:
+        for s in self.runs:
             parts = [load_store(store_run(d, s.seed, f"algo.specialists[{k}]") / STORE) for k, d in enumerate(dirs)]
             for k, part in enumerate(parts):
                 if part["n_agents"] != self.n or part["obs_dim"] != self.info.obs_dim:
@@ -276,7 +281,7 @@ class Distill(DecHDRQN):
             })
 
     def _sample(self) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-        """Traces of every session: obs [batch, τ, K·n, d], teacher Q [batch, τ, K·n, |A|], mask [batch, τ, K·n]."""
+        """Traces of every run: obs [batch, τ, K·n, d], teacher Q [batch, τ, K·n, |A|], mask [batch, τ, K·n]."""
         c = self.config
         batch, trace = c.batch_size, c.trace_length
         obs, q, mask = [], [], []
@@ -303,10 +308,8 @@ class Distill(DecHDRQN):
         self.frames += B
         if self.stores is None:
             raise RuntimeError("a student without teacher stores cannot learn (algo.specialists is not set)")
-        self._credit += B * self.config.updates_per_frame
         sums, count = torch.zeros(2, self.K, dtype=torch.float64), 0
-        while self._credit >= 1.0:
-            self._credit -= 1.0
+        for _ in self.credit.updates(B, [self.config.updates_per_frame], [True] * self.K):
             sums += self.update()
             count += 1
         if not count:
@@ -314,18 +317,22 @@ class Distill(DecHDRQN):
         means = (sums / count).tolist()
         return self._per_run({"loss": means[0], "agreement": means[1]})
 
-    def update(self, active=None) -> torch.Tensor:
-        """One supervised step of every session; returns [2, K] (loss, agreement of the student's greedy action
-        with the teacher's) per session."""
-        c, K = self.config, self.K
+    def _per_run(self, out: dict[str, list]) -> dict:
+        """Per-run lists as they are, or plain values when the job has one run."""
+        return out if self.K > 1 else {key: v[0] for key, v in out.items()}
+
+    def update(self) -> torch.Tensor:
+        """One supervised step of every run; returns [2, K] (loss, agreement of the student's greedy action
+        with the teacher's) per run."""
+        c, K, net = self.config, self.K, self.core.net
         obs, teacher, mask = self._sample()
-        q, _ = self.net(obs)
-        valid = self._valid.repeat(K, 1)
+        q, _ = net(obs)
+        valid = self.core.valid.repeat(K, 1)
         rows = distillation_loss(q, teacher, mask, c.loss, c.temperature, valid)  # [K·n]
-        self.net.flat.grad = None
+        net.flat.grad = None
         rows.sum().backward()
         if c.grad_clip > 0:
-            clip_per_session(self.net.flat.grad, K, c.grad_clip)
+            clip_per_run(net.flat.grad, K, c.grad_clip)
         self.optimizer.step(torch.ones(K, dtype=torch.bool))
         self.updates = [u + 1 for u in self.updates]
         with torch.no_grad():
@@ -339,34 +346,24 @@ class Distill(DecHDRQN):
 
     def state_dict(self):
         return {
-            **Algorithm.state_dict(self),
-            "rngs": [g.get_state() for g in self.rngs],
+            **super().state_dict(),
+            **self.core.state_dict(),
             "samplers": [g.get_state() for g in self.samplers],
-            "net": self.net.flat.detach().clone(),
+            "net": self.core.net.flat.detach().clone(),
             "optimizer": self.optimizer.state_dict(),
             "updates": list(self.updates),
-            "credit": self._credit,
+            "credit": self.credit.state_dict(),
         }
 
     def load_state_dict(self, state):
-        Algorithm.load_state_dict(self, state)
+        super().load_state_dict(state)
         if len(state["updates"]) != self.K:
-            raise ValueError(f"the checkpoint holds {len(state['updates'])} sessions, this job {self.K}")
-        for g, saved in zip(self.rngs, state["rngs"], strict=True):
-            g.set_state(saved)
+            raise ValueError(f"the checkpoint holds {len(state['updates'])} runs, this job {self.K}")
+        self.core.load_state_dict(state)
         for g, saved in zip(self.samplers, state["samplers"], strict=True):
             g.set_state(saved)
         with torch.no_grad():
-            self.net.flat.copy_(state["net"])
+            self.core.net.flat.copy_(state["net"])
         self.optimizer.load_state_dict(state["optimizer"])
         self.updates = [int(u) for u in state["updates"]]
-        self._credit = float(state["credit"])
-
-    def _epsilons(self) -> list[float]:
-        return [float(self.config.epsilon)] * self.K
-
-    def artifacts(self, env_config) -> list:
-        return []
-
-    def restart_episodes(self) -> None:
-        pass
+        self.credit.load_state_dict(state["credit"])

@@ -14,28 +14,47 @@ without any advice earns no progress credit. Per session, with students i:
 * ``tdg`` — TD gain on the advised transition: Σ_i d_i · (|δ_i| before − |δ_i| after).
 
 The communication cost c per advice is subtracted by the caller: r̃ = (meta-reward) − c · Σ_i d_i.
+
+``META_REWARDS`` maps ``algo.meta_reward`` to its class (a :class:`MetaReward`): a new meta-reward is one class here,
+its entry, and its definition in docs/SPEC.md §3.5.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any, Protocol
 
 import torch
 
-from algorithms.tabular.learners import TaskLearner
+from algorithms.learners.team import Team
 from algorithms.teaching.advising import AdviceStep, importance
 
 
 @dataclass
 class StepExperience:
-    """One step of a batch of B sessions, as the meta-rewards see it."""
+    """One step of a batch of B sessions, as the meta-rewards see it: the team has staged the step's transition
+    (``Team.stage``), so its ``td_errors`` are those of this step."""
 
-    learners: list[TaskLearner]
+    team: Team
     obs: torch.Tensor  # [B, n] observation indices before the step
     intended: torch.Tensor  # [B, n] the students' intended actions
     advice: AdviceStep
-    transitions: list[tuple[torch.Tensor, ...]]  # per agent (obs, action, reward, next_obs, terminated), [B] each
+
+
+class MetaReward(Protocol):
+    """A pair of measurements around the learners' update on one step; neither updates a learner."""
+
+    @classmethod
+    def from_config(cls, cfg, rollout: Callable[[int], Callable[[], torch.Tensor]]) -> MetaReward:
+        """The meta-reward of LeCTR's options ``cfg``; ``rollout(episodes)`` gives an estimator of each session's
+        greedy discounted return [B] over that many fresh episodes per session (JVG's Ĵ)."""
+
+    def before(self, step: StepExperience) -> Any:
+        """What to keep of the step before the update."""
+
+    def after(self, step: StepExperience, before: Any) -> torch.Tensor:
+        """[B] the step's meta-reward per session (before the communication cost)."""
 
 
 def veg_reward(value_before: torch.Tensor, value_after: torch.Tensor, threshold: float) -> torch.Tensor:
@@ -64,12 +83,17 @@ def _advised_sum(step: StepExperience, per_student: list[torch.Tensor]) -> torch
 
 
 def _values(step: StepExperience) -> list[torch.Tensor]:
-    return [lrn.q_values(step.obs[:, i], of=i).max(-1).values for i, lrn in enumerate(step.learners)]
+    """V̂_i(o_i) = max_a Q_i(o_i, a) of every student at its own observation (history)."""
+    return [step.team.values(i, i, step.obs[:, i]).max(-1).values for i in range(len(step.team.learners))]
 
 
 class ValueEstimationGain:
     def __init__(self, threshold: float):
         self.threshold = threshold
+
+    @classmethod
+    def from_config(cls, cfg, rollout) -> ValueEstimationGain:
+        return cls(cfg.veg_threshold)
 
     def before(self, step: StepExperience) -> list[torch.Tensor]:
         return _values(step)
@@ -80,9 +104,14 @@ class ValueEstimationGain:
 
 
 class TDGain:
+    @classmethod
+    def from_config(cls, cfg, rollout) -> TDGain:
+        return cls()
+
     @staticmethod
     def _td(step: StepExperience) -> list[torch.Tensor]:
-        return [lrn.td_error(*t).abs() for lrn, t in zip(step.learners, step.transitions, strict=True)]
+        delta = step.team.td_errors().abs()
+        return [delta[:, i] for i in range(delta.shape[1])]
 
     def before(self, step: StepExperience) -> list[torch.Tensor]:
         return self._td(step)
@@ -92,14 +121,18 @@ class TDGain:
 
 
 class QTeachingReward:
+    @classmethod
+    def from_config(cls, cfg, rollout) -> QTeachingReward:
+        return cls()
+
     def before(self, step: StepExperience) -> torch.Tensor:
-        learners, obs = step.learners, step.obs
+        team, obs = step.team, step.obs
         reward = torch.zeros(obs.shape[0], device=obs.device)
-        for i, student in enumerate(learners):
-            for j, teacher in enumerate(learners):
+        for i, student in enumerate(team.learners):
+            for j, teacher in enumerate(team.learners):
                 if i != j:
                     common = min(student.n_actions, teacher.n_actions)
-                    q_t = teacher.q_values(obs[:, i], of=i)[:, :common]
+                    q_t = team.values(j, i, obs[:, i])[:, :common]
                     reward += qtr_reward(q_t, step.intended[:, i], step.advice.teacher[:, i] == j)
         return reward
 
@@ -114,6 +147,10 @@ class JointValueGain:
         self.rollout = rollout
         self.value = rollout()
 
+    @classmethod
+    def from_config(cls, cfg, rollout) -> JointValueGain:
+        return cls(rollout(cfg.jvg_episodes))
+
     def before(self, step: StepExperience) -> None:
         return None
 
@@ -121,3 +158,7 @@ class JointValueGain:
         value = self.rollout()
         gain, self.value = value - self.value, value
         return gain * step.advice.advised.any(1).float()
+
+
+META_REWARDS: dict[str, type[MetaReward]] = {
+    "veg": ValueEstimationGain, "jvg": JointValueGain, "qtr": QTeachingReward, "tdg": TDGain}
