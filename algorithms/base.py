@@ -24,15 +24,17 @@ cannot handle is refused at start-up by :meth:`Algorithm.check_env`, in one sent
 
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass, field
 from typing import Any, ClassVar
 
 import torch
+import yaml
 from tensordict import TensorDictBase
 from torchrl.data import Categorical, Composite
 
 from algorithms.exploration import random_valid, valid_actions
-from dectl.context import Outcome, RunContext
+from dectl.context import ChildRun, Outcome, RunContext
 from dectl.schema import ConfigError
 from envs.base import GROUP, EnvInfo
 
@@ -52,6 +54,11 @@ class BatchedRun:
     """The algorithm options this run sets differently from the job (``algo.vary``)."""
 
 
+def override_value(value) -> str:
+    """A value as a command-line override spells it (true, null, 0.2)."""
+    return "null" if value is None else str(value).lower() if isinstance(value, bool) else str(value)
+
+
 class Procedure:
     """What a run executes, on the runtime's services (the seam for an outer loop; see the module docstring).
 
@@ -69,6 +76,21 @@ class Procedure:
 
     def run(self) -> Outcome:
         raise NotImplementedError
+
+    def child(self, run: BatchedRun) -> ChildRun:
+        """The directory of one run of a seed-batched job, with the config and command-line overrides of the single
+        run it equals (so that ``report.py`` reads it as that run)."""
+        cfg = copy.deepcopy(self.exp.raw or {})
+        cfg.update({"seed": run.seed, "seeds": 1, "resume": None})
+        if "algo" in cfg:
+            cfg["algo"] = {**cfg["algo"], **run.values, "vary": None}
+        job = self.ctx.run_dir / ".hydra" / "overrides.yaml"
+        overrides = (yaml.safe_load(job.read_text()) or []) if job.is_file() else []
+        batched = {"seed", "seeds", "algo.vary", *(f"algo.{k}" for k in run.values)}
+        kept = [o for o in overrides if o.split("=", 1)[0].lstrip("+~") not in batched
+                and not o.lstrip("+~").startswith("algo.vary.")]
+        kept += [f"algo.{k}={override_value(v)}" for k, v in run.values.items()] + [f"seed={run.seed}"]
+        return self.ctx.child_run(run.label, cfg, kept)
 
 
 class Algorithm:

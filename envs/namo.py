@@ -25,6 +25,7 @@ coordinate; the light route (about 10 steps) does not, and is the trap an early-
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -80,26 +81,31 @@ def encode(places: tuple[int, int], heavy: bool, light: bool) -> int:
 def compiled_dynamics(config: NamoConfig) -> dict[str, torch.Tensor]:
     """The rules compiled into tables over the 64 states × 16 joint actions (rows) and their 32 outcomes (two slips,
     the heavy push, two light pushes): each outcome's probability, next state and epoch length (steps, ≥ 1), and
-    per state and pair of misreadings the agents' observations — so a step is a few table lookups."""
-    probs = torch.zeros(64 * 16, 32, dtype=torch.float64)
-    following = torch.zeros(64 * 16, 32, dtype=torch.long)
-    epoch = torch.zeros(64 * 16, 32, dtype=torch.long)
+    per state and pair of misreadings the agents' observations — so a step is a few table lookups. Compiled once per
+    set of probabilities."""
+    return _compiled(config.slip, config.heavy_push, config.light_push)
+
+
+@functools.lru_cache(maxsize=8)
+def _compiled(slip: float, heavy_push: float, light_push: float) -> dict[str, torch.Tensor]:
+    chance = (slip, slip, heavy_push, light_push, light_push)  # slip₀, slip₁, the heavy push, light push₀, ₁
+    bits = [[(outcome >> k) & 1 for k in range(5)] for outcome in range(32)]
+    odds = [math.prod(c if b else 1 - c for b, c in zip(row, chance, strict=True)) for row in bits]
+    probs, following, epoch = [], [], []
     for code in range(64):
         p0, p1, heavy, light = code // 16, (code // 4) % 4, bool((code // 2) % 2), bool(code % 2)
         for a0 in range(4):
             for a1 in range(4):
-                row = code * 16 + a0 * 4 + a1
                 moves = [macro_action(p, a, heavy, light) for p, a in ((p0, a0), (p1, a1))]
                 for outcome in range(32):
-                    bits = [(outcome >> k) & 1 for k in range(5)]  # slip₀, slip₁, heavy push, light push₀, ₁
-                    chance = [config.slip, config.slip, config.heavy_push, config.light_push, config.light_push]
-                    probs[row, outcome] = math.prod(c if b else 1 - c for b, c in zip(bits, chance, strict=True))
-                    steps = [m[0] + (bits[i] if m[2] else 0) for i, m in enumerate(moves)]
-                    cleared_heavy = heavy or (a0 == a1 == PUSH and p0 == p1 == H and bits[2])
-                    cleared_light = light or any(a == PUSH and p == L and bits[3 + i]
-                                                 for i, (p, a) in enumerate(((p0, a0), (p1, a1))))
-                    following[row, outcome] = encode((moves[0][1], moves[1][1]), cleared_heavy, cleared_light)
-                    epoch[row, outcome] = max(max(steps), 1)
+                    bit = bits[outcome]
+                    steps = [m[0] + (bit[i] if m[2] else 0) for i, m in enumerate(moves)]
+                    cleared_heavy = heavy or (a0 == a1 == PUSH and p0 == p1 == H and bit[2] == 1)
+                    cleared_light = light or (a0 == PUSH and p0 == L and bit[3] == 1) or \
+                        (a1 == PUSH and p1 == L and bit[4] == 1)
+                    probs.append(odds[outcome])
+                    following.append(encode((moves[0][1], moves[1][1]), cleared_heavy, cleared_light))
+                    epoch.append(max(max(steps), 1))
     seen = torch.zeros(64 * 4, 2, dtype=torch.long)
     for code in range(64):
         places, heavy, light = (code // 16, (code // 4) % 4), (code // 2) % 2, code % 2
@@ -107,10 +113,10 @@ def compiled_dynamics(config: NamoConfig) -> dict[str, torch.Tensor]:
             for i, place in enumerate(places):
                 flip = (wrong >> (1 - i)) & 1
                 seen[code * 4 + wrong, i] = {S: 0, G: 1, H: 2 + (heavy ^ flip), L: 4 + (light ^ flip)}[place]
-    keep, alias = alias_tables(probs)
-    return {"keep": keep.reshape(-1), "alias": alias.reshape(-1), "following": following.reshape(-1),
-            "epoch": epoch.reshape(-1), "seen": seen, "arrived": torch.tensor([c // 16 == G and (c // 4) % 4 == G
-                                                                                for c in range(64)])}
+    keep, alias = alias_tables(torch.tensor(probs, dtype=torch.float64).view(64 * 16, 32))
+    arrived = torch.tensor([code // 16 == G and (code // 4) % 4 == G for code in range(64)])
+    return {"keep": keep.reshape(-1), "alias": alias.reshape(-1), "following": torch.tensor(following),
+            "epoch": torch.tensor(epoch), "seen": seen, "arrived": arrived}
 
 
 class NamoEnv(BatchedDecPOMDP):

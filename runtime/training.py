@@ -19,17 +19,15 @@ listing the runs and their ``curve.png``.
 
 from __future__ import annotations
 
-import copy
 import math
 from collections import defaultdict
 
 import torch
-import yaml
 from torchrl.collectors import Collector
 
-from algorithms.base import BatchedRun, Procedure
+from algorithms.base import Procedure
 from dectl.checkpoint import CheckpointError
-from dectl.context import ChildRun, Outcome, RunContext
+from dectl.context import Outcome, RunContext
 from dectl.plots import Panel
 from dectl.schema import ConfigError
 from dectl.stats import curve_auc, curve_final
@@ -56,11 +54,6 @@ def summarize(rows: list[dict[str, float]]) -> dict[str, float]:
         out[f"final_{name}"] = curve_final(values)
         out[f"auc_{name}"] = curve_auc(values)
     return out
-
-
-def override_value(value) -> str:
-    """A value as a command-line override spells it (true, null, 0.2)."""
-    return "null" if value is None else str(value).lower() if isinstance(value, bool) else str(value)
 
 
 CURVES = (("eval_return", "greedy return"), ("eval_discounted_return", "greedy discounted return"),
@@ -127,7 +120,7 @@ class TrainingLoop(Procedure):
                 raise CheckpointError(f"{ctx.checkpoint_path} is a seed-batched job's checkpoint written before its "
                                       "runs' rows were checkpointed with the job's tables; this version cannot "
                                       "resume it (rerun the job).")
-            self.children = [self._child(run) for run in runs]
+            self.children = [self.child(run) for run in runs]
             self.tables = [child.table("metrics.csv", columns) for child in self.children]
         else:
             self.tables = [ctx.table("metrics.csv", columns)]
@@ -138,20 +131,6 @@ class TrainingLoop(Procedure):
         self.ep_return = torch.zeros(B, device=self.device)
         self.ep_success = torch.zeros(B, dtype=torch.bool, device=self.device)
         self._reset_window()
-
-    def _child(self, run: BatchedRun) -> ChildRun:
-        """Run ``run``'s directory, with the config and overrides of the single run it equals."""
-        cfg = copy.deepcopy(self.exp.raw or {})
-        cfg.update({"seed": run.seed, "seeds": 1, "resume": None})
-        if "algo" in cfg:
-            cfg["algo"] = {**cfg["algo"], **run.values, "vary": None}
-        job = self.ctx.run_dir / ".hydra" / "overrides.yaml"
-        overrides = (yaml.safe_load(job.read_text()) or []) if job.is_file() else []
-        batched = {"seed", "seeds", "algo.vary", *(f"algo.{k}" for k in run.values)}
-        kept = [o for o in overrides if o.split("=", 1)[0].lstrip("+~") not in batched
-                and not o.lstrip("+~").startswith("algo.vary.")]
-        kept += [f"algo.{k}={override_value(v)}" for k, v in run.values.items()] + [f"seed={run.seed}"]
-        return self.ctx.child_run(run.label, cfg, kept)
 
     def _reset_window(self):
         K = self.K

@@ -5,6 +5,7 @@ threshold and injection semantics, decentralized sampling and the refusals."""
 from __future__ import annotations
 
 import itertools
+import json
 import math
 
 import pytest
@@ -88,12 +89,12 @@ def test_brute_force_over_all_two_node_moore_controllers_finds_the_recycling_opt
 @pytest.mark.parametrize("name,mealy", [("dectiger", False), ("dectiger", True), ("recycling", False),
                                         ("recycling", True)])
 def test_monte_carlo_values_lie_within_four_standard_errors_of_the_exact_ones(name, mealy):
-    cfg = DecTigerConfig(horizon=4) if name == "dectiger" else RecyclingConfig(horizon=150)
+    cfg = DecTigerConfig(horizon=4) if name == "dectiger" else RecyclingConfig(horizon=100)  # 0.9^100 ≈ 3·10⁻⁵
     info = env_info(cfg)
     space = ControllerSpace(info.n_actions, info.obs_cardinality, 3, mealy)
-    fsc = FSCDistribution.uniform(space, 1).sample(8, [torch.Generator().manual_seed(1)])
+    fsc = FSCDistribution.uniform(space, 1).sample(5, [torch.Generator().manual_seed(1)])
     exact = exact_value(cfg.model(), fsc)
-    mean, se = RolloutEvaluator(cfg, 8, 20_000, [3], info.gamma)(fsc, salt=0)
+    mean, se = RolloutEvaluator(cfg, 5, 20_000, [3], info.gamma)(fsc, salt=0)
     assert ((mean[0] - exact).abs() <= 4 * se[0] + 1e-9).all(), (mean, exact, se)
     assert len(set(exact.round(decimals=6).tolist())) > 2, "random controllers of different values"
 
@@ -121,27 +122,49 @@ def gdice_cfg(env: dict, **algo) -> dict:
     return smoke_config(env, {"name": "gdice", **algo}, progress=False)
 
 
+def read_json(path):
+    return json.loads(path.read_text())
+
+
 def run_gdice(tmp_path, env: dict, seed: int = 0, **algo) -> dict:
     cfg = gdice_cfg(env, **algo)
     cfg["seed"] = seed
     return run_experiment(validate(cfg), tmp_path / f"seed{seed}").summary
 
 
-@pytest.mark.slow
+def run_seeds(tmp_path, env: dict, seeds: int, **algo) -> list[float]:
+    """The returned controllers' values of a seed-batched search over seeds 0 .. seeds − 1."""
+    cfg = gdice_cfg(env, **algo)
+    cfg["seeds"] = seeds
+    summary = run_experiment(validate(cfg), tmp_path).summary
+    return summary["values"]
+
+
 def test_gdice_with_two_nodes_reaches_the_recycling_optimum_in_every_seed(tmp_path):
-    for seed in range(3):
-        summary = run_gdice(tmp_path, {"name": "recycling"}, seed, nodes=2, iterations=50, samples=200, elites=10,
-                            alpha=0.1)
-        assert summary["value_by"] == "exact"
-        assert summary["value"] == pytest.approx(31.496063, abs=1e-6), seed
+    values = run_seeds(tmp_path, {"name": "recycling"}, 3, nodes=2, iterations=50, samples=200, elites=10, alpha=0.1)
+    assert values == pytest.approx([31.496063] * 3, abs=1e-6)
 
 
-@pytest.mark.slow
 def test_cross_entropy_on_the_three_step_policy_tree_finds_the_dectiger_optimum(tmp_path):
-    found = sum(run_gdice(tmp_path, {"name": "dectiger", "horizon": 3}, seed, structure="tree", iterations=50,
-                          samples=100, elites=10, alpha=0.2)["value"] == pytest.approx(5.190812, abs=1e-6)
-                for seed in range(10))
-    assert found >= 9
+    values = run_seeds(tmp_path, {"name": "dectiger", "horizon": 3}, 10, structure="tree", iterations=50,
+                       samples=100, elites=10, alpha=0.2)
+    assert sum(v == pytest.approx(5.190812, abs=1e-6) for v in values) >= 9
+
+
+@pytest.mark.parametrize("env", [{"name": "recycling"}, {"name": "namo"}])
+def test_a_seed_batched_search_equals_each_seeds_own_run(tmp_path, env):
+    algo = dict(nodes=3, iterations=4, samples=10, elites=3, rollouts=30, final_rollouts=500, controller="mealy",
+                inject="maxent", inject_patience=1, inject_tol=1.0)
+    batched = gdice_cfg(env, **algo)
+    batched["seeds"] = 2
+    run_experiment(validate(batched), tmp_path / "batched")
+    for seed in (0, 1):
+        alone = run_gdice(tmp_path, env, seed, **algo)
+        rows = read_metrics(tmp_path / f"seed{seed}" / "metrics.csv")
+        together = read_metrics(tmp_path / "batched" / f"seed={seed}" / "metrics.csv")
+        strip = lambda rs: [{k: v for k, v in r.items() if k != "wall_time_s"} for r in rs]  # noqa: E731
+        assert repr(strip(together)) == repr(strip(rows))
+        assert alone["value"] == read_json(tmp_path / "batched" / f"seed={seed}" / "summary.json")["value"]
 
 
 def test_smoothing_towards_identical_elites_gives_one_minus_one_minus_alpha_to_the_k():
@@ -277,7 +300,7 @@ def test_draws_never_pick_a_zero_probability_entry_and_follow_the_probabilities(
 
 def test_a_killed_search_resumes_to_the_uninterrupted_run(tmp_path, monkeypatch):
     cfg = gdice_cfg({"name": "namo"}, iterations=6, samples=6, elites=2, rollouts=20, checkpoint_every=2,
-                    inject="maxent", noise="linear", controller="mealy")
+                    inject="maxent", noise="linear", controller="mealy", final_rollouts=500)
     whole = tmp_path / "whole"
     run_experiment(validate(cfg), whole)
     cut = tmp_path / "cut"

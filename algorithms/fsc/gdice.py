@@ -33,13 +33,14 @@ from typing import ClassVar
 
 import torch
 
-from algorithms.base import Algorithm, Procedure
+from algorithms.base import Algorithm, BatchedRun, Procedure
 from algorithms.fsc.controllers import ControllerSpace, FSCBatch, FSCDistribution, tree_nodes
 from algorithms.fsc.evaluation import EXACT_STATES, RolloutEvaluator, exact_value
 from dectl.context import Outcome
 from dectl.plots import Panel
 from dectl.schema import ConfigError, param
 from dectl.stats import curve_auc, curve_final
+from envs import ENVS
 from envs.base import EnvInfo
 from envs.explicit import ExplicitConfig
 
@@ -163,6 +164,10 @@ class GDiceProcedure(Procedure):
     def check(cls, exp) -> None:
         cfg = exp.algo
         nodes = tree_shape(exp)[1] if cfg.structure == "tree" else cfg.nodes
+        if exp.top.seeds > 1 and not ENVS[exp.env.name].batches_runs and not (
+                isinstance(exp.env, ExplicitConfig) and cfg.evaluator != "mc"):
+            raise ConfigError(f"env={exp.info.name} cannot hold several runs' episodes in one batch "
+                              f"(seeds={exp.top.seeds}); run the seeds as separate jobs (-m seed=...).")
         if cfg.centralized and len(set(exp.info.n_actions)) > 1:
             raise ConfigError(f"algo.centralized shares one distribution among agents with the same actions, but the "
                               f"agents of env={exp.info.name} have {list(exp.info.n_actions)} actions.")
@@ -181,7 +186,8 @@ class GDiceProcedure(Procedure):
         super().__init__(exp, ctx)
         cfg, info = exp.algo, exp.info
         self.cfg, self.info, self.device = cfg, info, exp.device()
-        self.seeds = [exp.top.seed]
+        self.runs = exp.algorithm.runs_of(cfg, exp.top.seed, exp.top.seeds)
+        self.seeds = [run.seed for run in self.runs]
         self.model = exp.env.model() if isinstance(exp.env, ExplicitConfig) else None
         branching, nodes = tree_shape(exp) if cfg.structure == "tree" else (0, cfg.nodes)
         self.space = ControllerSpace(info.n_actions, info.obs_cardinality, nodes, cfg.controller == "mealy")
@@ -199,7 +205,11 @@ class GDiceProcedure(Procedure):
         self.exact = self.model is not None and cfg.evaluator != "mc" and self._fits_exact()
         self.rollouts = None if self.exact else RolloutEvaluator(exp.env, cfg.samples, cfg.rollouts, self.seeds,
                                                                  info.gamma, self.device)
-        self.table = ctx.table("metrics.csv", list(COLUMNS))
+        if len(self.runs) > 1:  # a seed-batched job: one run directory per seed
+            self.children = [self.child(run) for run in self.runs]
+            self.tables = [child.table("metrics.csv", list(COLUMNS)) for child in self.children]
+        else:
+            self.children, self.tables = [], [ctx.table("metrics.csv", list(COLUMNS))]
 
     def _fits_exact(self) -> bool:
         states = self.model.n_states * (self.space.nodes * self.space.columns) ** self.space.n_agents
@@ -275,11 +285,12 @@ class GDiceProcedure(Procedure):
         try:
             while self.iteration < cfg.iterations:
                 stats = self.step()
-                row = {"iteration": self.iteration, "evaluations": self.evaluations, "wall_time_s": ctx.wall(),
-                       "best": float(self.best[0]), **{key: float(v[0]) for key, v in stats.items()}}
-                ctx.write(self.table, row, self.iteration)
+                for s, (run, table) in enumerate(zip(self.runs, self.tables, strict=True)):
+                    row = {"iteration": self.iteration, "evaluations": self.evaluations, "wall_time_s": ctx.wall(),
+                           "best": float(self.best[s]), **{key: float(v[s]) for key, v in stats.items()}}
+                    ctx.write(table, row, self.iteration, prefix=f"{run.label}/" if run.label else "")
                 bar.update(1)
-                bar.set_postfix(best=f"{row['best']:.3f}", entropy=f"{row['entropy']:.2f}")
+                bar.set_postfix(best=f"{float(self.best.mean()):.3f}", entropy=f"{float(stats['entropy'].mean()):.2f}")
                 if self.iteration % cfg.checkpoint_every == 0 or self.iteration == cfg.iterations:
                     ctx.save_checkpoint(self.state())
         finally:
@@ -301,26 +312,35 @@ class GDiceProcedure(Procedure):
         return mean[:, 0], se[:, 0], f"{self.cfg.final_rollouts} rollouts"
 
     def finish(self) -> Outcome:
+        ctx, cfg = self.ctx, self.cfg
         value, se, how = self.final_values()
-        rows = self.table.read()
-        ctx = self.ctx
-        ctx.save("policy.pt", {"act": self.best_policy.act[0, 0], "next": self.best_policy.next[0, 0],
-                               "controller": self.cfg.controller, "nodes": self.cfg.nodes})
-        summary = {"value": float(value[0]), "value_se": float(se[0]), "value_by": how,
-                   "best_estimate": float(self.best[0]), "iterations": self.iteration,
-                   "evaluations": self.evaluations,
-                   "final_best": curve_final([r["iteration_best"] for r in rows]),
-                   "auc_best": curve_auc([r["iteration_best"] for r in rows]),
-                   "policy_space_log10": self.space.policy_count_log10()}
-        x = [r["iteration"] for r in rows]
-        panels = [Panel("value", {key: (x, [[r[key] for r in rows]]) for key in
-                                  ("best", "iteration_best", "elite_mean", "sample_mean")}),
-                  Panel("mean normalized entropy", {"entropy": (x, [[r["entropy"] for r in rows]])})]
-        headline = (f"returned controller: value {summary['value']:.4f} ({how}"
-                    + (f", s.e. {summary['value_se']:.4f})" if how != "exact" else ")")
-                    + f", search estimate {summary['best_estimate']:.4f} | {self.iteration} iterations, "
-                      f"{self.evaluations} evaluations in {ctx.wall():.1f} s")
-        return ctx.finish(summary, panels=panels, title=f"{self.cfg.name} on {self.info.name}", xlabel="iteration",
+        summaries, panels = [], {}
+        for s, (run, table) in enumerate(zip(self.runs, self.tables, strict=True)):
+            rows = table.read()
+            where = f"{run.label}/policy.pt" if run.label else "policy.pt"
+            ctx.save(where, {"act": self.best_policy.act[s, 0], "next": self.best_policy.next[s, 0],
+                             "controller": cfg.controller, "nodes": self.space.nodes})
+            summary = {"seed": run.seed, "value": float(value[s]), "value_se": float(se[s]), "value_by": how,
+                       "best_estimate": float(self.best[s]), "iterations": self.iteration,
+                       "evaluations": self.evaluations, "wall_time_s": ctx.wall(),
+                       "final_best": curve_final([r["iteration_best"] for r in rows]),
+                       "auc_best": curve_auc([r["iteration_best"] for r in rows]),
+                       "policy_space_log10": self.space.policy_count_log10()}
+            summaries.append(self.children[s].finish(summary) if self.children else summary)
+            x = [r["iteration"] for r in rows]
+            for key in ("iteration_best", "sample_mean", "entropy"):
+                panels.setdefault(key, (x, []))[1].append([r[key] for r in rows])
+        shown = [Panel("value of the iteration's best sample", {"iteration_best": panels["iteration_best"]}),
+                 Panel("mean value of the samples", {"sample_mean": panels["sample_mean"]}),
+                 Panel("mean normalized entropy", {"entropy": panels["entropy"]})]
+        mean = sum(x["value"] for x in summaries) / len(summaries)
+        headline = (f"returned controller{'s' if len(summaries) > 1 else ''}: value {mean:.4f} ({how}"
+                    + (f"; mean of {len(summaries)} runs" if len(summaries) > 1 else "")
+                    + f") | {self.iteration} iterations, {self.evaluations} evaluations per run in {ctx.wall():.1f} s")
+        summary = summaries[0] if not self.children else {
+            "runs": [run.label for run in self.runs], "value": mean, "values": [x["value"] for x in summaries],
+            "value_by": how, "iterations": self.iteration, "wall_time_s": ctx.wall()}
+        return ctx.finish(summary, panels=shown, title=f"{cfg.name} on {self.info.name}", xlabel="iteration",
                           headline=headline)
 
 
@@ -336,6 +356,13 @@ class GDice(Algorithm):
     needs_discrete_observations = True
     procedure = GDiceProcedure
     smoke: ClassVar[dict] = {"iterations": 3, "samples": 8, "elites": 2, "rollouts": 20, "final_rollouts": 20_000}
+
+    @classmethod
+    def runs_of(cls, config: GDiceConfig, seed: int, seeds: int) -> list[BatchedRun]:
+        """``seeds`` runs from ``seed``, searched together (seed-batched)."""
+        if seeds == 1:
+            return [BatchedRun("", seed, config)]
+        return [BatchedRun(f"seed={s}", s, config) for s in range(seed, seed + seeds)]
 
     @classmethod
     def check_env(cls, info: EnvInfo) -> None:
