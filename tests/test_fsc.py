@@ -10,7 +10,7 @@ import math
 
 import pytest
 import torch
-from conftest import run_killed_in_checkpoint, smoke_config
+from conftest import run_cli, run_killed_in_checkpoint, smoke_config
 
 from algorithms.fsc.controllers import (
     ControllerSpace,
@@ -330,3 +330,12 @@ def test_a_killed_search_resumes_to_the_uninterrupted_run(tmp_path, monkeypatch)
 def test_bad_search_configs_are_refused_in_one_sentence(algo, env, message):
     with pytest.raises(ConfigError, match=message):
         validate(gdice_cfg(env, **algo))
+
+
+@pytest.mark.slow
+def test_a_dpomdp_file_that_does_not_parse_stops_the_cli_with_its_line(tmp_path):
+    bad = tmp_path / "bad.dpomdp"
+    bad.write_text("agents: 2\ndiscount: 0.9\nstates: 2\nactions:\n2\n")
+    proc = run_cli("run.py", "algo=gdice", "env=dpomdp", f"env.path={bad}", cwd=tmp_path)
+    assert proc.returncode == 2
+    assert proc.stderr.strip() == f"error: {bad}:4: actions needs one line per agent (2), got 1."
