@@ -1,5 +1,5 @@
 # @package _global_
-# Cooperative driving (docs/SPEC.md §2.6, README "Cooperative driving"): Dec-HDRQN vs Dec-DRQN with 2 cars crossing
+# Cooperative driving (docs/SPEC.md §2.6, docs/guides/driving.md): Dec-HDRQN vs Dec-DRQN with 2 cars crossing
 # highway-env's intersection among traffic, 4 seeds each. The controls — random actions, always IDLE and always
 # FASTER (algo=constant algo.action=1,2) — come from highway_coop_controls, written into the same sweep directory:
 #   python experiments/run.py -m +experiment=highway_coop hydra.sweep.dir=outputs/highway_coop

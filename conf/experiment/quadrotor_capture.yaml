@@ -1,5 +1,5 @@
 # @package _global_
-# Quadrotor team capture (docs/SPEC.md §2.7, README "A quadrotor team"): Dec-HDRQN vs Dec-DRQN on a 3×3 waypoint
+# Quadrotor team capture (docs/SPEC.md §2.7, docs/guides/quadrotor.md): Dec-HDRQN vs Dec-DRQN on a 3×3 waypoint
 # lattice with 2 MuJoCo quadrotors, random macro-actions as the floor, 5 seeds each.
 #   python experiments/run.py -m +experiment=quadrotor_capture hydra/launcher=joblib
 #   python experiments/report.py outputs/multirun/<date>/<time>
