@@ -17,8 +17,19 @@ ROOT = Path(__file__).resolve().parents[1]
 os.environ.setdefault("WANDB_MODE", "offline")
 os.environ.setdefault("WANDB_SILENT", "true")
 
-if os.environ.get("PYTEST_XDIST_WORKER"):  # one thread per test worker: the workers share the cores
-    torch.set_num_threads(1)
+WORKER_THREADS = 1 if os.environ.get("PYTEST_XDIST_WORKER") else None
+"""One torch thread per test worker: the workers share the cores."""
+if WORKER_THREADS:
+    torch.set_num_threads(WORKER_THREADS)
+
+
+@pytest.fixture(autouse=True)
+def worker_threads_stay_one():
+    """TorchRL's batched envs set torch's thread count when they close (``SerialEnv.close`` raises it towards the
+    machine's): put it back, or every later test of the worker runs oversubscribed (≈10× its CPU time on 2 cores)."""
+    yield
+    if WORKER_THREADS and torch.get_num_threads() != WORKER_THREADS:
+        torch.set_num_threads(WORKER_THREADS)
 
 DEVICES = ["cpu"] + (["cuda"] if torch.cuda.is_available() else [])
 
