@@ -1,4 +1,11 @@
-"""End to end: the smoke matrix of every algorithm × environment, the CLI, loggers, sweeps, resume after a kill."""
+"""End to end: the smoke matrix of algorithms × environments, the CLI, loggers, sweeps, resume after a kill.
+
+The smoke matrix runs every algorithm but the teaching heuristics on every grid domain, on an external PettingZoo
+environment and on a task family (``multitask``), and a few on the simulators (quadrotor, driving; ``slow``): random,
+iql (refused on driving), dec_hdrqn (dec_drqn is its β = 1 subclass) and, on the quadrotor, lectr. The ten
+teaching heuristics share one code path (``algorithms/teaching/baselines.py`` over the advising protocol), so each runs
+on one grid domain, Hallway, and each other grid domain runs one of them, a different one per domain; every heuristic
+still meets the external and the multitask environment, where it is refused (tabular learners) in one sentence."""
 
 from __future__ import annotations
 
@@ -28,19 +35,20 @@ from runtime.run import run_experiment
 EXTERNAL = {"name": "pettingzoo", "factory": "envs:pettingzoo_env", "kwargs": {"name": "hallway", "length": 3},
             "horizon": 6}
 # the physics domain with a coarser step and shorter macro-actions, and only the algorithms that differ in how they
-# drive an environment (the teaching heuristics share one code path, exercised on every grid domain)
+# drive an environment (the teaching heuristics share one code path: see above)
 QUADROTOR = {"name": "quadrotor", "timestep": 0.02, "hover_time": 0.4, "spacing": 1.0, "horizon": 8}
-QUADROTOR_ALGOS = ("random", "iql", "dec_drqn", "dec_hdrqn", "lectr")
+QUADROTOR_ALGOS = ("random", "iql", "dec_hdrqn", "lectr")  # dec_drqn: dec_hdrqn at β = 1, on every grid domain
 # the driving domains with short episodes and light traffic, one stepped in worker processes
 DRIVING = [{"name": "intersection", "duration": 4, "initial_vehicles": 3, "num_workers": 2},
            {"name": "highway", "duration": 4, "vehicles": 6, "num_workers": 0}]
-DRIVING_ALGOS = ("random", "iql", "dec_drqn", "dec_hdrqn")
+DRIVING_ALGOS = ("random", "iql", "dec_hdrqn")
 DRIVING_BUDGET = {"frames": 64, "eval_every": 32, "eval_episodes": 2, "checkpoint_every": 32}  # a simulator's pace
 # a family of two 3×3 MAST tasks (walls, torus): the simultaneous learners and distillation run on it
 MULTITASK = {"name": "multitask", "tasks": [{"name": "mast", "grid": 3}, {"name": "mast", "grid": 3, "wrap": True}]}
 ENVS = [{"name": n} for n in BATCHED if n != "quadrotor"] + [EXTERNAL, MULTITASK]
-PAIRS = ([(a, e) for a in ALGORITHMS for e in ENVS] + [(a, QUADROTOR) for a in QUADROTOR_ALGOS]
-         + [(a, e) for a in DRIVING_ALGOS for e in DRIVING])
+# every heuristic runs on the teaching domain; each other grid domain runs one, a different one each
+HEURISTICS_DOMAIN = "hallway"
+HEURISTIC_ON = {"mast": "early_advising", "mamt": "q_teaching", "repeated_game": "adhoc_td", "room": "correct_important"}
 # small learner settings so that a smoke budget exercises learning, not only collection
 SMOKE_ALGO = {name: {"num_envs": 4, "batch_size": 8, "buffer_episodes": 16, "warmup_episodes": 2,
                      "updates_per_frame": 0.05} for name in ("dec_drqn", "dec_hdrqn")}
@@ -61,7 +69,26 @@ def _refusal(algo: str, env: dict) -> str | None:
     return None
 
 
-@pytest.mark.parametrize("algo,env", PAIRS, ids=[f"{a}-{e['name']}" for a, e in PAIRS])
+def _runs_in_the_matrix(algo: str, env: dict) -> bool:
+    if algo not in HEURISTICS or _refusal(algo, env):
+        return True
+    return env["name"] == HEURISTICS_DOMAIN or HEURISTIC_ON.get(env["name"], "early_advising") == algo
+
+
+PAIRS = ([pytest.param(a, e, id=f"{a}-{e['name']}") for a in ALGORITHMS for e in ENVS if _runs_in_the_matrix(a, e)]
+         + [pytest.param(a, e, id=f"{a}-{e['name']}", marks=pytest.mark.slow)
+            for a, e in [*((a, QUADROTOR) for a in QUADROTOR_ALGOS), *((a, e) for a in DRIVING_ALGOS for e in DRIVING)]])
+
+
+def test_every_heuristic_and_every_grid_domain_is_in_the_smoke_matrix():
+    cells = {(p.values[0], p.values[1]["name"]) for p in PAIRS}
+    grids = [e["name"] for e in ENVS if e["name"] in BATCHED]
+    assert {a for a, e in cells if e == HEURISTICS_DOMAIN} >= set(HEURISTICS)
+    assert all(any(a in HEURISTICS and e == grid for a, e in cells) for grid in grids)
+    assert all((a, e["name"]) in cells for a in ALGORITHMS for e in ENVS if a not in HEURISTICS or _refusal(a, e))
+
+
+@pytest.mark.parametrize("algo,env", PAIRS)
 def test_smoke_matrix(algo, env, tmp_path):
     budget = DRIVING_BUDGET if env in DRIVING else {}
     cfg = smoke_config(env, {"name": algo, **SMOKE_ALGO.get(algo, {})}, **budget)
@@ -104,6 +131,7 @@ def test_smoke_matrix(algo, env, tmp_path):
         assert rows[-1]["eval_speed"] > 0 and 0 <= rows[-1]["eval_crashed"] <= 1
 
 
+@pytest.mark.slow
 def test_main_job_defaults_run_from_the_cli(tmp_path):
     small = [f"algo.{k}={v}" for k, v in SMOKE_LECTR.items()]
     proc = run_cli("run.py", "budget.progress=false", *small, cwd=tmp_path)
@@ -118,7 +146,8 @@ def test_main_job_defaults_run_from_the_cli(tmp_path):
         assert (run_dir / name).stat().st_size > 0
 
 
-@pytest.mark.parametrize("logger", ["tensorboard", "wandb", "rerun"])
+@pytest.mark.parametrize("logger", ["tensorboard", pytest.param("wandb", marks=pytest.mark.slow),
+                                    pytest.param("rerun", marks=pytest.mark.slow)])
 def test_loggers_write_their_files(logger, tmp_path):
     if logger == "wandb":  # through the CLI: W&B's service process stays out of the test process
         proc = run_cli("run.py", "algo=iql", "budget=smoke", "env=mast", "logger=wandb", "hydra.run.dir=run",
@@ -142,6 +171,7 @@ def test_loggers_write_their_files(logger, tmp_path):
         assert "metrics/eval_return" in printed and "eval/frames_0/episode_0/targets" in printed
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("launcher", ["basic", "joblib"])
 def test_sweep_keeps_results_when_one_job_fails(launcher, tmp_path):
     proc = run_cli("run.py", "-m", "algo=iql", "budget=smoke", "env=mast", "env.grid=1,3", f"hydra/launcher={launcher}",
@@ -157,6 +187,7 @@ def _rows_without_time(path):
             for r in read_metrics(path)]
 
 
+@pytest.mark.slow
 def test_resume_after_sigkill_continues_without_duplicates_and_reproduces_the_run(tmp_path):
     args = ["algo=iql", "algo.num_envs=4", "env.length=3", "budget.frames=6000", "budget.eval_every=250",
             "budget.eval_episodes=16", "budget.checkpoint_every=1000", "budget.progress=false"]
@@ -183,9 +214,18 @@ def test_resume_after_sigkill_continues_without_duplicates_and_reproduces_the_ru
     assert a == b, "the resumed run reproduces the uninterrupted one"
 
 
-def test_resume_refuses_a_corrupt_or_foreign_checkpoint(tmp_path):
-    proc = run_cli("run.py", "algo=iql", "budget=smoke", "hydra.run.dir=run", cwd=tmp_path)
+@pytest.fixture(scope="module")
+def cli_run(tmp_path_factory):
+    """A finished smoke run of iql on MAMT made through the CLI; tests work on copies of its directory."""
+    where = tmp_path_factory.mktemp("cli_run")
+    proc = run_cli("run.py", "algo=iql", "env=mamt", "budget=smoke", "hydra.run.dir=run", cwd=where)
     assert proc.returncode == 0, proc.stderr
+    return where / "run"
+
+
+@pytest.mark.slow
+def test_resume_refuses_a_corrupt_or_foreign_checkpoint(cli_run, tmp_path):
+    shutil.copytree(cli_run, tmp_path / "run")
     ckpt = tmp_path / "run" / "checkpoints" / "last.pt"
     ckpt.write_bytes(ckpt.read_bytes()[:100])
     proc = run_cli("run.py", "resume=run", cwd=tmp_path)
@@ -197,6 +237,16 @@ def test_resume_refuses_a_corrupt_or_foreign_checkpoint(tmp_path):
                        resume=True)
     proc = run_cli("run.py", "resume=nowhere", cwd=tmp_path)
     assert proc.returncode == 2 and "is not a DecTL run directory" in proc.stderr
+
+
+@pytest.mark.slow
+def test_evaluate_replays_a_finished_run_on_more_episodes(cli_run, tmp_path):
+    shutil.copytree(cli_run, tmp_path / "run")
+    proc = run_cli("evaluate.py", "run", "--episodes", "64", cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    result = json.loads((tmp_path / "run" / "final_eval.json").read_text())
+    assert result["episodes"] == 64 and 0.0 <= result["eval_success"] <= 1.0 and "eval_specialization" in result
+    assert "over 1 runs" in proc.stdout
 
 
 def test_checkpoint_of_another_environment_is_refused(tmp_path):
@@ -212,16 +262,7 @@ def test_max_seconds_stops_a_run_early_with_complete_outputs(tmp_path):
     assert 1.0 <= summary["wall_time_s"] < 30
 
 
-def test_evaluate_replays_a_finished_run_on_more_episodes(tmp_path):
-    proc = run_cli("run.py", "algo=iql", "env=mamt", "budget=smoke", "hydra.run.dir=run", cwd=tmp_path)
-    assert proc.returncode == 0, proc.stderr
-    proc = run_cli("evaluate.py", "run", "--episodes", "64", cwd=tmp_path)
-    assert proc.returncode == 0, proc.stderr
-    result = json.loads((tmp_path / "run" / "final_eval.json").read_text())
-    assert result["episodes"] == 64 and 0.0 <= result["eval_success"] <= 1.0 and "eval_specialization" in result
-    assert "over 1 runs" in proc.stdout
-
-
+@pytest.mark.slow
 def test_a_crash_while_checkpointing_resumes_to_the_uninterrupted_run(tmp_path, monkeypatch):
     """Killed inside its second checkpoint — its rows since the first already written — a Dec-HDRQN run resumes from
     the first checkpoint, drops those rows, and reproduces the uninterrupted run; the wall-clock carries on."""
