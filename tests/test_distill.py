@@ -74,6 +74,7 @@ def write_store(run_dir, store, seed=0):
     torch.save(store, run_dir / STORE)
 
 
+@pytest.mark.slow
 def test_a_student_reproduces_a_fixed_teachers_greedy_actions(tmp_path):
     """A known teacher (greedy action = (3x + y) mod 5 of the agent's own cell, x, y ∈ {0, 1, 2}) on random 3×3
     observations: after distillation the student's greedy action is the teacher's on every cell."""
@@ -133,6 +134,7 @@ def transfer_run(tmp_path_factory):
     return root
 
 
+@pytest.mark.slow
 def test_a_distilled_student_transfers_what_each_specialist_knows(transfer_run):
     """On the task where the other task's specialist fails, the student beats that specialist, and its own
     untrained start (a control: 3×3 capture is easy by chance)."""
@@ -175,9 +177,24 @@ def test_distillation_needs_a_task_family():
         validate(smoke_config(WALLS, {"name": "distill"}))
 
 
-def test_specialists_that_do_not_match_the_family_are_refused(tmp_path):
-    run_experiment(validate(distill_config()), tmp_path / "job")
-    walls, torus = (str(tmp_path / "job" / "specialists" / t) for t in ("wrap=False", "wrap=True"))
+@pytest.fixture(scope="module")
+def job(tmp_path_factory):
+    """A finished ``distill_config()`` job: its specialists, stores and rows, read by several tests, never written."""
+    root = tmp_path_factory.mktemp("distill_job")
+    run_experiment(validate(distill_config()), root)
+    return root
+
+
+@pytest.fixture(scope="module")
+def job_of_two_seeds(tmp_path_factory):
+    """The same with ``seeds=2``: two seed-batched students and a specialist run per seed."""
+    root = tmp_path_factory.mktemp("distill_job_of_two_seeds")
+    run_experiment(validate(distill_config(seeds=2)), root)
+    return root
+
+
+def test_specialists_that_do_not_match_the_family_are_refused(job, tmp_path):
+    walls, torus = (str(job / "specialists" / t) for t in ("wrap=False", "wrap=True"))
     ok = validate(distill_config(specialists=[walls, torus]))
     assert ok.algo.specialists == [walls, torus]
     with pytest.raises(ConfigError, match=r"algo.specialists\[0\] .* was trained on another task than "
@@ -192,35 +209,21 @@ def test_specialists_that_do_not_match_the_family_are_refused(tmp_path):
         validate(distill_config(specialists=[walls, str(tmp_path / "nowhere")]))
 
 
-def test_given_specialists_are_distilled_without_training_new_ones(tmp_path):
-    run_experiment(validate(distill_config()), tmp_path / "first")
-    dirs = [str(tmp_path / "first" / "specialists" / t) for t in ("wrap=False", "wrap=True")]
+def test_given_specialists_are_distilled_without_training_new_ones(job, tmp_path):
+    dirs = [str(job / "specialists" / t) for t in ("wrap=False", "wrap=True")]
     run_experiment(validate(distill_config(specialists=dirs)), tmp_path / "second")
     assert not (tmp_path / "second" / "specialists").exists()
     assert read_metrics(tmp_path / "second" / "metrics.csv")[-1]["updates"] > 0
 
 
-def test_seed_batched_students_equal_their_own_runs(tmp_path):
-    run_experiment(validate(distill_config(seeds=2)), tmp_path / "batched")
-    for seed in (0, 1):
-        single = tmp_path / f"seed{seed}"
-        run_experiment(validate({**distill_config(), "seed": seed}), single)
-        mine = read_metrics(tmp_path / "batched" / f"seed={seed}" / "metrics.csv")
-        theirs = read_metrics(single / "metrics.csv")
-        for a, b in zip(mine, theirs, strict=True):
-            for key in a:
-                if key != "wall_time_s" and not (math.isnan(a[key]) and math.isnan(b[key])):
-                    assert a[key] == pytest.approx(b[key], rel=1e-5, abs=1e-7), key
-
-
+@pytest.mark.slow
 @pytest.mark.parametrize("which", [3, 4, 7], ids=["inside a specialist", "between specialists", "while distilling"])
-def test_a_killed_distillation_resumes_to_the_uninterrupted_rows(which, tmp_path, monkeypatch):
+def test_a_killed_distillation_resumes_to_the_uninterrupted_rows(which, job, tmp_path, monkeypatch):
     """Checkpoint saves: 1 the job's mark of the specialists' phase, 2-3 the first specialist's (3 its last, before
     its store), 4-5 the second's, 6-9 the distillation's. Killed at 3, the first specialist continues from its
     checkpoint; at 4, the finished first is kept and the second starts anew; at 7, the distillation continues from
     its checkpoint (network, Adam, generators of acting and of trace sampling)."""
-    cfg = distill_config(frames=400)
-    run_experiment(validate(cfg), tmp_path / "whole")
+    cfg = distill_config()  # the shared job's: it is the uninterrupted run
     run_killed_in_checkpoint(validate(cfg), tmp_path / "killed", monkeypatch, which=which)
     monkeypatch.undo()
     first = tmp_path / "killed" / "specialists" / "wrap=False" / STORE
@@ -239,18 +242,30 @@ def test_a_killed_distillation_resumes_to_the_uninterrupted_rows(which, tmp_path
     def table(path):
         return [{k: v for k, v in r.items() if k != "wall_time_s"} for r in read_metrics(path)]
 
-    killed, whole = table(tmp_path / "killed" / "metrics.csv"), table(tmp_path / "whole" / "metrics.csv")
+    killed, whole = table(tmp_path / "killed" / "metrics.csv"), table(job / "metrics.csv")
     assert len(killed) == len(whole)
     for a, b in zip(killed, whole, strict=True):
         assert {k: (a[k], b[k]) for k in a if a[k] != b[k] and not (math.isnan(a[k]) and math.isnan(b[k]))} == {}
     for task in ("wrap=False", "wrap=True"):
-        a, b = (load_store(tmp_path / d / "specialists" / task / STORE) for d in ("whole", "killed"))
+        a, b = (load_store(d / "specialists" / task / STORE) for d in (job, tmp_path / "killed"))
         assert torch.equal(a["q"], b["q"])
 
 
-def test_each_sessions_gradient_is_clipped_to_its_own_norm(tmp_path):
-    run_experiment(validate(distill_config(seeds=2)), tmp_path / "job")
-    dirs = [str(tmp_path / "job" / "specialists" / t) for t in ("wrap=False", "wrap=True")]
+@pytest.mark.slow
+def test_seed_batched_students_equal_their_own_runs(job_of_two_seeds, tmp_path):
+    for seed in (0, 1):
+        single = tmp_path / f"seed{seed}"
+        run_experiment(validate({**distill_config(), "seed": seed}), single)
+        mine = read_metrics(job_of_two_seeds / f"seed={seed}" / "metrics.csv")
+        theirs = read_metrics(single / "metrics.csv")
+        for a, b in zip(mine, theirs, strict=True):
+            for key in a:
+                if key != "wall_time_s" and not (math.isnan(a[key]) and math.isnan(b[key])):
+                    assert a[key] == pytest.approx(b[key], rel=1e-5, abs=1e-7), key
+
+
+def test_each_sessions_gradient_is_clipped_to_its_own_norm(job_of_two_seeds):
+    dirs = [str(job_of_two_seeds / "specialists" / t) for t in ("wrap=False", "wrap=True")]
     exp = validate(distill_config(specialists=dirs, grad_clip=1e-3, seeds=2))
     student = Distill(exp.algo, exp.info, "cpu", 0, sessions=Distill.sessions_of(exp.algo, 0, 2))
     student.update()
@@ -259,6 +274,7 @@ def test_each_sessions_gradient_is_clipped_to_its_own_norm(tmp_path):
     assert norms == pytest.approx([1e-3, 1e-3], rel=1e-3), "each session's rows clipped to the norm on their own"
 
 
+@pytest.mark.slow
 def test_a_store_is_played_at_its_exploration_rate(transfer_run):
     """The same specialist's store at ε = 0 plays its greedy policy, at ε = 1 a random one."""
     sys.path.insert(0, str(ROOT / "experiments"))
