@@ -200,6 +200,7 @@ def test_bad_hyperparameters_are_refused():
         validate(smoke_config(env, {"name": "dec_hdrqn", "buffer_episodes": 8}))
 
 
+@pytest.mark.slow
 def test_dec_hdrqn_learns_the_coordination_game(tmp_path):
 
     algo = {"name": "dec_hdrqn", "num_envs": 16, "batch_size": 16, "buffer_episodes": 400, "warmup_episodes": 16,
@@ -209,14 +210,16 @@ def test_dec_hdrqn_learns_the_coordination_game(tmp_path):
     assert summary["final_success"] == 1.0
 
 
+@pytest.mark.slow
 def test_seeded_dec_hdrqn_solves_mast_3x3_with_a_small_budget(tmp_path):
-
-    # 12k frames: seeds 0-5 all reach a success rate of 0.95-1.0 (at 8k frames, 0.84-1.0)
+    """12k frames: seeds 0-5 all reach a success rate of 0.95-1.0 (at 8k frames, 0.84-1.0). The random floor is the
+    same statistic (the last evaluation, 100 episodes) after fewer frames: a random policy does not learn."""
     budget = {"frames": 12000, "eval_every": 2000, "eval_episodes": 100, "checkpoint_every": 12000}
     env = {"name": "mast", "grid": 3}
     algo = {"name": "dec_hdrqn", "num_envs": 32, "epsilon_frames": 4000, "warmup_episodes": 32}
     learned = run_experiment(validate(smoke_config(env, algo, **budget)), tmp_path / "learned").summary
-    chance = run_experiment(validate(smoke_config(env, {"name": "random"}, **budget)), tmp_path / "random").summary
+    floor = {**budget, "frames": 2000}
+    chance = run_experiment(validate(smoke_config(env, {"name": "random"}, **floor)), tmp_path / "random").summary
     assert learned["final_success"] >= 0.9
     assert learned["final_discounted_return"] > 2 * chance["final_discounted_return"]  # ≈ 0.7 vs ≈ 0.25
 
@@ -255,6 +258,7 @@ def test_beta_one_matches_torchrl_double_dqn_loss():
     assert torch.allclose(ours.value_network_params["weight"].grad[0].T, linear.weight.grad, rtol=1e-4, atol=1e-6)
 
 
+@pytest.mark.slow
 def test_resume_mid_training_reproduces_the_uninterrupted_run(tmp_path):
     import math
 

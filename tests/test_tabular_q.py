@@ -114,6 +114,7 @@ def test_epsilon_decays_linearly_over_frames():
     assert sessions.epsilon == pytest.approx(1.0 - 0.9 * 0.25)
 
 
+@pytest.mark.slow
 def test_iql_learns_the_coordination_game(tmp_path):
     cfg = smoke_config({"name": "repeated_game", "preset": "coordination"}, {"name": "iql", "epsilon_frames": 500},
                        frames=1500, eval_every=500)
@@ -121,14 +122,15 @@ def test_iql_learns_the_coordination_game(tmp_path):
     assert summary["final_success"] == 1.0 and summary["final_return"] == 1.0
 
 
+@pytest.mark.slow
 def test_iql_learns_hallway_of_length_three(tmp_path):
-    """8 independent learner pairs, 10,000 frames each: independent learners can miscoordinate, so most (not all)
-    sessions must reach the goal together."""
-    algo = {"name": "iql", "epsilon_frames": 750, "num_envs": 8, "sessions": 8}  # ε over 750 frames of a session
-    cfg = smoke_config({"name": "hallway", "length": 3}, algo, frames=80_000, eval_every=8000, eval_episodes=32)
+    """64 independent learner pairs, 2,000 frames each: independent learners can miscoordinate, so most (not all)
+    sessions must reach the goal together — at least 3 in 4 (seed 0: 53 of 64; with γ = 0 in the TD target, none)."""
+    algo = {"name": "iql", "epsilon_frames": 750, "num_envs": 64, "sessions": 64}  # ε over 750 frames of a session
+    cfg = smoke_config({"name": "hallway", "length": 3}, algo, frames=128_000, eval_every=12_800, eval_episodes=128)
     summary = run_experiment(validate(cfg), tmp_path).summary
     finals = summary["per_session"]["sessions"]["final_return"]
-    assert sum(f == 1.0 for f in finals) >= 6, finals
+    assert sum(f == 1.0 for f in finals) >= 48, finals
 
 
 def test_random_policy_is_uniform_over_actions():
