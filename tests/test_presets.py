@@ -8,6 +8,8 @@ import pytest
 from hydra import compose, initialize_config_dir
 from omegaconf import OmegaConf
 
+import runtime.config
+from envs import env_config
 from runtime.config import validate
 
 CONF = Path(__file__).resolve().parents[1] / "conf"
@@ -42,6 +44,23 @@ SEED_BATCHED = {  # preset: the arms of each job's sessions
     "c3_beta": [{"beta": b} for b in (0.1, 0.2, 0.4, 0.6, 0.8, 1.0)], "c3_beta_schedule": [{}],
     "c5_distillation": [{}],
 }
+
+
+@pytest.fixture(autouse=True, scope="module")
+def env_info_once():
+    """validate() builds a one-episode environment to read its spaces (highway-env, a MuJoCo scene); the presets
+    validate one environment under many swept options, so each environment's spaces are read once."""
+    info, read = {}, runtime.config.env_info
+
+    def once(config):
+        key = repr(env_config(config))
+        if key not in info:
+            info[key] = read(config)
+        return info[key]
+
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(runtime.config, "env_info", once)
+        yield
 
 
 @pytest.fixture(autouse=True)
