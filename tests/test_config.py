@@ -64,6 +64,7 @@ def test_valid_config_gives_typed_groups():
     assert exp.env.grid == 3 and exp.algo.beta == 0.5 and exp.info.n_actions == (5, 5)
 
 
+@pytest.mark.slow
 def test_cli_prints_one_sentence_and_exits_2(tmp_path):
     proc = run_cli("run.py", "env=mast", "env.grid=1", cwd=tmp_path)
     assert proc.returncode == 2

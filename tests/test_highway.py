@@ -146,6 +146,7 @@ def test_the_batched_domain_carries_team_reward_crashes_and_speed():
         env.close()
 
 
+@pytest.mark.slow
 def test_copies_play_the_same_episodes_in_workers_and_in_process():
     def play(workers):
         env = make_env({**INTERSECTION, "num_workers": workers}, num_envs=3, seed=4)
@@ -208,6 +209,7 @@ time.sleep(60)
 """
 
 
+@pytest.mark.slow
 def test_workers_exit_when_their_parent_is_killed(tmp_path):
     script = tmp_path / "parent.py"
     script.write_text(ORPHAN.format(root=str(ROOT), tests=str(ROOT / "tests")))
@@ -310,6 +312,7 @@ def test_a_worker_that_dies_stops_the_run_with_its_error_and_the_checkpoint_inta
         _kill_session(proc)
 
 
+@pytest.mark.slow
 def test_resume_restores_the_learner_and_starts_new_seeded_episodes(tmp_path, monkeypatch):
     algo = {"name": "dec_hdrqn", "num_envs": 4, "warmup_episodes": 2, "batch_size": 4, "updates_per_frame": 0.1}
     exp = validate(smoke_config(INTERSECTION, algo, frames=160, eval_every=80, checkpoint_every=40, eval_episodes=2))
@@ -376,6 +379,7 @@ def test_resumed_episodes_are_new_episodes():
         env.close()
 
 
+@pytest.mark.slow
 def test_rerun_replays_the_road_scene_to_each_episodes_last_step(tmp_path, monkeypatch):
     import rerun as rr
 
@@ -418,6 +422,7 @@ def test_rerun_replays_the_road_scene_to_each_episodes_last_step(tmp_path, monke
         assert f"eval/frames_0/episode_0/{entity}" in printed
 
 
+@pytest.mark.slow
 def test_evaluate_records_a_video_of_the_trained_policy(tmp_path):
     from omegaconf import OmegaConf
     from PIL import Image, ImageSequence

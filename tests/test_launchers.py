@@ -52,6 +52,7 @@ def results(sweep: Path) -> dict[str, tuple]:
     return out
 
 
+@pytest.mark.slow
 @pytest.mark.timeout(900)
 def test_a_ray_sweep_reproduces_the_basic_launcher_and_isolates_a_failing_job(tmp_path):
     pytest.importorskip("ray", reason="needs the ray extra: pip install -e '.[ray]'")
@@ -72,6 +73,7 @@ def test_a_ray_sweep_reproduces_the_basic_launcher_and_isolates_a_failing_job(tm
     assert processes_mentioning(session) == 0, "the local Ray instance ends with the sweep"
 
 
+@pytest.mark.slow
 @pytest.mark.timeout(600)
 def test_a_job_asking_for_more_than_any_node_has_is_refused_before_it_waits_forever(tmp_path):
     pytest.importorskip("ray", reason="needs the ray extra: pip install -e '.[ray]'")
@@ -124,6 +126,7 @@ def test_the_slurm_dry_run_renders_the_sbatch_script(capsys):
         "error: Could not override 'hydra.launcher.partitio'. (Key 'partitio' not in 'SlurmQueueConf')")
 
 
+@pytest.mark.slow
 @pytest.mark.timeout(600)
 def test_simulator_copies_on_ray_workers_train_exactly_as_in_process(tmp_path):
     ray = pytest.importorskip("ray", reason="needs the ray extra: pip install -e '.[ray]'")

@@ -9,6 +9,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
 from conftest import ROOT
 
 LAYERS = {"dectl": 0, "envs": 1, "algorithms": 2, "runtime": 3, "experiments": 4}
@@ -110,6 +111,7 @@ def dependency_order(edges: dict[str, set[str]]) -> list[str]:
     return order
 
 
+@pytest.mark.slow
 def test_every_module_imports_in_a_fresh_interpreter_in_dependency_order():
     order = [m for m in dependency_order(graph()) if not m.startswith("experiments")]
     script = ("import importlib, json, sys\nfailed = {}\n"

@@ -146,6 +146,7 @@ def test_advisers_save_and_load_round_trip(tmp_path):
     assert procedure(experiment(rounds=0, advisors=str(tmp_path / "old.pt")), tmp_path / "d").policies.entropy_dual.eq(0).all()
 
 
+@pytest.mark.slow
 def test_a_large_communication_cost_lowers_the_learned_advising_rate(tmp_path):
     def advice_rate(cost):
         exp = experiment(rounds=4, session_frames=150, cost=cost, actor_lr=0.003, sessions=16)
@@ -157,6 +158,7 @@ def test_a_large_communication_cost_lowers_the_learned_advising_rate(tmp_path):
     assert costly < 0.5 * free
 
 
+@pytest.mark.slow
 def test_every_meta_reward_runs_and_the_run_writes_its_outputs(tmp_path):
     for kind in ("veg", "jvg", "qtr", "tdg"):
         summary = run_experiment(experiment(meta_reward=kind), tmp_path / kind).summary
@@ -167,6 +169,7 @@ def test_every_meta_reward_runs_and_the_run_writes_its_outputs(tmp_path):
     assert len(summary["per_session"]["lectr"]["auc_return"]) == TINY["test_sessions"]
 
 
+@pytest.mark.slow
 def test_resume_continues_meta_training_at_the_next_round(tmp_path):
     run_experiment(experiment(rounds=1), tmp_path)
     summary = run_experiment(experiment(rounds=2), tmp_path, resume=True).summary
@@ -178,6 +181,7 @@ def _rows(path, drop=("wall_time_s", "rss_mb")):
     return [{k: v for k, v in r.items() if k not in drop} for r in csv.DictReader(open(path))]
 
 
+@pytest.mark.slow
 def test_resume_after_a_crash_reproduces_the_uninterrupted_run_exactly(tmp_path, monkeypatch):
     """A run killed while checkpointing its second round — its second meta_train.csv row already written — resumes
     from the first round's checkpoint, drops that row, and ends with the uninterrupted run's every output."""

@@ -226,6 +226,7 @@ def test_bad_teaching_configs_are_refused_in_one_sentence():
         procedure(experiment(pretrain_agent=1, pretrain_env={"length": 5}, pretrain_frames=50), "/tmp/unused")
 
 
+@pytest.mark.slow
 def test_a_target_entropy_keeps_the_actors_from_collapsing():
     """The same meta-transitions, rewarding one fixed answer: without a target the teachers' entropy collapses; with
     a target of 60% of the largest entropy the adapted bonus holds it near the target."""
@@ -282,6 +283,7 @@ def test_silent_advisers_leave_the_learners_random_numbers_alone_with_separate_s
     assert tables_equal == same  # shared: the meta-actions' draws shift the learners' exploration
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("head", ["equivariant", "labels"])
 def test_advisers_meta_trained_on_permuted_labels_follow_q_teacher_with_the_equivariant_head(head, tmp_path):
     algo = {"name": "lectr", "teacher_head": head, "sessions": 16, "rounds": 4, "session_frames": 400,

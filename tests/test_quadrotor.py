@@ -350,6 +350,7 @@ def test_rerun_logs_vehicle_poses_per_physics_step(tmp_path, monkeypatch):
     assert sum(rows) > 50  # poses at every physics step, not once per decision epoch
 
 
+@pytest.mark.slow
 def test_camera_frames_only_where_a_gl_backend_is_set():
     env = quadrotor()
     if "MUJOCO_GL" not in os.environ:
@@ -374,6 +375,7 @@ def test_pettingzoo_view_reports_epoch_duration_and_crashes():
     assert set(rewards) == {"agent_0", "agent_1"}
 
 
+@pytest.mark.slow
 def test_a_killed_run_resumes_mid_episode_to_the_uninterrupted_run(tmp_path, monkeypatch):
     """A Dec-HDRQN run killed inside a checkpoint (physics state saved as tensors, loaded weights-only) resumes to
     exactly the rows and final state of the uninterrupted run. (Resets re-place vehicles exactly, so a run-level

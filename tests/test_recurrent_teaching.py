@@ -120,6 +120,7 @@ def test_every_heuristic_and_lectr_run_with_recurrent_learners_on_mast(name, tmp
         assert rows[-1]["advice_requested"] + rows[-1]["advice_given"] > 0
 
 
+@pytest.mark.slow
 def test_recurrent_teams_resume_exactly(tmp_path):
     def cfg(frames):
         return smoke_config({"name": "mast", "grid": 3, "horizon": 25},

@@ -109,6 +109,7 @@ def test_lectr_runs_count_every_meta_test_session_as_a_sample(tmp_path):
     assert free[header.index("auc")].startswith("0.500")  # the per-session AUCs, not the one seed's curve
 
 
+@pytest.mark.slow
 def test_the_task_report_sets_family_runs_beside_their_specialists(tmp_path):
     """Two distill jobs with the same specialists (arms of a sweep) and a simultaneous learner: per task one row per
     policy, each specialist counted once, and the per-task figure."""

@@ -57,6 +57,7 @@ def test_a_batched_session_reproduces_its_own_run_exactly(tmp_path):
     assert len(set(updates)) > 1, "the sessions made different numbers of updates (per-session warm-up and credit)"
 
 
+@pytest.mark.slow
 def test_a_session_whose_evaluation_ends_first_still_equals_its_run(tmp_path):
     """One evaluation episode per session and frequent evaluations: sessions whose episode ends early stop drawing
     greedy tie-breaks, as their single runs stop evaluating, while another session's episode runs on."""
@@ -71,6 +72,7 @@ def test_a_session_whose_evaluation_ends_first_still_equals_its_run(tmp_path):
     assert len(lengths) > 1, "evaluation episodes of different lengths"
 
 
+@pytest.mark.slow
 def test_sessions_with_different_beta_and_sampling_equal_their_separate_runs(tmp_path):
     run_experiment(validate(config(vary={"beta": [0.2, 1.0], "concurrent": [True, False]})), tmp_path / "batched")
     finals = set()
@@ -86,6 +88,7 @@ def test_sessions_with_different_beta_and_sampling_equal_their_separate_runs(tmp
     assert len(finals) == 4, "the four arms learn differently"
 
 
+@pytest.mark.slow
 def test_resume_of_a_batched_run_reproduces_the_uninterrupted_rows(tmp_path, monkeypatch):
     exp = validate(config(seeds=2, frames=800))
     run_killed_in_checkpoint(exp, tmp_path / "killed", monkeypatch, which=2)
@@ -169,6 +172,7 @@ def test_session_adam_leaves_an_inactive_session_untouched():
     assert torch.allclose(p[:2], reference, atol=1e-7), "the equations of torch.optim.Adam"
 
 
+@pytest.mark.slow
 def test_a_batched_sweep_reports_and_replays_its_sessions_as_runs(tmp_path):
     """A multirun of seed-batched jobs: report.py groups the sessions by what their single runs would override
     (the arm, not the job), and evaluate.py replays every session into its own directory."""

@@ -252,6 +252,7 @@ def test_heterogeneous_team_trains_end_to_end(tmp_path):
     assert float(last["budget_left"]) == 0.0
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["q_teaching", "adhoc_td"])
 def test_resume_mid_session_reproduces_the_uninterrupted_run(name, tmp_path):
     import math
