@@ -39,7 +39,7 @@ from experiments.benchmarks.domains import (  # noqa: E402
     bench_quadrotor,
 )
 from experiments.benchmarks.external import WORKER_CASES, bench_external, bench_workers  # noqa: E402
-from experiments.benchmarks.launchers import bench_launchers  # noqa: E402
+from experiments.benchmarks.launchers import LAUNCHERS, bench_launchers  # noqa: E402
 from experiments.benchmarks.teaching import bench_advising  # noqa: E402
 from experiments.benchmarks.training import bench_distill, bench_sweep, bench_train  # noqa: E402
 
@@ -106,7 +106,10 @@ def parser() -> argparse.ArgumentParser:
     add("distill", bench_distill, TIMING, DEVICE).add_argument(
         "--sessions", type=int, nargs="+", default=[1, 10], help="sessions (seeds) per job")
     add("advising", bench_advising, TIMING, DEVICE, _batches([1024]))
-    add("launchers", bench_launchers).add_argument("--jobs", type=int, default=8, help="jobs of the sweep")
+    launchers = add("launchers", bench_launchers)
+    launchers.add_argument("--jobs", type=int, default=8, help="jobs of the sweep")
+    launchers.add_argument("--launchers", nargs="+", choices=list(LAUNCHERS), default=list(LAUNCHERS),
+                           help="Hydra launchers to time")
     return main
 
 

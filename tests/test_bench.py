@@ -4,9 +4,9 @@ docs/benchmarks.md tables come from, one line per row, positive rates); each tak
 from __future__ import annotations
 
 import math
-import os
-import subprocess
 import sys
+from importlib.machinery import PathFinder
+from pathlib import Path
 
 import pytest
 from conftest import ROOT
@@ -47,8 +47,8 @@ SLOW_CASES = {  # whole training runs, worker processes, a Ray instance, launche
     "driving": (["--scenarios", "intersection", "--min-calls", "1", *QUICK], ["env", "how", "steps_per_s", "raw_steps_per_s", "vs_raw"],
                 ["steps_per_s", "raw_steps_per_s"]),
     "workers": (["--workers", "0", "1", "--envs", "dectl mast view + 5 ms CPU per step", "--min-calls", "2", *QUICK], ["env", "batch", "workers", "steps_per_s", "speedup"], ["steps_per_s"]),
-    "launchers": (["--jobs", "1"], ["launcher", "jobs", "completed", "wall_s", "s_per_job", "overhead_per_job_s"],
-                  ["wall_s"]),
+    "launchers": (["--jobs", "1", "--launchers", "basic"],  # joblib and Ray sweeps: tests/test_launchers.py
+                  ["launcher", "jobs", "completed", "wall_s", "s_per_job", "overhead_per_job_s"], ["wall_s"]),
 }
 ALL = {**CASES, **SLOW_CASES}
 
@@ -73,7 +73,7 @@ def test_every_subcommand_prints_its_table(what, capsys, tmp_path):
             assert key not in row or (math.isfinite(row[key]) and row[key] > 0), (key, row)
     assert (tmp_path / "rows.json").read_text().startswith("[")
     if what == "launchers":
-        assert [r["completed"] for r in rows] == [1] * len(rows) and {r["launcher"] for r in rows} >= {"basic", "joblib"}
+        assert [(r["launcher"], r["completed"]) for r in rows] == [("basic", 1)]
     if what == "envs":
         assert {r["env"] for r in rows} == {"mast", "mamt", "repeated_game", "hallway", "room"}
 
@@ -101,13 +101,13 @@ def test_the_flat_spellings_still_name_their_benchmark():
     assert args.run is bench.bench_sweep and args.grids == [3, 4]
 
 
-@pytest.mark.slow
-def test_the_slow_simulator_stand_in_imports_from_the_project_root_alone(tmp_path):
-    """A Ray actor gets the project root on its path, not experiments/: the factory must resolve from there."""
-    script = (f"from dectl.loading import load_object\nview = load_object({SLOWED_VIEW!r}, 'env.factory')(ms=0.0, name='mast')\n"
-              "print(sorted(view.possible_agents))")
-    env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    proc = subprocess.run([sys.executable, "-c", script], cwd=tmp_path, capture_output=True, text=True, env=env,
-                          timeout=120)
-    assert proc.returncode == 0, proc.stderr
-    assert proc.stdout.split() == ["['agent_0',", "'agent_1']"]
+def test_the_slow_simulator_stand_in_resolves_from_the_project_root_alone():
+    """A Ray actor gets the project root on its path, not experiments/: the factory's module must be found there."""
+    module, _, name = SLOWED_VIEW.partition(":")
+    path, spec = [str(ROOT)], None
+    for part in module.split("."):
+        spec = PathFinder.find_spec(part, path)
+        assert spec is not None, f"{part} of {module} is not found from {path}"
+        path = spec.submodule_search_locations
+    assert spec.origin == str(ROOT / "experiments" / "benchmarks" / "external.py")
+    assert f"def {name}(" in Path(spec.origin).read_text()

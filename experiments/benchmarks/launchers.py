@@ -16,10 +16,12 @@ LAUNCHERS = {"basic": [], "joblib": ["hydra/launcher=joblib"],
 
 
 def bench_launchers(args) -> list[dict]:
-    """Wall-clock of a ``--jobs``-job sweep (iql, budget=smoke, MAST, seeds 0..jobs-1) through each launcher, as a
-    researcher runs it (a fresh ``run.py -m`` process, start-up included); overhead per job against the basic one."""
+    """Wall-clock of a ``--jobs``-job sweep (iql, budget=smoke, MAST, seeds 0..jobs-1) through each of
+    ``--launchers``, as a researcher runs it (a fresh ``run.py -m`` process, start-up included); overhead per job
+    against the first."""
     rows, base = [], None
-    for name, overrides in LAUNCHERS.items():
+    for name in args.launchers:
+        overrides = LAUNCHERS[name]
         with tempfile.TemporaryDirectory() as tmp:
             cmd = [sys.executable, str(RUN), "-m", "algo=iql", "budget=smoke", "env=mast", f"seed=range({args.jobs})",
                    f"hydra.sweep.dir={tmp}/sweep", *overrides]
