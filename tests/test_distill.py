@@ -264,6 +264,7 @@ def test_seed_batched_students_equal_their_own_runs(job_of_two_seeds, tmp_path):
                     assert a[key] == pytest.approx(b[key], rel=1e-5, abs=1e-7), key
 
 
+@pytest.mark.slow
 def test_each_sessions_gradient_is_clipped_to_its_own_norm(job_of_two_seeds):
     dirs = [str(job_of_two_seeds / "specialists" / t) for t in ("wrap=False", "wrap=True")]
     exp = validate(distill_config(specialists=dirs, grad_clip=1e-3, seeds=2))

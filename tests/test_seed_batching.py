@@ -40,6 +40,7 @@ def config(seed=0, seeds=1, frames=600, eval_every=200, eval_episodes=8, **algo)
     return {**cfg, "seed": seed, "seeds": seeds}
 
 
+@pytest.mark.slow
 def test_a_batched_session_reproduces_its_own_run_exactly(tmp_path):
     """Seeds 1, 2, 3 in one process: each session's metrics (returns, losses, update counts) and final network
     equal the unbatched run with that seed bit for bit, although the sessions warm up at different frames."""
