@@ -15,7 +15,8 @@ nearest cleared gap from where the agent is; 1 step and no move when none is cle
 step with probability ``slip``. An agent at G stays there. Epochs are synchronous: an epoch lasts as long as the
 longer of the two macro-actions (the other agent waits), its ``duration`` (steps) is a step entry, and the team is
 rewarded −1 per step; the episode ends (success) when both agents are at G, or after ``horizon`` steps (truncated,
-the last epoch's reward cut to the steps left), so −horizon is the floor. γ = 1.
+the last epoch's reward cut to the steps left), so −horizon is the floor. γ = 1 by default; a γ < 1 discounts per
+step, at the epochs (γ^(steps before the epoch)).
 
 Each agent observes, after each epoch, where it is and — at H or L — whether that gap's obstacle is cleared, read
 wrongly with probability ``obs_noise``: six observations (S, G, H-blocked, H-clear, L-blocked, L-clear), plus the
@@ -55,6 +56,7 @@ class NamoConfig:
     light_push: float = prob(0.7, "probability that one agent pushing at L clears the light obstacle")
     slip: float = prob(0.2, "probability that a walk takes one step more")
     obs_noise: float = prob(0.1, "probability that an agent at H or L reads the obstacle's state wrongly")
+    gamma: float = param(1.0, "discount per step (applied at the epochs: γ^(steps elapsed))", gt=0.0, le=1.0)
 
 
 def macro_action(place: int, action: int, heavy: bool, light: bool) -> tuple[int, int, bool]:
@@ -135,7 +137,7 @@ class NamoEnv(BatchedDecPOMDP):
         self.seen = torch.full((num_envs, 2), len(OBSERVATIONS), dtype=torch.long, device=dev)
         self.duration = torch.zeros(num_envs, device=dev)
         super().__init__(n_agents=2, n_actions=(4, 4), obs_dim=len(OBSERVATIONS) + 1,
-                         obs_cardinality=len(OBSERVATIONS) + 1, horizon=config.horizon, gamma=1.0, num_envs=num_envs,
+                         obs_cardinality=len(OBSERVATIONS) + 1, horizon=config.horizon, gamma=config.gamma, num_envs=num_envs,
                          device=dev, seed=seed)
 
     @property

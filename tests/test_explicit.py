@@ -9,6 +9,7 @@ from conftest import ROOT
 from dectl.schema import ConfigError
 from envs import GROUP, make_env
 from envs.dpomdp import read_dpomdp
+from envs.evaluation import discounted_returns, evaluate
 from envs.explicit import DecTigerConfig, alias_tables
 from envs.namo import GO_GOAL, GO_HEAVY, GO_LIGHT, PUSH
 
@@ -151,3 +152,25 @@ def test_observations_say_where_the_agent_is_and_what_it_reads_at_a_gap():
     noisy.advance(torch.full((20_000, 2), GO_HEAVY))
     wrong = (noisy.observation_index() == 3).float().mean().item()  # "clear" read at a blocked gap
     assert wrong == pytest.approx(0.3, abs=0.012)
+
+
+def test_returns_are_discounted_per_step_at_the_epochs_of_a_semi_markov_domain():
+    """γ^(steps elapsed) at each epoch: go to H (2 steps), push (1), go to G (3) with γ = 0.9 is
+    −2 − 0.9²·1 − 0.9³·3, in both the learners' evaluation and the fast rollouts."""
+    expected = -2 - 0.9**2 - 3 * 0.9**3
+    plan = [(GO_HEAVY, GO_HEAVY), (PUSH, PUSH), (GO_GOAL, GO_GOAL)]
+    cfg = {"name": "namo", "slip": 0.0, "heavy_push": 1.0, "gamma": 0.9}
+
+    def act(index, is_init, step={"t": 0}):  # noqa: B006 - the script's position
+        step["t"] = 0 if bool(is_init.all()) else step["t"] + 1
+        return torch.tensor([plan[min(step["t"], 2)]] * index.shape[0])
+
+    fast = discounted_returns(act, make_env(cfg, num_envs=3, seed=0), 0.9, 0)
+    assert fast.tolist() == pytest.approx([expected] * 3)
+
+    def act_td(td):
+        td.set((GROUP, "action"), act(td.get((GROUP, "observation_index")), td.get("is_init").view(-1)))
+        return td
+
+    general = evaluate(act_td, make_env(cfg, num_envs=3, seed=0), 0.9, 0).discounted_return
+    assert general.tolist() == pytest.approx([expected] * 3, abs=1e-5)
