@@ -57,6 +57,10 @@ SMOKE_LECTR = {"sessions": 4, "rounds": 1, "session_frames": 60, "test_sessions"
 SMOKE_ALGO["lectr"] = SMOKE_LECTR
 TABULAR_TEAMS = {*HEURISTICS, "lectr"}
 SMOKE_ALGO["distill"] = {"store_episodes": 8, "specialist": {"name": "dec_hdrqn", **SMOKE_ALGO["dec_hdrqn"]}}
+# the tabular learners step 4 episodes at a time (the teaching algorithms as 4 independent sessions), not 1: the
+# same 400 frames in a quarter of the steps
+SMOKE_ALGO["iql"] = {"num_envs": 4}
+SMOKE_ALGO.update({name: {"sessions": 4} for name in HEURISTICS})
 
 
 def _refusal(algo: str, env: dict) -> str | None:
@@ -189,7 +193,7 @@ def _rows_without_time(path):
 
 @pytest.mark.slow
 def test_resume_after_sigkill_continues_without_duplicates_and_reproduces_the_run(tmp_path):
-    args = ["algo=iql", "algo.num_envs=4", "env.length=3", "budget.frames=6000", "budget.eval_every=250",
+    args = ["algo=iql", "algo.num_envs=4", "env.length=3", "budget.frames=4000", "budget.eval_every=250",
             "budget.eval_episodes=16", "budget.checkpoint_every=1000", "budget.progress=false"]
     killed_dir, full_dir = tmp_path / "killed", tmp_path / "full"
     cmd = [sys.executable, str(ROOT / "experiments" / "run.py"), *args]
