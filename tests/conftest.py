@@ -43,6 +43,7 @@ ENV_TEST_CONFIGS: dict[str, dict] = {
     "highway": {"name": "highway", "duration": 4, "vehicles": 6, "num_workers": 0},
     "intersection": {"name": "intersection", "duration": 4, "initial_vehicles": 3, "num_workers": 0},
     "dpomdp": {"name": "dpomdp", "path": str(ROOT / "tests" / "data" / "tiger.dpomdp"), "horizon": 4},
+    "recycling": {"name": "recycling", "horizon": 10},  # its sampling cut-off of 100 steps outlasts a smoke budget
 }
 """A small config of each registered environment whose defaults alone do not make a quick test environment (the
 others are tested at their defaults); the contract tests iterate the whole registry through :func:`env_test_config`."""
