@@ -93,9 +93,12 @@ def test_monte_carlo_values_lie_within_four_standard_errors_of_the_exact_ones(na
     info = env_info(cfg)
     space = ControllerSpace(info.n_actions, info.obs_cardinality, 3, mealy)
     fsc = FSCDistribution.uniform(space, 1).sample(5, [torch.Generator().manual_seed(1)])
-    exact = exact_value(cfg.model(), fsc)
+    model = cfg.model()
+    exact = exact_value(model, fsc)
     mean, se = RolloutEvaluator(cfg, 5, 20_000, [3], info.gamma)(fsc, salt=0)
-    assert ((mean[0] - exact).abs() <= 4 * se[0] + 1e-9).all(), (mean, exact, se)
+    # an infinite-horizon rollout cut at H steps misses at most γ^H·max|R|/(1 − γ) (a deterministic one has se 0)
+    cut = 0.0 if model.finite else model.gamma ** cfg.horizon * model.R.abs().max().item() / (1 - model.gamma)
+    assert ((mean[0] - exact).abs() <= 4 * se[0] + cut + 1e-9).all(), (mean, exact, se, cut)
     assert len(set(exact.round(decimals=6).tolist())) > 2, "random controllers of different values"
 
 
