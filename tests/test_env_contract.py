@@ -63,8 +63,10 @@ def test_layout_is_canonical(config):
 
 @pytest.mark.parametrize("config", CONFIGS, ids=IDS)
 def test_seeding_is_reproducible(config):
-    a = rollout(make_env(config, num_envs=6, seed=3), 40)
-    b = rollout(make_env(config, num_envs=6, seed=3), 40)
+    copies = 2 if config["name"] in SIMULATORS else 6  # a simulator steps slowly: two copies, past one reset
+    a_env, b_env = make_env(config, num_envs=copies, seed=3), make_env(config, num_envs=copies, seed=3)
+    steps = a_env.horizon + 2 if config["name"] in SIMULATORS else 40
+    a, b = rollout(a_env, steps), rollout(b_env, steps)
     assert (a == b).all()
 
 
@@ -77,13 +79,14 @@ def test_different_seeds_differ(name):
 
 @pytest.mark.parametrize("config", CONFIGS, ids=IDS)
 def test_auto_reset_starts_fresh_episodes(config):
-    env = make_env(config, num_envs=16, seed=0)
+    copies = 4 if config["name"] in SIMULATORS else 16
+    env = make_env(config, num_envs=copies, seed=0)
     out = rollout(env, 3 * env.horizon)
     done = out.get(("next", "done")).squeeze(-1)
     assert done.any(), "episodes end within three horizons"
     # the step after a done starts at t=0: its "next" can only be done again after a full new episode
     lengths = []
-    for b in range(16):
+    for b in range(copies):
         ends = done[b].nonzero().squeeze(-1).tolist()
         lengths += [j - i for i, j in zip([-1] + ends, ends, strict=False)]
     assert max(lengths) <= env.horizon
