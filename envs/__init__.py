@@ -21,6 +21,7 @@ from typing import Any
 from dectl.schema import ConfigError, build
 from envs.base import GROUP, BatchedDecPOMDP, EnvInfo
 from envs.capture import CaptureEnv, MamtConfig, MastConfig
+from envs.classifier_streams import ClassifierStreamsConfig, ClassifierStreamsEnv
 from envs.explicit import DecTigerConfig, DpomdpConfig, ExplicitDecPOMDP, RecyclingConfig
 from envs.external import PettingZooBatch, PettingZooConfig, external_info, make_external
 from envs.goal_games import GoalGameEnv, HallwayConfig, RoomConfig
@@ -77,6 +78,7 @@ ENVS: dict[str, EnvSpec] = {spec.name: spec for spec in (
     EnvSpec("recycling", RecyclingConfig, ExplicitDecPOMDP),
     EnvSpec("dpomdp", DpomdpConfig, ExplicitDecPOMDP),
     EnvSpec("namo", NamoConfig, NamoEnv),
+    EnvSpec("classifier_streams", ClassifierStreamsConfig, ClassifierStreamsEnv),
     EnvSpec("multitask", MultitaskConfig, MultitaskEnv, factory=family_env),
     EnvSpec("pettingzoo", PettingZooConfig, PettingZooBatch, factory=make_external, native=False,
             pettingzoo_view=False, info=external_info),
