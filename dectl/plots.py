@@ -59,3 +59,63 @@ def plot_curves(path: Path, panels: Sequence[Panel], title: str = "", xlabel: st
     fig.tight_layout()
     fig.savefig(path, dpi=dpi, bbox_inches="tight")  # a legend below the axes stays in the figure
     plt.close(fig)
+
+
+def plot_simplex_example(path: Path, outputs: np.ndarray, posteriors: Mapping[str, np.ndarray], truth: int,
+                         classes: Sequence[str], title: str = "", dpi: int = 110) -> None:
+    """One object's classifier outputs [N, 3] on the 2-simplex (coloured by frame) beside each filter's posterior of
+    the true class after every frame (``posteriors``: label -> [N])."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    corners = np.array([[0.0, 0.0], [1.0, 0.0], [0.5, np.sqrt(3) / 2]])
+    xy = np.asarray(outputs, dtype=float) @ corners
+    fig, (left, right) = plt.subplots(1, 2, figsize=(10, 4))
+    left.plot(*np.vstack([corners, corners[:1]]).T, color="k", linewidth=0.8)
+    points = left.scatter(xy[:, 0], xy[:, 1], c=np.arange(len(xy)), cmap="viridis", s=18)
+    for k, (x, y) in enumerate(corners):
+        left.annotate(classes[k] + (" (truth)" if k == truth else ""), (x, y), ha="center",
+                      xytext=(0, -12 if y == 0 else 6), textcoords="offset points", fontsize=8)
+    fig.colorbar(points, ax=left, label="frame")
+    left.set_aspect("equal")
+    left.axis("off")
+    frames = np.arange(1, len(xy) + 1)
+    for label, p in posteriors.items():
+        right.plot(frames, p, label=label)
+    right.set_xlabel("frames N")
+    right.set_ylabel("posterior of the true class")
+    right.set_ylim(-0.02, 1.02)
+    right.grid(alpha=0.3)
+    right.legend(fontsize=7)
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=dpi)
+    plt.close(fig)
+
+
+def plot_draws(path: Path, traces: Mapping[str, np.ndarray], burn_in: int, title: str = "", dpi: int = 110) -> None:
+    """Per parameter a row: each chain's trace over the sweeps ([chains, sweeps]; burn-in shaded) and the histogram
+    of the draws after burn-in."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(len(traces), 2, figsize=(10, 2.6 * len(traces)), squeeze=False)
+    for (trace_ax, hist_ax), (name, trace) in zip(axes, traces.items(), strict=True):
+        trace = np.atleast_2d(np.asarray(trace, dtype=float))
+        for chain in trace:
+            trace_ax.plot(chain, linewidth=0.6)
+        trace_ax.axvspan(0, burn_in, color="grey", alpha=0.15)
+        trace_ax.set_ylabel(name)
+        trace_ax.set_xlabel("sweep (burn-in shaded)")
+        hist_ax.hist(trace[:, burn_in:].ravel(), bins=40, color="C0", alpha=0.8)
+        hist_ax.set_xlabel(f"{name} (draws after burn-in)")
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=dpi)
+    plt.close(fig)

@@ -64,8 +64,12 @@ SMOKE_ALGO.update({name: {**ALGORITHMS[name].smoke, "final_rollouts": 200} for n
 
 def _refusal(algo: str, env: dict) -> str | None:
     """The start-up error an algorithm × environment pair gets (None: it runs)."""
+    if algo == "hbni_filtering" and env["name"] != "classifier_streams":
+        return "algo=hbni_filtering filters classifier output streams and needs env=classifier_streams"
+    if algo in TABULAR_TEAMS and env["name"] == "classifier_streams":  # one observer by default
+        return f"algo={algo} needs a team of at least 2 agents"
     tabular = ALGORITHMS[algo].needs_discrete_observations or algo in TABULAR_TEAMS  # teams: tabular by default
-    if tabular and env["name"] in ("pettingzoo", "highway", "intersection", "multitask"):
+    if tabular and env["name"] in ("pettingzoo", "highway", "intersection", "multitask", "classifier_streams"):
         return f"algo={algo} .*needs discrete observations"
     if algo == "distill" and env["name"] != "multitask":
         return "algo=distill distils a family of tasks"
@@ -110,6 +114,12 @@ def test_smoke_matrix(algo, env, tmp_path):
             specialist = tmp_path / "specialists" / task
             assert (specialist / "teacher_store.pt").is_file() and (specialist / ".hydra" / "config.yaml").is_file()
             assert read_metrics(specialist / "metrics.csv")[-1]["frames"] >= cfg["budget"]["frames"] // 2
+        return
+    if algo == "hbni_filtering":  # every filter's error per frame count, and the fitted model
+        summary = run_experiment(exp, tmp_path).summary
+        rows = read_metrics(tmp_path / "metrics.csv")
+        assert summary["status"] == "completed" and rows[-1]["frames"] == exp.env.frames
+        assert "error_hbni" in rows[0] and (tmp_path / "model.pt").is_file()
         return
     if algo in SEARCHES:  # a policy search: a row per iteration, the returned controller and its value
         summary = run_experiment(exp, tmp_path).summary
