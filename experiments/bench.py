@@ -14,6 +14,8 @@
     python experiments/bench.py launchers   # wall-clock of one small sweep with the basic, joblib and Ray launchers
     python experiments/bench.py fsc         # finite-state controllers: exact evaluations/s, Monte Carlo joint
                                             # steps/s, one G-DICE iteration on NAMO alone and seed-batched
+    python experiments/bench.py hbni        # classification filters: frames/s of one stream and of many, and
+                                            # the HBNI sampler's sweep time
 
 ``python experiments/bench.py <subcommand> --help`` lists a subcommand's own options. An env-step is one joint step
 of one episode, measured through ``step_and_maybe_reset`` (the collectors' path, auto-reset included) with random
@@ -43,6 +45,7 @@ from experiments.benchmarks.domains import (  # noqa: E402
 from experiments.benchmarks.external import WORKER_CASES, bench_external, bench_workers  # noqa: E402
 from experiments.benchmarks.fsc import bench_fsc  # noqa: E402
 from experiments.benchmarks.launchers import LAUNCHERS, bench_launchers  # noqa: E402
+from experiments.benchmarks.perception import bench_hbni  # noqa: E402
 from experiments.benchmarks.teaching import bench_advising  # noqa: E402
 from experiments.benchmarks.training import bench_distill, bench_sweep, bench_train  # noqa: E402
 
@@ -116,6 +119,10 @@ def parser() -> argparse.ArgumentParser:
     fsc = add("fsc", bench_fsc, TIMING, DEVICE, _batches([10_000, 100_000, 1_000_000]))
     fsc.add_argument("--controllers", type=int, default=1000, help="controllers per exact evaluation")
     fsc.add_argument("--runs", type=int, nargs="+", default=[1, 10], help="seed-batched runs of a G-DICE iteration")
+    hbni = add("hbni", bench_hbni, TIMING, _batches([1, 1000, 10000]))
+    hbni.add_argument("--classes", type=int, nargs="+", default=[3, 9], help="class counts (3: C12; 9: the quadrotor "
+                                                                              "lattice's cells)")
+    hbni.add_argument("--draws", type=int, default=64, help="posterior draws of the HBNI filters")
     return main
 
 

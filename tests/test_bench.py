@@ -33,6 +33,8 @@ CASES = {
                  ["steps_per_s"]),
     "fsc": (["--batches", "1000", "--controllers", "4", "--runs", "1", "--min-calls", "1", *QUICK],
             ["what", "case", "size", "per_s", "unit", "seconds"], ["per_s", "seconds"]),
+    "hbni": (["--batches", "2", "--classes", "3", "--draws", "4", "--min-calls", "1", *QUICK],
+             ["what", "classes", "streams", "frames_per_s", "us_per_update"], ["us_per_update"]),
     "external": (["--min-calls", "2", *QUICK],
                  ["env", "adapter", "batch", "raw_steps_per_s", "wrapped_steps_per_s", "overhead"],
                  ["raw_steps_per_s", "wrapped_steps_per_s"]),
@@ -78,7 +80,7 @@ def test_every_subcommand_prints_its_table(what, capsys, tmp_path):
         assert [(r["launcher"], r["completed"]) for r in rows] == [("basic", 1)]
     if what == "envs":
         assert {r["env"] for r in rows} == {"mast", "mamt", "repeated_game", "hallway", "room", "dectiger",
-                                            "recycling", "namo"}
+                                            "recycling", "namo", "classifier_streams"}
 
 
 def test_every_subcommand_has_a_case_here():
