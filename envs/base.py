@@ -158,6 +158,11 @@ class BatchedDecPOMDP(EnvBase):
         """The ``step_info`` entries [B] of the last transition (``reset``: of a fresh start)."""
         return {}
 
+    def run_files(self) -> dict[str, str]:
+        """Text files this domain adds to a training run's directory, name → content (``report.md``: the run's
+        report; e.g. the quadrotor's detector likelihood tables). None by default."""
+        return {}
+
     def agent_constants(self) -> dict[str, torch.Tensor]:
         """Per-agent entries that are the same at every step, [n, ...] each, added under ``"agents"`` of every step
         (e.g. an external team's ``observation_mask``)."""

@@ -28,6 +28,7 @@ from torchrl.collectors import Collector
 from algorithms.base import Procedure
 from dectl.checkpoint import CheckpointError
 from dectl.context import Outcome, RunContext
+from dectl.outputs import write_text
 from dectl.plots import Panel
 from dectl.schema import ConfigError
 from dectl.stats import curve_auc, curve_final
@@ -296,9 +297,13 @@ class TrainingLoop(Procedure):
     def _finish(self) -> Outcome:
         for name, obj in self.algo.artifacts(self.exp.env):  # e.g. a specialist's teacher store
             self.ctx.save(name, obj)
+        files = dict(getattr(self.env, "run_files", dict)())  # external environments have none
+        report = files.pop("report.md", "")
+        for name, text in files.items():
+            write_text(self.ctx.run_dir / name, text)
         wall = self.ctx.wall()
         if self.K > 1:
-            return self._finish_runs(wall)
+            return self._finish_runs(wall, report)
         rows = self.tables[0].read()
         summary = self._summary(rows, 0, wall)
         if self.session_returns:  # independent sessions: report.py counts each one as a sample
@@ -311,10 +316,10 @@ class TrainingLoop(Procedure):
         headline = (f"final return {summary['final_return']:.3f} (discounted {summary['final_discounted_return']:.3f}), "
                     f"success {summary['final_success']:.2f}, AUC return {summary['auc_return']:.3f} | "
                     f"{summary['frames']} frames in {wall:.1f} s ({summary['frames_per_s']:.0f} frames/s)")
-        return self.ctx.finish(summary, panels=panels, title=f"{self.exp.algo.name} on {self.exp.info.name}",
-                               headline=headline)
+        return self.ctx.finish(summary, report=report, panels=panels,
+                               title=f"{self.exp.algo.name} on {self.exp.info.name}", headline=headline)
 
-    def _finish_runs(self, wall: float) -> Outcome:
+    def _finish_runs(self, wall: float, report: str = "") -> Outcome:
         """Each run's summary.json in its own directory; the job's lists them, with one curve per arm (the summaries
         keep the key ``sessions`` for the runs, as report.py reads them)."""
         per_arm: dict[str, list[list[dict]]] = defaultdict(list)
@@ -337,5 +342,5 @@ class TrainingLoop(Procedure):
         headline = (f"{self.K} runs × {self.c['frames']} frames in {wall:.1f} s "
                     f"({summary['session_frames_per_s']:.0f} frames/s in all); mean final return "
                     f"{summary['final_return']:.3f}; one run directory per run in {self.ctx.run_dir}")
-        return self.ctx.finish(summary, panels=panels, title=f"{self.exp.algo.name} on {self.exp.info.name}",
-                               headline=headline)
+        return self.ctx.finish(summary, report=report, panels=panels,
+                               title=f"{self.exp.algo.name} on {self.exp.info.name}", headline=headline)

@@ -23,6 +23,8 @@ from envs.perception.hbni import HBNIPrior, SamplerConfig, centre, inverse_gamma
 from envs.perception.hbni_filter import HBNIFilter, OnlineHBNIFilter, load_model, model_state
 from envs.perception.noise import NoiseConfig, noise_parameters
 from envs.perception.streams import check_outputs, log_outputs, sample_dirichlet, sample_streams
+from envs.quadrotor.detector import FrameDetector, NoisyDetector
+from envs.quadrotor.env import QuadrotorConfig, make_detector
 from runtime.config import validate
 from runtime.run import run_experiment
 
@@ -326,6 +328,129 @@ def test_recorded_streams_replace_the_synthetic_ones(tmp_path):
     run_experiment(validate(cfg), tmp_path / "run")
     rows = read_metrics(tmp_path / "run" / "metrics.csv")
     assert rows[-1]["error_ssbf"] > 0.8 and rows[-1]["error_hbni"] < 0.3  # the systematic noise, learned from data
+
+
+# ---------------------------------------------------------------------------------------------- the detector seam
+QUADROTOR = {"name": "quadrotor", "timestep": 0.02, "hover_time": 0.4, "spacing": 1.0, "horizon": 8}
+"""The smoke matrix's quick quadrotor (tests/test_run.py)."""
+HARD = NoiseConfig(accuracy=0.35, systematic=0.5, concentration=3.0)
+"""A noise that leaves a classifier of 4 cells unsure after one or two frames."""
+
+
+def surveyed(detector, per_cell: int, seed: int) -> torch.Tensor:
+    """[cells, cells + 1] the report frequencies of ``observe`` (a vehicle per survey, the environment's draws)."""
+    g = gen(seed)
+    truth = torch.arange(detector.cells).repeat_interleave(per_cell).view(-1, 1)
+    reported = detector.observe(truth, lambda *shape: torch.rand(shape, generator=g, dtype=F64), g).flatten()
+    counts = torch.zeros(detector.cells, detector.cells + 1, dtype=F64)
+    counts.index_put_((truth.flatten(), reported), torch.ones(len(reported), dtype=F64), accumulate=True)
+    return counts / per_cell
+
+
+def within_ci(a: torch.Tensor, b: torch.Tensor, n_a: int, n_b: int | None) -> bool:
+    """Every entry of two frequency tables within 4.5 standard errors of their difference (n_b None: b exact)."""
+    p = ((a * n_a + b * n_b) / (n_a + n_b)) if n_b else b
+    se = torch.sqrt(p * (1 - p) * (1 / n_a + (1 / n_b if n_b else 0)))
+    return bool(((a - b).abs() <= 4.5 * se + 1e-12).all())
+
+
+def test_the_noisy_detector_reproduces_its_exact_likelihood_table():
+    detector = NoisyDetector(9, 0.3, 0.2)
+    table = detector.likelihood()
+    assert torch.allclose(table.sum(1), torch.ones(9, dtype=F64))
+    assert table[0, 0] == pytest.approx(0.7 * 0.8) and table[0, 1] == pytest.approx(0.7 * 0.2 / 8)
+    assert within_ci(surveyed(detector, 20_000, 0), table, 20_000, None)
+
+
+def test_the_ssbf_detector_reports_the_argmax_of_the_product_of_its_frames():
+    """Known answer: with a uniform prior SSBF reports argmax ∏ₜ yₜ, yₜ ~ Dir(θ_truth); numpy's own Dirichlet sampler
+    gives the reference frequencies (3 frames: a filter that read only the first or the last frame fails)."""
+    theta = noise_parameters(HARD, 4)
+    detector = FrameDetector("ssbf", theta, SSBF(4, check=False), frames=3, flicker=0.25)
+    table = detector.likelihood(20_000, gen(1))
+    rng = np.random.default_rng(0)
+    reference = np.stack([np.bincount(rng.dirichlet(theta[m].numpy(), (20_000, 3)).prod(1).argmax(1), minlength=4)
+                          / 20_000 for m in range(4)]) * 0.75
+    assert within_ci(table[:, :4], torch.from_numpy(reference), 20_000, 20_000)
+    assert torch.equal(table[:, 4], torch.full((4,), 0.25, dtype=F64))
+
+
+@pytest.mark.parametrize("name", ["ssbf", "hbni"])
+def test_a_frame_detector_reproduces_its_confusion_frequencies_within_a_confidence_interval(name):
+    """What a vehicle's detector reports (``observe``, the environment's draws) against the likelihood table a run
+    reports (simulated from other draws): every entry within the CI of the difference, the miss rate kept."""
+    theta = noise_parameters(HARD, 4)
+    if name == "ssbf":
+        classifier, model = SSBF(4, check=False), None
+    else:
+        y, z = sample_streams(theta, uniform(4), 80, 5, gen(3))
+        classifier = HBNIFilter(4, None, HBNIPrior(), SamplerConfig(chains=2, burn_in=300, draws=8, thin=4),
+                                gen(4), check=False).fit(y, z)
+        model = classifier.draws
+    detector = FrameDetector(name, theta, classifier, frames=2, flicker=0.3, model=model)
+    table = detector.likelihood(10_000, gen(5))
+    observed = surveyed(detector, 10_000, 6)
+    wrong = table[:, :4].sum(1) - table.diagonal()
+    assert float(wrong.min()) > 0.05  # a detector that confuses: the test compares more than a diagonal
+    assert within_ci(observed, table, 10_000, 10_000)
+    assert within_ci(observed[:, 4], torch.full((4,), 0.3, dtype=F64), 10_000, None)
+
+
+def test_the_hbni_detector_reports_the_true_cell_where_ssbf_reports_the_confused_one_and_learns_its_likelihood():
+    """The quadrotor's default frame noise (9 cells, cell m's outputs favour m + 1): given a sighting SSBF reports
+    m + 1 most of the time, HBNI the truth; the likelihood HBNI learned is the true one within 0.02 per entry."""
+    reports = {}
+    for name in ("ssbf", "hbni"):
+        detector = make_detector(QuadrotorConfig(detector=name), 9)
+        table = detector.likelihood(500, gen(7)) / 0.7  # given a sighting
+        reports[name] = (table.diagonal().mean(), table[torch.arange(9), (torch.arange(9) + 1) % 9].mean())
+    assert reports["ssbf"][0] < 0.3 and reports["ssbf"][1] > 0.6
+    assert reports["hbni"][0] > 0.95
+    learned = detector.likelihood(500, gen(8), learned=True)
+    assert (learned - detector.likelihood(500, gen(9))).abs().max() < 0.02
+
+
+@pytest.mark.parametrize("options,message", [
+    ({"detector": "camera"}, "env.detector='camera' is not a detector; choose one of noisy, ssbf, hbni."),
+    ({"detector": "hbni", "detector_frames": 0}, r"env.detector_frames must be ≥ 1 \(got 0\)"),
+    ({"detector": "ssbf", "detector_model": "model.pt"}, "env.detector_model is an HBNI model but env.detector=ssbf"),
+    ({"detector": "hbni", "detector_noise": {"concentration": [1.0, 2.0]}},
+     "env.detector_noise.concentration lists 2 values but there are 9 classes"),
+])
+def test_bad_detector_settings_are_refused_in_one_sentence(options, message):
+    with pytest.raises(ConfigError, match=message):
+        validate(smoke_config({**QUADROTOR, **options}, {"name": "random"}))
+
+
+def test_a_detector_model_for_another_class_count_is_refused(tmp_path):
+    y, z = streams(MILD, 30, 5)
+    hbni = HBNIFilter(3, None, HBNIPrior(), SamplerConfig(chains=1, burn_in=10, draws=2, thin=1), gen()).fit(y, z)
+    torch.save(model_state(hbni.fitted, 3), tmp_path / "model.pt")
+    with pytest.raises(ConfigError, match="env.detector_model=.* was fitted for 3 classes but 9 are needed"):
+        validate(smoke_config({**QUADROTOR, "detector": "hbni", "detector_model": str(tmp_path / "model.pt")},
+                              {"name": "random"}))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("detector", ["noisy", "ssbf", "hbni"])
+def test_dec_hdrqn_trains_on_each_detector_and_the_run_reports_its_likelihood(detector, tmp_path):
+    algo = {"name": "dec_hdrqn", "num_envs": 4, "batch_size": 8, "buffer_episodes": 16, "warmup_episodes": 2,
+            "updates_per_frame": 0.05}
+    cfg = smoke_config({**QUADROTOR, "detector": detector, "detector_surveys": 200}, algo)
+    summary = run_experiment(validate(cfg), tmp_path).summary
+    rows = read_metrics(tmp_path / "metrics.csv")
+    assert summary["status"] == "completed" and rows[-1]["updates"] > 0
+    table = (tmp_path / "detector_likelihood.csv").read_text().splitlines()
+    assert len(table) == 1 + 9 * 10 and table[0].endswith("p_learned") == (detector == "hbni")
+    assert f"The {detector} detector's macro-observation likelihood" in (tmp_path / "report.md").read_text()
+
+
+@pytest.mark.slow
+def test_an_unknown_detector_stops_the_cli_with_one_sentence_and_exit_code_2(tmp_path):
+    proc = run_cli("run.py", "algo=random", "env=quadrotor", "env.detector=camera", cwd=tmp_path)
+    assert proc.returncode == 2
+    assert proc.stderr.strip().splitlines()[-1] == ("error: env.detector='camera' is not a detector; choose one of "
+                                                    "noisy, ssbf, hbni.")
 
 
 # ---------------------------------------------------------------------------------------------- bad input

@@ -96,7 +96,8 @@ def model_state(fitted: Posterior, classes: int, noise: dict | None = None) -> d
 def load_model(path: str | Path, classes: int, name: str) -> dict:
     """A model file written by ``algo=hbni_filtering`` (ConfigError if missing, foreign, or for other classes)."""
     path = Path(path)
-    hint = "fit one with python experiments/run.py +experiment=quadrotor_perception (it writes <run>/model.pt)"
+    hint = (f"fit one with python experiments/run.py algo=hbni_filtering env=classifier_streams env.classes={classes} "
+            "(it writes <run>/model.pt)")
     if not path.is_file():
         raise ConfigError(f"{name}={path} is not a file; {hint}.")
     try:

@@ -11,8 +11,9 @@ The target is captured when, at the end of an epoch, every vehicle hovers over i
 cell's waypoint): reward 1, episode over. Otherwise the target moves to a uniformly drawn neighbour or stays, as in
 MAST (walls). A crash — tilt beyond ``crash_tilt``, or contact with the ground or another vehicle — ends the episode
 with reward −``crash_penalty`` (``"crashed"`` entry). Each vehicle observes its own cell and a detector's report of
-the target's cell (``envs.quadrotor.detector``): missed with probability ``flicker``, a wrong cell with probability
-``confusion``; observations are normalised (x, y) pairs with (−1, −1) for a miss, and their discrete index, in the
+the target's cell (``envs.quadrotor.detector``, ``detector``): missed with probability ``flicker``, else for the
+``noisy`` detector a wrong cell with probability ``confusion``, for ``ssbf`` and ``hbni`` the cell a classification
+filter makes of ``detector_frames`` simulated classifier frames of the target's cell; observations are normalised (x, y) pairs with (−1, −1) for a miss, and their discrete index, in the
 layout of MAST.
 
 Physics, control and the many-worlds batch are in ``envs.quadrotor.physics``; the vehicle and scene MJCF in
@@ -24,16 +25,21 @@ from __future__ import annotations
 import functools
 import math
 import os
-from dataclasses import astuple, dataclass
+from dataclasses import dataclass, fields
 
 import mujoco
 import numpy as np
 import torch
 
-from dectl.schema import ConfigError, param, prob
+from dectl.schema import ConfigError, check_ranges, param, prob
 from envs.base import BatchedDecPOMDP
+from envs.perception.filters import SSBF
+from envs.perception.hbni import HBNIPrior, SamplerConfig
+from envs.perception.hbni_filter import HBNIFilter, load_model
+from envs.perception.noise import NoiseConfig, noise_parameters
+from envs.perception.streams import sample_streams
 from envs.quadrotor.control import GRAVITY, Gains
-from envs.quadrotor.detector import NoisyDetector
+from envs.quadrotor.detector import DETECTORS, FrameDetector, NoisyDetector, likelihood_report
 from envs.quadrotor.model import Airframe
 from envs.quadrotor.physics import Layout, Worlds
 
@@ -63,7 +69,18 @@ class QuadrotorConfig:
     crash_tilt: float = param(1.2, "tilt beyond which a vehicle has crashed (rad)", gt=0.0, le=math.pi)
     crash_penalty: float = param(1.0, "reward −crash_penalty when a vehicle crashes", ge=0.0)
     flicker: float = prob(0.3, "probability that a vehicle's detector misses the target")
-    confusion: float = prob(0.05, "probability that the detector reports a wrong cell when it sees the target")
+    confusion: float = prob(0.05, "noisy detector: probability that it reports a wrong cell when it sees the target")
+    detector: str = param("noisy", "the target detector: noisy (flicker, confusion), or ssbf / hbni (simulated "
+                                   "classifier frames of the target's cell filtered into the reported cell)")
+    detector_frames: int = param(3, "ssbf/hbni: classifier frames per survey", ge=1)
+    detector_noise: NoiseConfig = param(help="ssbf/hbni: the classifier's output noise over the cells (default "
+                                             "systematic: cell m's outputs favour cell m + 1)",
+                                        factory=lambda: NoiseConfig(accuracy=0.3, systematic=0.8, concentration=4.0))
+    detector_train_objects: int = param(90, "hbni: labelled surveys (5 frames each) it is fitted on", ge=1)
+    detector_seed: int = param(0, "hbni: seed of its labelled surveys and sampler (and of the likelihood tables)")
+    detector_model: str | None = param(None, "hbni: a model.pt of algo=hbni_filtering (env.classes = cells) "
+                                             "instead of fitting at start-up")
+    detector_surveys: int = param(2000, "simulated surveys per cell behind a run's likelihood tables", ge=1)
     wind: float = param(0.0, "std of a constant horizontal wind force per vehicle and episode (N); 0 = calm", ge=0.0)
     position_gain: float = param(1.8, "controller: velocity command per metre of position error (1/s)", gt=0.0)
     velocity_gain: float = param(4.0, "controller: acceleration per m/s of velocity error (1/s)", gt=0.0)
@@ -80,6 +97,17 @@ class QuadrotorConfig:
         if self.rows < 2 or self.cols < 2:
             raise ConfigError(f"{prefix}.rows × {prefix}.cols = {self.rows} × {self.cols}: the waypoint lattice "
                               "must be at least 2 × 2.")
+        if self.detector not in DETECTORS:
+            raise ConfigError(f"{prefix}.detector={self.detector!r} is not a detector; choose one of "
+                              f"{', '.join(DETECTORS)}.")
+        if self.detector_model is not None and self.detector != "hbni":
+            raise ConfigError(f"{prefix}.detector_model is an HBNI model but {prefix}.detector={self.detector}; "
+                              f"set {prefix}.detector=hbni or drop the model.")
+        check_ranges(self.detector_noise, f"{prefix}.detector_noise")
+        cells = self.rows * self.cols
+        noise_parameters(self.detector_noise, cells, f"{prefix}.detector_noise")
+        if self.detector_model is not None:
+            load_model(self.detector_model, cells, f"{prefix}.detector_model")
         top = self.altitude + (self.n_agents - 1) * self.layer_gap
         if self.altitude < MIN_ALTITUDE or top > MAX_ALTITUDE:
             raise ConfigError(f"{prefix}.altitude={self.altitude} m with {prefix}.layer_gap={self.layer_gap} m puts "
@@ -134,13 +162,13 @@ def flight_check(config: QuadrotorConfig) -> tuple[float, float]:
     """Start-up check of the physics rate, gains and lattice: the worst altitude error (m) over the last second of
     3 s of hover after a kick (1 m/s up, 2 rad/s roll), and the time (s) one vehicle takes to reach the neighbouring waypoint
     east (inf: not within the timeout, or it crashed)."""
-    fields = astuple(config)
-    return _flight_check(fields)
+    flight = tuple((f.name, getattr(config, f.name)) for f in fields(config) if not f.name.startswith("detector"))
+    return _flight_check(flight)
 
 
 @functools.lru_cache(maxsize=32)
-def _flight_check(fields: tuple) -> tuple[float, float]:
-    single = QuadrotorConfig(*fields)
+def _flight_check(flight: tuple) -> tuple[float, float]:
+    single = QuadrotorConfig(**dict(flight))
     single.n_agents = 1
     worlds = single.worlds(1)
     with np.errstate(all="ignore"):
@@ -150,6 +178,37 @@ def _flight_check(fields: tuple) -> tuple[float, float]:
                            np.zeros((1, 1), bool), single.ma_timeout)
     reached = bool(epoch.reached.all()) and not bool(epoch.crashed.any())
     return hover_error, float(epoch.duration[0]) if reached else math.inf
+
+
+FIT_FRAMES = 5
+"""Frames of each labelled survey the HBNI detector is fitted on."""
+
+
+def make_detector(config: QuadrotorConfig, cells: int):
+    """The detector ``config.detector`` names (module docstring of ``envs.quadrotor.detector``)."""
+    if config.detector == "noisy":
+        return NoisyDetector(cells, config.flicker, config.confusion)
+    theta = noise_parameters(config.detector_noise, cells, "env.detector_noise")
+    if config.detector == "ssbf":
+        return FrameDetector("ssbf", theta, SSBF(cells, check=False), config.detector_frames, config.flicker)
+    draws = _hbni_draws(config.detector_model, tuple(theta.flatten().tolist()), cells,
+                        config.detector_train_objects, config.detector_seed)
+    classifier = HBNIFilter(cells, check=False).use(draws)
+    return FrameDetector("hbni", theta, classifier, config.detector_frames, config.flicker, model=draws)
+
+
+@functools.lru_cache(maxsize=8)
+def _hbni_draws(model: str | None, theta: tuple[float, ...], cells: int, objects: int, seed: int) -> torch.Tensor:
+    """[S, cells, cells] the HBNI detector's posterior draws: read from ``model``, or fitted (default sampler) on
+    ``objects`` labelled surveys of the true noise θ (flattened: a cache key) — fitted once for the training and the
+    evaluation environment of a run."""
+    if model is not None:
+        return load_model(model, cells, "env.detector_model")["theta"].to(torch.float64)
+    g = torch.Generator().manual_seed(seed)
+    true = torch.tensor(theta, dtype=torch.float64).view(cells, cells)
+    prior = torch.full((cells,), 1 / cells, dtype=torch.float64)
+    outputs, labels = sample_streams(true, prior, objects, FIT_FRAMES, g)
+    return HBNIFilter(cells, None, HBNIPrior(), SamplerConfig(), g).fit(outputs, labels).draws
 
 
 class QuadrotorEnv(BatchedDecPOMDP):
@@ -166,7 +225,7 @@ class QuadrotorEnv(BatchedDecPOMDP):
         self.layout = config.layout()
         cells = self.cells = self.layout.cells
         self.physics = config.worlds(num_envs)
-        self.detector = NoisyDetector(cells, config.flicker, config.confusion)
+        self.detector = make_detector(config, cells)
         rc = torch.stack(torch.meshgrid(torch.arange(config.rows), torch.arange(config.cols), indexing="ij"), -1)
         rc = rc.reshape(cells, 2)
         dest = rc.view(cells, 1, 2) + torch.tensor(MOVES)
@@ -243,9 +302,15 @@ class QuadrotorEnv(BatchedDecPOMDP):
     def _observe(self, idx=None):
         cell, target = (self.cell, self.target) if idx is None else (self.cell[idx], self.target[idx])
         k, n = cell.shape
-        reported = self.detector.observe(target.unsqueeze(-1).expand(k, n), self.rand)
+        reported = self.detector.observe(target.unsqueeze(-1).expand(k, n), self.rand, self.rng)
         obs = torch.cat([self._own_features[cell], self._target_features[reported]], -1)
         return obs, cell + self.cells * reported
+
+    def run_files(self) -> dict[str, str]:
+        """The detector's likelihood tables (``detector_likelihood.csv``, a ``report.md`` section), from
+        ``detector_surveys`` surveys per cell drawn from ``detector_seed`` + 1 (not the episodes' generator)."""
+        g = torch.Generator().manual_seed(self.config.detector_seed + 1)
+        return likelihood_report(self.detector, self.config.detector_surveys, g)
 
     # ------------------------------------------------------------ state, views
     def state_tensors(self):
