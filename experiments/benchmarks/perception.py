@@ -48,7 +48,7 @@ def bench_hbni(args) -> list[dict]:
                     f.update(frames[:, state["t"] % 64])
                     state["t"] += 1
 
-                rate = timing.rate(update, 50)
+                rate = timing.rate(update, 50 if batch == 1 else 5)  # a large batch: a call is its own timing
                 rows.append({"what": name, "classes": classes, "streams": batch, "frames_per_s": rate * batch,
                              "us_per_update": 1e6 / rate})
         y, z = sample_streams(theta, prior, 60, 5, g)
