@@ -422,12 +422,18 @@ def test_bad_detector_settings_are_refused_in_one_sentence(options, message):
         validate(smoke_config({**QUADROTOR, **options}, {"name": "random"}))
 
 
-def test_a_detector_model_for_another_class_count_is_refused(tmp_path):
+def test_the_hbni_detector_filters_with_a_saved_model_and_refuses_one_for_another_class_count(tmp_path):
+    sampler = SamplerConfig(chains=1, burn_in=10, draws=2, thin=1)
+    y9, z9 = sample_streams(noise_parameters(SYSTEMATIC, 9), uniform(9), 90, 3, gen(1))
+    nine = HBNIFilter(9, None, HBNIPrior(), sampler, gen()).fit(y9, z9)
+    torch.save(model_state(nine.fitted, 9), tmp_path / "nine.pt")
+    detector = make_detector(QuadrotorConfig(detector="hbni", detector_model=str(tmp_path / "nine.pt")), 9)
+    assert torch.equal(detector.model, nine.draws) and torch.equal(detector.classifier.draws, nine.draws)
     y, z = streams(MILD, 30, 5)
-    hbni = HBNIFilter(3, None, HBNIPrior(), SamplerConfig(chains=1, burn_in=10, draws=2, thin=1), gen()).fit(y, z)
-    torch.save(model_state(hbni.fitted, 3), tmp_path / "model.pt")
+    three = HBNIFilter(3, None, HBNIPrior(), sampler, gen()).fit(y, z)
+    torch.save(model_state(three.fitted, 3), tmp_path / "three.pt")
     with pytest.raises(ConfigError, match="env.detector_model=.* was fitted for 3 classes but 9 are needed"):
-        validate(smoke_config({**QUADROTOR, "detector": "hbni", "detector_model": str(tmp_path / "model.pt")},
+        validate(smoke_config({**QUADROTOR, "detector": "hbni", "detector_model": str(tmp_path / "three.pt")},
                               {"name": "random"}))
 
 
