@@ -35,6 +35,10 @@ SWEEPS = {  # preset: (env, algo, budget, sweeper params)
     "quadrotor_capture": ("quadrotor", "dec_hdrqn", "default", {"algo": "random,dec_drqn,dec_hdrqn", "seed": "range(5)"}),
     "highway_coop": ("intersection", "dec_hdrqn", "default", {"algo": "dec_drqn,dec_hdrqn", "seed": "range(4)"}),
     "highway_coop_controls": ("intersection", "random", "default", {"seed": "range(4)"}),
+    "c10_entropy_injection": ("namo", "gdice", "default",
+                              {"gdice_arm": "fixed_0.5,fixed_0.15,dynamic,linear_noise,maxent"}),
+    "gdice_known_answers": ("dectiger", "gdice", "default",
+                            {"known_answer": "tiger_h2,tiger_h3_tree,tiger_h3_graph,recycling_n2,recycling_n3"}),
     "c12_hbni_filtering": ("classifier_streams", "hbni_filtering", "default",
                            {"stream_noise": "mild,systematic,blur,relabel"}),
 }
@@ -89,7 +93,7 @@ def test_preset_composes_validates_and_sweeps_its_comparison(preset):
         assert exp.top.seeds == 10
         runs = exp.algorithm.runs_of(exp.algo, exp.top.seed, exp.top.seeds)
         assert [r.values for r in runs[::10]] == SEED_BATCHED[preset]
-    for key in ("algo", "env", "scenario", "stream_noise"):  # every swept option of a group composes with the preset
+    for key in ("algo", "env", "scenario", "stream_noise", "gdice_arm", "known_answer"):  # every swept option of a group composes with the preset
         for name in sweep.get(key, "").split(",") if "," in sweep.get(key, "") else []:
             with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
                 validate(compose("config", overrides=[f"+experiment={preset}", f"{key}={name}"]))
