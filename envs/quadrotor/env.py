@@ -13,8 +13,8 @@ MAST (walls). A crash — tilt beyond ``crash_tilt``, or contact with the ground
 with reward −``crash_penalty`` (``"crashed"`` entry). Each vehicle observes its own cell and a detector's report of
 the target's cell (``envs.quadrotor.detector``, ``detector``): missed with probability ``flicker``, else for the
 ``noisy`` detector a wrong cell with probability ``confusion``, for ``ssbf`` and ``hbni`` the cell a classification
-filter makes of ``detector_frames`` simulated classifier frames of the target's cell; observations are normalised (x, y) pairs with (−1, −1) for a miss, and their discrete index, in the
-layout of MAST.
+filter makes of ``detector_frames`` simulated classifier frames of the target's cell; observations are normalised
+(x, y) pairs with (−1, −1) for a miss, and their discrete index, in the layout of MAST.
 
 Physics, control and the many-worlds batch are in ``envs.quadrotor.physics``; the vehicle and scene MJCF in
 ``envs.quadrotor.model``.
