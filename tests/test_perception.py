@@ -310,6 +310,7 @@ def test_the_procedure_writes_every_filters_error_per_frame_count_and_its_figure
     assert "| hbni |" in (tmp_path / "report.md").read_text()
 
 
+@pytest.mark.slow
 def test_the_procedure_resumes_after_a_kill_and_reproduces_the_run(tmp_path, monkeypatch):
     cfg = {**hbni_config(), "seeds": 3}
     run_experiment(validate(cfg), tmp_path / "whole")
