@@ -64,12 +64,14 @@ class NoisyDetector:
 class FrameDetector:
     """Simulated classifier frames of the target's cell filtered into the reported cell (module docstring).
     ``theta`` [cells, cells]: the classifier's true Dirichlet noise; ``classifier``: a filter over ``cells``
-    classes; ``model`` [S, cells, cells]: the posterior draws the filter learned (None: it learned no noise model)."""
+    classes; ``model`` [S, cells, cells]: the posterior draws the filter learned (None: it learned no noise model),
+    ``fit`` a sentence on how they were obtained."""
 
     def __init__(self, name: str, theta: torch.Tensor, classifier: ClassFilter, frames: int, flicker: float,
-                 model: torch.Tensor | None = None):
+                 model: torch.Tensor | None = None, fit: str = ""):
         self.name, self.theta, self.classifier = name, theta.to(torch.float64), classifier
         self.cells, self.frames, self.flicker, self.model = theta.shape[0], frames, flicker, model
+        self.fit = fit  # where the model comes from, for the run's report
 
     def surveys(self, truth: torch.Tensor, generator: torch.Generator, theta: torch.Tensor | None = None) -> torch.Tensor:
         """[k, frames, cells] classifier outputs of ``frames`` frames of each true cell ``truth`` [k]; θ [cells,
@@ -131,9 +133,9 @@ def likelihood_report(detector, surveys: int, generator: torch.Generator) -> dic
              f"{float(true[:, C].mean()):.3f}."]
     if learned is not None:
         gap = (learned - true).abs()
-        lines += ["", f"The likelihood HBNI learned (its posterior predictive, simulated the same way) against the "
-                      f"true one: largest entry difference {float(gap.max()):.4f}, mean total-variation distance per "
-                      f"row {float(0.5 * gap.sum(1).mean()):.4f}.", "",
+        lines += ["", f"The likelihood HBNI learned (its posterior predictive, simulated the same way; the model "
+                      f"{detector.fit}) against the true one: largest entry difference {float(gap.max()):.4f}, mean "
+                      f"total-variation distance per row {float(0.5 * gap.sum(1).mean()):.4f}.", "",
                   "| truth | P(true cell), true | P(true cell), learned | P(next cell), true | P(next cell), learned |",
                   "|---|---|---|---|---|"]
         nxt = (torch.arange(C) + 1) % C

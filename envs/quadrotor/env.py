@@ -182,6 +182,10 @@ def _flight_check(flight: tuple) -> tuple[float, float]:
 
 FIT_FRAMES = 5
 """Frames of each labelled survey the HBNI detector is fitted on."""
+FIT_SAMPLER = SamplerConfig(chains=4, burn_in=3000, draws=16, thin=30)
+"""The HBNI detector's chains: with 9 classes the per-class 9-dimensional θ blocks mix slowly, and the C12 default
+(1,000 burn-in sweeps, thinning 10) leaves R̂ of θ near 1.6 on the default noise; these sweeps bring it to about
+1.1 (2 s, once per process)."""
 
 
 def make_detector(config: QuadrotorConfig, cells: int):
@@ -191,24 +195,28 @@ def make_detector(config: QuadrotorConfig, cells: int):
     theta = noise_parameters(config.detector_noise, cells, "env.detector_noise")
     if config.detector == "ssbf":
         return FrameDetector("ssbf", theta, SSBF(cells, check=False), config.detector_frames, config.flicker)
-    draws = _hbni_draws(config.detector_model, tuple(theta.flatten().tolist()), cells,
-                        config.detector_train_objects, config.detector_seed)
+    draws, fit = _hbni_draws(config.detector_model, tuple(theta.flatten().tolist()), cells,
+                             config.detector_train_objects, config.detector_seed)
     classifier = HBNIFilter(cells, check=False).use(draws)
-    return FrameDetector("hbni", theta, classifier, config.detector_frames, config.flicker, model=draws)
+    return FrameDetector("hbni", theta, classifier, config.detector_frames, config.flicker, model=draws, fit=fit)
 
 
 @functools.lru_cache(maxsize=8)
-def _hbni_draws(model: str | None, theta: tuple[float, ...], cells: int, objects: int, seed: int) -> torch.Tensor:
-    """[S, cells, cells] the HBNI detector's posterior draws: read from ``model``, or fitted (default sampler) on
-    ``objects`` labelled surveys of the true noise θ (flattened: a cache key) — fitted once for the training and the
-    evaluation environment of a run."""
+def _hbni_draws(model: str | None, theta: tuple[float, ...], cells: int, objects: int,
+                seed: int) -> tuple[torch.Tensor, str]:
+    """The HBNI detector's posterior draws [S, cells, cells] and a sentence on where they come from: read from
+    ``model``, or fitted (``FIT_SAMPLER``) on ``objects`` labelled surveys of the true noise θ (flattened: a cache
+    key) — fitted once for the training and the evaluation environment of a run."""
     if model is not None:
-        return load_model(model, cells, "env.detector_model")["theta"].to(torch.float64)
+        return load_model(model, cells, "env.detector_model")["theta"].to(torch.float64), f"read from {model}"
     g = torch.Generator().manual_seed(seed)
     true = torch.tensor(theta, dtype=torch.float64).view(cells, cells)
     prior = torch.full((cells,), 1 / cells, dtype=torch.float64)
     outputs, labels = sample_streams(true, prior, objects, FIT_FRAMES, g)
-    return HBNIFilter(cells, None, HBNIPrior(), SamplerConfig(), g).fit(outputs, labels).draws
+    fitted = HBNIFilter(cells, None, HBNIPrior(), FIT_SAMPLER, g).fit(outputs, labels)
+    rhat = ", ".join(f"{k} {v:.3f}" for k, v in fitted.fitted.rhat.items())
+    return fitted.draws, (f"fitted on {objects} labelled surveys × {FIT_FRAMES} frames ({FIT_SAMPLER.chains} chains, "
+                          f"{FIT_SAMPLER.burn_in} burn-in sweeps; R̂ {rhat})")
 
 
 class QuadrotorEnv(BatchedDecPOMDP):
