@@ -107,6 +107,13 @@ def anchors(doc) -> set[str]:
     return {slug(h) for h in re.findall(r"^#+ (.+)$", doc.read_text(), re.M)}
 
 
+@pytest.mark.parametrize("group", ["algo", "env", "experiment"])
+def test_the_readme_names_every_option_of_the_main_config_groups(group):
+    readme = (ROOT / "README.md").read_text()
+    missing = [p.stem for p in sorted((ROOT / "conf" / group).glob("*.yaml")) if f"`{p.stem}`" not in readme]
+    assert missing == [], f"conf/{group} options the README does not name"
+
+
 def test_every_link_of_the_docs_resolves_to_a_file_and_heading():
     broken = []
     for doc in DOCS:

@@ -39,6 +39,8 @@ SWEEPS = {  # preset: (env, algo, budget, sweeper params)
                               {"gdice_arm": "fixed_0.5,fixed_0.15,dynamic,linear_noise,maxent"}),
     "gdice_known_answers": ("dectiger", "gdice", "default",
                             {"known_answer": "tiger_h2,tiger_h3_tree,tiger_h3_graph,recycling_n2,recycling_n3"}),
+    "c12_hbni_filtering": ("classifier_streams", "hbni_filtering", "default",
+                           {"stream_noise": "mild,systematic,blur,relabel"}),
 }
 
 
