@@ -17,9 +17,10 @@ from algorithms.fsc.controllers import (
     FSCBatch,
     FSCDistribution,
     FSCPolicy,
+    StochasticFSC,
     categorical_draws,
 )
-from algorithms.fsc.evaluation import RolloutEvaluator, exact_value
+from algorithms.fsc.evaluation import RolloutEvaluator, exact_value, exact_value_stochastic
 from algorithms.fsc.gdice import GDiceProcedure, alphas, converged, noise_level, select_elites
 from dectl.context import RunContext
 from dectl.outputs import read_metrics
@@ -100,6 +101,43 @@ def test_monte_carlo_values_lie_within_four_standard_errors_of_the_exact_ones(na
     cut = 0.0 if model.finite else model.gamma ** cfg.horizon * model.R.abs().max().item() / (1 - model.gamma)
     assert ((mean[0] - exact).abs() <= 4 * se[0] + cut + 1e-9).all(), (mean, exact, se, cut)
     assert len(set(exact.round(decimals=6).tolist())) > 2, "random controllers of different values"
+
+
+CASES = [(DecTigerConfig(horizon=3), True), (DecTigerConfig(horizon=3), False), (RecyclingConfig(horizon=100), False),
+         (RecyclingConfig(horizon=100), True)]
+
+
+@pytest.mark.parametrize("cfg,mealy", CASES)
+def test_deterministic_controllers_as_one_hot_stochastic_ones_keep_their_values(cfg, mealy):
+    info = env_info(cfg)
+    space = ControllerSpace(info.n_actions, info.obs_cardinality, 2, mealy)
+    fsc = FSCDistribution.uniform(space, 1).sample(6, [torch.Generator().manual_seed(1)])
+    values = exact_value(cfg.model(), fsc)
+    assert len(set(values.round(decimals=6).tolist())) > 2
+    assert torch.allclose(exact_value_stochastic(cfg.model(), StochasticFSC.of(fsc)), values, rtol=0, atol=1e-10)
+
+
+def test_one_step_of_stochastic_controllers_is_the_expected_reward_of_agents_that_draw_independently():
+    cfg = DecTigerConfig(horizon=1)
+    info, model = env_info(cfg), cfg.model()
+    space = ControllerSpace(info.n_actions, info.obs_cardinality, 1)
+    p = torch.tensor([[0.5, 0.3, 0.2], [0.1, 0.6, 0.3]], dtype=torch.float64)
+    fsc = StochasticFSC(p.view(1, 2, 1, 1, 3), torch.ones(1, 2, 1, space.O, 1, dtype=torch.float64), space)
+    expected = sum(p[0, a] * p[1, b] * (model.b0 @ model.R[:, a * 3 + b]) for a, b in itertools.product(range(3), repeat=2))
+    assert exact_value_stochastic(model, fsc).item() == pytest.approx(expected.item(), abs=1e-12)
+
+
+@pytest.mark.parametrize("cfg,mealy", CASES)
+def test_monte_carlo_values_of_stochastic_controllers_lie_within_four_standard_errors_of_the_exact_ones(cfg, mealy):
+    info, model = env_info(cfg), cfg.model()
+    space = ControllerSpace(info.n_actions, info.obs_cardinality, 2, mealy)
+    fsc = FSCDistribution.uniform(space, 3).noised(0.5, [torch.Generator().manual_seed(s) for s in range(3)])
+    controllers = fsc.controllers()
+    exact = exact_value_stochastic(model, controllers)
+    mean, se = RolloutEvaluator(cfg, 3, 20_000, [4], info.gamma)(controllers, salt=0)
+    cut = 0.0 if model.finite else model.gamma ** cfg.horizon * model.R.abs().max().item() / (1 - model.gamma)
+    assert ((mean[0] - exact).abs() <= 4 * se[0] + cut + 1e-9).all(), (mean, exact, se)
+    assert (se[0] > 0).all(), "stochastic controllers: returns vary"
 
 
 def test_the_fast_rollouts_equal_the_general_evaluation_episode_by_episode():

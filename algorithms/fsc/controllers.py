@@ -1,5 +1,5 @@
-"""Finite-state controllers (docs/SPEC.md §3.7): deterministic batches, and the categorical distributions G-DICE
-samples them from.
+"""Finite-state controllers (docs/SPEC.md §3.7): deterministic and stochastic batches, and the categorical
+distributions G-DICE samples them from.
 
 Each agent i has its own controller of N nodes. A **Moore** controller outputs an action per node, λᵢ(q); a
 **Mealy** controller (the "pseudo-Mealy" form of the thesis-era code) outputs an action per node and observation,
@@ -10,7 +10,8 @@ observation indices are the environment's (``obs_cardinality`` of them); tables 
 action count, and an agent's actions beyond its own count have probability 0.
 
 :class:`FSCBatch` holds deterministic joint controllers, leading shape ``[..., K]``: ``act`` [..., K, n, N, C]
-(C = 1 for Moore, O = ``obs_cardinality`` for Mealy) and ``next`` [..., K, n, N, O] (int64). :class:`FSCDistribution` holds
+(C = 1 for Moore, O = ``obs_cardinality`` for Mealy) and ``next`` [..., K, n, N, O] (int64); :class:`StochasticFSC` the
+same as probability rows over actions and next nodes. :class:`FSCDistribution` holds
 per-seed sampling distributions, ``act`` [S, n′, N, C, A] and ``next`` [S, n′, N, O, N] (float64), with n′ = n
 (one distribution per agent, decentralized) or 1 (``centralized``: one shared by all agents, sampled independently
 by each). Sampling draws every entry by inverse CDF from the seed's own generator, in one call per seed whose
@@ -106,6 +107,53 @@ class FSCPolicy:
         moved = self.first + self.next_table[self.at * self.O + obs_index]
         self.at = torch.where(is_init.view(-1, 1), self.first, moved)
         return self.act_table[self.at * self.C + obs_index if self.mealy else self.at]
+
+
+@dataclass
+class StochasticFSC:
+    """Stochastic joint controllers, leading shape ``[K]``: ``act`` [K, n, N, C, A] the probability of each action
+    in each node (and, Mealy, last observation), ``next`` [K, n, N, O, N] of each next node (float64; rows on the
+    simplex). Each agent draws its action and its next node from its own rows."""
+
+    act: torch.Tensor
+    next: torch.Tensor
+    space: ControllerSpace
+
+    @property
+    def count(self) -> int:
+        return self.act.shape[0]
+
+    @classmethod
+    def of(cls, batch: FSCBatch) -> StochasticFSC:
+        """The deterministic controllers of ``batch`` (flattened) as one-hot rows."""
+        flat, space = batch.flat(), batch.space
+        one_hot = torch.nn.functional.one_hot
+        return cls(one_hot(flat.act, space.A).double(), one_hot(flat.next, space.nodes).double(), space)
+
+    def select(self, index) -> StochasticFSC:
+        return StochasticFSC(self.act[index], self.next[index], self.space)
+
+
+class StochasticFSCPolicy:
+    """Executes controller ``policy_of[b]`` of a :class:`StochasticFSC` in episode b, as :class:`FSCPolicy` does,
+    drawing every agent's next node and action by inverse CDF from ``generator``."""
+
+    def __init__(self, fsc: StochasticFSC, policy_of: torch.Tensor, generator: torch.Generator):
+        space = fsc.space
+        self.mealy, self.N, self.C, self.O, self.g = space.mealy, space.nodes, space.columns, space.O, generator
+        agents = torch.arange(space.n_agents, device=fsc.act.device)
+        self.first = (policy_of.unsqueeze(-1) * space.n_agents + agents) * self.N  # [B, n]: each row's node 0
+        self.act_rows, self.next_rows = fsc.act.reshape(-1, space.A), fsc.next.reshape(-1, space.nodes)
+        self.at = self.first.clone()
+
+    def _draw(self, rows: torch.Tensor) -> torch.Tensor:
+        u = torch.rand(rows.shape[:-1], generator=self.g, dtype=torch.float64, device=rows.device)
+        return categorical_draws(rows, u)
+
+    def act(self, obs_index: torch.Tensor, is_init: torch.Tensor) -> torch.Tensor:
+        moved = self.first + self._draw(self.next_rows[self.at * self.O + obs_index])
+        self.at = torch.where(is_init.view(-1, 1), self.first, moved)
+        return self._draw(self.act_rows[self.at * self.C + obs_index if self.mealy else self.at])
 
 
 def categorical_draws(probs: torch.Tensor, u: torch.Tensor) -> torch.Tensor:
@@ -264,6 +312,10 @@ class FSCDistribution:
         if not self.frozen_next:
             nxt = torch.where(low_next.unsqueeze(-1), (1 - rate) * self.next + rate * uniform_next, self.next)
         return FSCDistribution(act, self.next if self.frozen_next else nxt, self.space, self.frozen_next)
+
+    def controllers(self) -> StochasticFSC:
+        """Each seed's distribution as one stochastic joint controller (every agent acting on its own rows)."""
+        return StochasticFSC(self._per_agent(self.act).clone(), self._per_agent(self.next).clone(), self.space)
 
     def state_dict(self) -> dict[str, torch.Tensor]:
         return {"act": self.act, "next": self.next}

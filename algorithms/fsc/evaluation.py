@@ -22,7 +22,7 @@ import math
 
 import torch
 
-from algorithms.fsc.controllers import FSCBatch, FSCPolicy
+from algorithms.fsc.controllers import FSCBatch, FSCPolicy, StochasticFSC, StochasticFSCPolicy
 from dectl.schema import ConfigError
 from envs import make_env
 from envs.base import GROUP, BatchedDecPOMDP
@@ -35,12 +35,12 @@ CHUNK_ENTRIES = 1 << 24
 """Entries of the largest intermediate tensor of one chunk of controllers (float64: 128 MB)."""
 
 
-def product_size(model: ExplicitModel, fsc: FSCBatch) -> int:
+def product_size(model: ExplicitModel, fsc: FSCBatch | StochasticFSC) -> int:
     space = fsc.space
     return model.n_states * (space.nodes * space.columns) ** space.n_agents
 
 
-def check_exact(model: ExplicitModel, fsc: FSCBatch) -> None:
+def check_exact(model: ExplicitModel, fsc: FSCBatch | StochasticFSC) -> None:
     size = product_size(model, fsc)
     if size > EXACT_STATES:
         raise ConfigError(f"exact evaluation of these controllers needs a product space of {size:,} states (the cap "
@@ -109,6 +109,68 @@ def _exact_chunk(model: ExplicitModel, fsc: FSCBatch, finite: bool, horizon: int
     return (b0.view(1, S) * V[:, :, z0]).sum(-1)
 
 
+@torch.no_grad()
+def exact_value_stochastic(model: ExplicitModel, fsc: StochasticFSC, horizon: int | None = None) -> torch.Tensor:
+    """The value [K] (float64) of every stochastic joint controller of ``fsc`` from b₀, as :func:`exact_value`:
+    V(s, z) = Σ_a π(a|z)·[R(s, a) + γ·Σ_{s′,o} T(s′|s, a)·O(o|a, s′)·Σ_{z′} η(z′|z, o)·V(s′, z′)], every agent's
+    action and next node drawn independently from its own rows."""
+    check_exact(model, fsc)
+    finite = model.finite if horizon is None else True
+    horizon = model.horizon if horizon is None else horizon
+    S, W, A = model.n_states, math.prod(model.n_obs), math.prod(model.n_actions)
+    Z = (fsc.space.nodes * fsc.space.columns) ** fsc.space.n_agents
+    per_controller = Z * W * Z + A * S * Z * (S + Z) + (S * Z) ** 2
+    chunk = max(1, CHUNK_ENTRIES // per_controller)
+    K = fsc.count
+    return torch.cat([_stochastic_chunk(model, fsc.select(slice(i, i + chunk)), finite, horizon)
+                      for i in range(0, K, chunk)])
+
+
+def _stochastic_tables(model: ExplicitModel, fsc: StochasticFSC):
+    """Per controller: π(a|z) [K, Z, A] over joint actions, η(z′|z, o) [K, Z, W, Z] and the initial state z₀."""
+    space = fsc.space
+    K, n, N, C = fsc.count, space.n_agents, space.nodes, space.columns
+    Zi, device = N * C, fsc.act.device
+    z_digits = joint_parts(torch.arange(Zi**n, device=device), (Zi,) * n)  # [Z, n]
+    o_digits = joint_parts(torch.arange(math.prod(model.n_obs), device=device), model.n_obs)  # [W, n]
+    a_digits = joint_parts(torch.arange(math.prod(model.n_actions), device=device), model.n_actions)  # [A, n]
+    column = torch.arange(space.O, device=device) if space.mealy else torch.zeros(space.O, dtype=torch.long,
+                                                                                 device=device)
+    z_node, z_col = torch.div(torch.arange(Zi, device=device), C, rounding_mode="floor"), torch.arange(Zi, device=device) % C
+    pi = torch.ones(K, 1, 1, dtype=torch.float64, device=device)
+    eta = torch.ones(K, 1, 1, 1, dtype=torch.float64, device=device)
+    for i in range(n):
+        act_i = fsc.act[:, i].reshape(K, Zi, space.A)  # z_i = node·C + column
+        pi = pi * act_i[:, z_digits[:, i]][:, :, a_digits[:, i]]
+        # η_i(z′ | z, o) = next_i(q′ | q, o)·[c′ = the column o gives]
+        eta_i = fsc.next[:, i][:, z_node][:, :, :, z_node] * (z_col.view(1, 1, -1) == column.view(1, -1, 1))
+        eta = eta * eta_i[:, z_digits[:, i]][:, :, o_digits[:, i]][:, :, :, z_digits[:, i]]
+    start = model.n_obs if space.mealy else (0,) * n
+    z0 = sum(start[i] * strides((Zi,) * n)[i] for i in range(n))
+    return pi, eta, z0
+
+
+def _stochastic_chunk(model: ExplicitModel, fsc: StochasticFSC, finite: bool, horizon: int) -> torch.Tensor:
+    device = fsc.act.device
+    b0, T, O, R = (x.to(device) for x in (model.b0, model.T, model.O, model.R))  # noqa: E741
+    pi, eta, z0 = _stochastic_tables(model, fsc)
+    K, Z = pi.shape[:2]
+    S = model.n_states
+    reward = torch.einsum("kza,sa->ksz", pi, R)
+    if finite:
+        V = torch.zeros(K, S, Z, dtype=torch.float64, device=device)
+        for _ in range(horizon):
+            after = torch.einsum("kzwy,kty->ktzw", eta, V)  # Σ_z′ η(z′|z, o)·V(s′, z′)
+            seen = torch.einsum("atw,ktzw->katz", O, after)
+            V = reward + model.gamma * torch.einsum("kza,sat,katz->ksz", pi, T, seen)
+    else:
+        move = torch.einsum("atw,kzwy->katzy", O, eta)  # [K, A, S′, Z, Z′]
+        P = torch.einsum("kza,sat,katzy->kszty", pi, T, move)  # [K, S, Z, S′, Z′]
+        A = torch.eye(S * Z, dtype=torch.float64, device=device) - model.gamma * P.reshape(K, S * Z, S * Z)
+        V = torch.linalg.solve(A, reward.reshape(K, S * Z, 1)).view(K, S, Z)
+    return (b0.view(1, S) * V[:, :, z0]).sum(-1)
+
+
 def derived_seed(seed: int, salt: int) -> int:
     """A seed for the rollouts of run ``seed`` at ``salt`` (distinct for distinct pairs while salt < 10⁶)."""
     return int(seed) * 1_000_003 + int(salt) + 1
@@ -125,13 +187,17 @@ class RolloutEvaluator:
                             seed=self.seeds if S > 1 else self.seeds[0])
         self.policy_of = torch.arange(S * controllers, device=self.env.device).repeat_interleave(rollouts)
 
-    def __call__(self, fsc: FSCBatch, salt: int) -> tuple[torch.Tensor, torch.Tensor]:
-        """Mean value and standard error [S, K] of ``fsc`` [S, K, ...]."""
+    def __call__(self, fsc: FSCBatch | StochasticFSC, salt: int) -> tuple[torch.Tensor, torch.Tensor]:
+        """Mean value and standard error [S, K] of ``fsc`` ([S, K, ...] deterministic, or S·K stochastic)."""
         S = len(self.seeds)
         if fsc.count != S * self.K:
             raise ValueError(f"{fsc.count} controllers for an evaluator of {S} × {self.K}")
-        policy = FSCPolicy(fsc, self.policy_of)
         seeds = [derived_seed(s, salt) for s in self.seeds]
+        if isinstance(fsc, StochasticFSC):  # the controllers' draws from their own stream of the first seed
+            g = torch.Generator(device=self.env.device).manual_seed(seeds[0] + 7_777_777)
+            policy = StochasticFSCPolicy(fsc, self.policy_of, g)
+        else:
+            policy = FSCPolicy(fsc, self.policy_of)
         seed = seeds if S > 1 else seeds[0]
         if isinstance(self.env, BatchedDecPOMDP):
             returns = discounted_returns(policy.act, self.env, self.gamma, seed)
