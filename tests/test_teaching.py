@@ -234,10 +234,13 @@ def test_make_team_builds_a_team_of_the_kinds_asked_for(kinds):
 
 def test_a_tabular_teams_values_of_agent_j_at_agent_is_observation_are_js_table():
     """Q_T(o_S) of teacher j for student i: j's own table at i's observation index, not i's table."""
-    team = TabularTeam([q_learner([[0.0, 1.0, 2.0]] * 4), q_learner([[5.0, 4.0, 3.0]] * 4)])
+    rows_i = [[10.0 * o, 10.0 * o + 1, 10.0 * o + 2] for o in range(4)]  # a distinct row per observation
+    rows_j = [[-10.0 * o, -10.0 * o - 1, -10.0 * o - 2] for o in range(4)]
+    team = TabularTeam([q_learner(rows_i), q_learner(rows_j)])
     obs = torch.tensor([2])
-    assert team.values(1, 0, obs).tolist() == [[5.0, 4.0, 3.0]]
-    assert team.values(0, 1, obs).tolist() == [[0.0, 1.0, 2.0]]
+    assert team.values(1, 0, obs).tolist() == [rows_j[2]]
+    assert team.values(0, 1, obs).tolist() == [rows_i[2]]
+    assert team.values(1, 0, torch.tensor([3])).tolist() == [rows_j[3]]
 
 
 def test_actor_critic_learns_a_one_state_bandit():

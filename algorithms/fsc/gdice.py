@@ -368,7 +368,8 @@ class GDice(Algorithm):
     def check_env(cls, info: EnvInfo) -> None:
         if info.obs_cardinality is None:
             raise ConfigError(f"algo={cls.name} samples controllers over observation indices and needs discrete "
-                              f"observations, but env={info.name} has continuous {info.obs_dim}-dimensional ones.")
+                              f"observations, but env={info.name} has continuous {info.obs_dim}-dimensional ones "
+                              f"and DecTL has no discretization of them.")
         super().check_env(info)
 
 
