@@ -100,10 +100,7 @@ def evaluate(policy: Callable, env, gamma: float, seed: int | list[int], on_step
     """
     M = env.batch_size[0]
     dev = env.device
-    if isinstance(seed, list):
-        env.reseed(seed)
-    else:
-        env.set_seed(seed)
+    _seed(env, seed)
     stratified = isinstance(env, StratifiesEvaluation)
     if stratified:
         env.stratify()
@@ -159,10 +156,7 @@ def discounted_returns(act: Callable, env, gamma: float, seed: int | list[int]) 
     auto-resets (``BatchedDecPOMDP.advance``), the fast path of batched policy search."""
     M = env.batch_size[0]
     dev = env.device
-    if isinstance(seed, list):
-        env.reseed(seed)
-    else:
-        env.set_seed(seed)
+    _seed(env, seed)
     td = env.reset()
     index, is_init = td.get((GROUP, "observation_index")), td.get("is_init").view(M)
     disc = torch.zeros(M, dtype=torch.float64, device=dev)
@@ -179,3 +173,11 @@ def discounted_returns(act: Callable, env, gamma: float, seed: int | list[int]) 
             break
         index, is_init = env.observation_index(), torch.zeros_like(is_init)
     return disc
+
+
+def _seed(env, seed: int | list[int]) -> None:
+    """Seed the evaluation episodes: one seed, or one per seed's block of a seed-batched environment."""
+    if isinstance(seed, list):
+        env.reseed(seed)
+    else:
+        env.set_seed(seed)
