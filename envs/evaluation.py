@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import torch
 
-from envs.base import GROUP
+from envs.base import GROUP, BatchedDecPOMDP
 from envs.capabilities import StratifiesEvaluation, TracksTargets
 
 
@@ -111,10 +111,11 @@ def evaluate(policy: Callable, env, gamma: float, seed: int | list[int], on_step
     success = torch.zeros(M, dtype=torch.bool, device=dev)
     length = torch.zeros(M, dtype=torch.long, device=dev)
     running = torch.ones(M, dtype=torch.bool, device=dev)
-    tracks_targets = "eval_specialization" in getattr(env, "eval_metric_keys", ())
+    native = isinstance(env, BatchedDecPOMDP)  # TorchRL's own environments declare none of these
+    tracks_targets = "eval_specialization" in eval_metric_keys(env)
     covered = torch.full((M, env.n_agents), -1, dtype=torch.long, device=dev) if tracks_targets else None
-    info = {key: torch.zeros(M, dtype=dtype, device=dev) for key, dtype in getattr(env, "step_info", {}).items()}
-    epoch_steps = getattr(env, "discount_steps", None)
+    info = {key: torch.zeros(M, dtype=dtype, device=dev) for key, dtype in (env.step_info if native else {}).items()}
+    epoch_steps = env.discount_steps if native else None
     discount = torch.ones(M, dtype=torch.float64, device=dev)  # a Dec-POSMDP's γ^(primitive steps elapsed)
     t = 0
     while bool(running.any()) and t < env.horizon:
@@ -181,3 +182,8 @@ def _seed(env, seed: int | list[int]) -> None:
         env.reseed(seed)
     else:
         env.set_seed(seed)
+
+
+def eval_metric_keys(env) -> tuple[str, ...]:
+    """The evaluation columns a domain adds (none for TorchRL's own environments)."""
+    return tuple(env.eval_metric_keys) if isinstance(env, BatchedDecPOMDP) else ()

@@ -33,9 +33,9 @@ from dectl.plots import Panel
 from dectl.schema import ConfigError
 from dectl.stats import curve_auc, curve_final
 from envs import ENVS, make_env
-from envs.base import GROUP
+from envs.base import GROUP, BatchedDecPOMDP
 from envs.capabilities import RestartsEpisodes
-from envs.evaluation import evaluate
+from envs.evaluation import eval_metric_keys, evaluate
 
 EVAL_SEED_OFFSET = 1_000_003
 BASE_COLUMNS = (
@@ -112,10 +112,13 @@ class TrainingLoop(Procedure):
             self.algo = exp.algorithm(runs[0].config, exp.info, self.device, seed)
         seeds = [r.seed for r in runs] if K > 1 else seed
         self.env = make_env(exp.env, num_envs=self.algo.num_envs, device=self.device, seed=seeds)
+        # an external simulator (TorchRL's own wrapper) has none of a DecTL domain's declarations: new episodes on
+        # resume, no extra columns or files
+        self.restorable = isinstance(self.env, BatchedDecPOMDP) and self.env.restorable
         self.eval_seed = [r.seed + EVAL_SEED_OFFSET for r in runs] if K > 1 else seed + EVAL_SEED_OFFSET
         self.eval_env = make_env(exp.env, num_envs=K * exp.budget.eval_episodes, device=self.device,
                                  seed=self.eval_seed)
-        columns = list(BASE_COLUMNS) + list(getattr(self.eval_env, "eval_metric_keys", ())) + list(self.algo.metric_keys)
+        columns = list(BASE_COLUMNS) + list(eval_metric_keys(self.eval_env)) + list(self.algo.metric_keys)
         if K > 1:
             if "session_rows" in (ctx.saved_state or {}):
                 raise CheckpointError(f"{ctx.checkpoint_path} is a seed-batched job's checkpoint written before its "
@@ -143,7 +146,7 @@ class TrainingLoop(Procedure):
 
     # ------------------------------------------------------------ checkpoints
     def _state(self) -> dict:
-        restorable = getattr(self.env, "restorable", False)
+        restorable = self.restorable
         return {
             "algo": self.algo.state_dict(),
             "env": self.env.episode_state() if restorable else {},
@@ -158,7 +161,7 @@ class TrainingLoop(Procedure):
 
     def _load(self, state: dict) -> None:
         self.algo.load_state_dict(state["algo"])
-        if state["env"] and getattr(self.env, "restorable", False):  # external simulators start new episodes
+        if state["env"] and self.restorable:  # external simulators start new episodes
             self.env.resume_episodes(state["env"], state["td"])
         self.c.update(state["counters"])
         if isinstance(self.c["episodes"], int):
@@ -221,7 +224,7 @@ class TrainingLoop(Procedure):
         ctx, budget = self.ctx, self.exp.budget
         collector = make_collector(self.env, ExploringPolicy(self.algo, self.algo.num_envs))
         if ctx.restore(self._load):
-            if not getattr(self.env, "restorable", False):  # an external simulator: new episodes, seeded by the
+            if not self.restorable:  # an external simulator: new episodes, seeded by the
                 if isinstance(self.env, RestartsEpisodes):  # checkpoint; no partial return carries over
                     self.env.restart_episodes(self.c["frames"])
                 self.algo.restart_episodes()
@@ -297,7 +300,7 @@ class TrainingLoop(Procedure):
     def _finish(self) -> Outcome:
         for name, obj in self.algo.artifacts(self.exp.env):  # e.g. a specialist's teacher store
             self.ctx.save(name, obj)
-        files = dict(getattr(self.env, "run_files", dict)())  # external environments have none
+        files = self.env.run_files() if isinstance(self.env, BatchedDecPOMDP) else {}
         report = files.pop("report.md", "")
         for name, text in files.items():
             write_text(self.ctx.run_dir / name, text)
