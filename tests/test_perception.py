@@ -23,7 +23,7 @@ from envs.perception.hbni import HBNIPrior, SamplerConfig, centre, inverse_gamma
 from envs.perception.hbni_filter import HBNIFilter, OnlineHBNIFilter, load_model, model_state
 from envs.perception.noise import NoiseConfig, noise_parameters
 from envs.perception.streams import check_outputs, log_outputs, sample_dirichlet, sample_streams
-from envs.quadrotor.detector import FrameDetector, NoisyDetector
+from envs.quadrotor.detector import FrameDetector, NoisyDetector, likelihood_report
 from envs.quadrotor.env import QuadrotorConfig, make_detector
 from runtime.config import validate
 from runtime.run import run_experiment
@@ -101,6 +101,15 @@ def test_the_oracle_integrates_each_objects_noise_scale():
                                 for t in range(6))) * sps.norm.pdf(x, scale=0.7)
         marginal = np.array([integrate.quad(integrand, -6, 6, args=(m,))[0] for m in range(3)])
         np.testing.assert_allclose(ours[b], marginal / marginal.sum(), rtol=0, atol=1e-7)
+
+
+def test_online_hbni_with_one_draw_is_the_oracle_that_integrates_the_noise_scale():
+    """Online HBNI given a single posterior draw θ weights its noise-scale nodes by the prior over log ρ: it is
+    known_noise(θ, σ) exactly."""
+    theta = noise_parameters(MILD, 3)
+    y, _ = sample_streams(theta, uniform(3), 5, 8, gen(3), spread=0.7)
+    ours = OnlineHBNIFilter(3, object_spread=0.7, nodes=9).use(theta[None]).run(y)
+    torch.testing.assert_close(ours, known_noise(theta, 0.7, nodes=9).run(y), rtol=0, atol=1e-12)
 
 
 def two_class_grid(stats: LabelledStats, prior: HBNIPrior, m: int, points: int = 700):
@@ -409,6 +418,25 @@ def test_the_hbni_detector_reports_the_true_cell_where_ssbf_reports_the_confused
     assert reports["hbni"][0] > 0.95
     learned = detector.likelihood(500, gen(8), learned=True)
     assert (learned - detector.likelihood(500, gen(9))).abs().max() < 0.02
+
+
+def test_a_detectors_learned_likelihood_comes_from_its_own_model_and_is_what_the_run_writes():
+    """A filter that believes mild noise where the classifier's is systematic: frames of its model are classified
+    correctly, frames of the truth as the next cell, so the learned and the true tables differ; the run's CSV holds
+    both as ``likelihood`` computes them."""
+    true_theta, believed = noise_parameters(SYSTEMATIC, 3), noise_parameters(MILD, 3)
+    detector = FrameDetector("hbni", true_theta, HBNIFilter(3, check=False).use(believed[None]), 5, 0.2,
+                             model=believed[None], fit="a test's")
+    g = gen(5)
+    true, learned = detector.likelihood(400, g), detector.likelihood(400, g, learned=True)
+    assert learned.diagonal().mean() > 0.6 and true.diagonal().mean() < 0.3
+    rows = likelihood_report(detector, 400, gen(5))["detector_likelihood.csv"].splitlines()
+    assert rows[0] == "truth,report,p_true,p_learned"
+    for row in rows[1:]:
+        z, r, p_true, p_learned = row.split(",")
+        r = 3 if r == "missed" else int(r)
+        assert float(p_true) == pytest.approx(float(true[int(z), r]), abs=1e-6)
+        assert float(p_learned) == pytest.approx(float(learned[int(z), r]), abs=1e-6)
 
 
 @pytest.mark.parametrize("options,message", [

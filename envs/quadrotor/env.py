@@ -184,8 +184,8 @@ FIT_FRAMES = 5
 """Frames of each labelled survey the HBNI detector is fitted on."""
 FIT_SAMPLER = SamplerConfig(chains=4, burn_in=3000, draws=16, thin=30)
 """The HBNI detector's chains: with 9 classes the per-class 9-dimensional θ blocks mix slowly, and the C12 default
-(1,000 burn-in sweeps, thinning 10) leaves R̂ of θ near 1.6 on the default noise; these sweeps bring it to about
-1.1 (2 s, once per process)."""
+(1,000 burn-in sweeps, thinning 10) leaves R̂ of θ near 1.6 on the default noise; these sweeps bring it to 1.16
+(docs/results/c12.md; 2 s, once per process)."""
 
 
 def make_detector(config: QuadrotorConfig, cells: int):
