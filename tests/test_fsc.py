@@ -140,6 +140,29 @@ def test_monte_carlo_values_of_stochastic_controllers_lie_within_four_standard_e
     assert (se[0] > 0).all(), "stochastic controllers: returns vary"
 
 
+def test_a_seed_batched_stochastic_evaluation_gives_each_run_the_value_it_gets_alone():
+    cfg = DecTigerConfig(horizon=3)
+    info = env_info(cfg)
+    space = ControllerSpace(info.n_actions, info.obs_cardinality, 2)
+    dist = FSCDistribution.uniform(space, 2).noised(0.5, [torch.Generator().manual_seed(s) for s in range(2)])
+    together = RolloutEvaluator(cfg, 1, 500, [4, 5], info.gamma)(dist.controllers(), salt=1)[0]
+    alone = RolloutEvaluator(cfg, 1, 500, [5], info.gamma)(dist.controllers().select(slice(1, 2)), salt=1)[0]
+    assert together[1, 0].item() == alone[0, 0].item()
+
+
+def test_stochastic_rows_off_the_simplex_or_on_missing_actions_are_refused():
+    space = ControllerSpace((2, 3), 3, 1)
+    act, nxt = torch.zeros(1, 2, 1, 1, 3, dtype=torch.float64), torch.ones(1, 2, 1, 3, 1, dtype=torch.float64)
+    act[..., 0] = 1.0
+    StochasticFSC(act, nxt, space).check()
+    with pytest.raises(ValueError, match="summing to 1"):
+        StochasticFSC(act * 0.5, nxt, space).check()
+    beyond = act.clone()
+    beyond[0, 0, 0, 0] = torch.tensor([0.5, 0.0, 0.5], dtype=torch.float64)  # agent 0 has 2 actions
+    with pytest.raises(ValueError, match="beyond an agent's own count"):
+        StochasticFSC(beyond, nxt, space).check()
+
+
 def test_the_fast_rollouts_equal_the_general_evaluation_episode_by_episode():
     for cfg in ({"name": "namo"}, {"name": "dectiger", "horizon": 5}):
         info = env_info(cfg)

@@ -133,21 +133,36 @@ class StochasticFSC:
     def select(self, index) -> StochasticFSC:
         return StochasticFSC(self.act[index], self.next[index], self.space)
 
+    def check(self) -> None:
+        """ValueError unless every row is on the simplex (to 1e-9) and no agent has probability on actions beyond
+        its own count: the exact and the Monte Carlo values would differ."""
+        for name, rows in (("act", self.act), ("next", self.next)):
+            if (rows < 0).any() or ((rows.sum(-1) - 1).abs() > 1e-9).any():
+                raise ValueError(f"the {name} rows of a stochastic controller must be probabilities summing to 1")
+        beyond = ~self.space.action_mask(self.act.device).view(1, self.space.n_agents, 1, 1, -1)
+        if (self.act * beyond).any():
+            raise ValueError("a stochastic controller gives probability to actions beyond an agent's own count")
+
 
 class StochasticFSCPolicy:
     """Executes controller ``policy_of[b]`` of a :class:`StochasticFSC` in episode b, as :class:`FSCPolicy` does,
-    drawing every agent's next node and action by inverse CDF from ``generator``."""
+    drawing every agent's next node and action by inverse CDF: the batch's equal blocks of episodes (one per
+    seed-batched run) each from its own generator of ``generators``."""
 
-    def __init__(self, fsc: StochasticFSC, policy_of: torch.Tensor, generator: torch.Generator):
+    def __init__(self, fsc: StochasticFSC, policy_of: torch.Tensor, generators: list[torch.Generator]):
+        fsc.check()
         space = fsc.space
-        self.mealy, self.N, self.C, self.O, self.g = space.mealy, space.nodes, space.columns, space.O, generator
+        self.mealy, self.N, self.C, self.O, self.gens = space.mealy, space.nodes, space.columns, space.O, generators
         agents = torch.arange(space.n_agents, device=fsc.act.device)
         self.first = (policy_of.unsqueeze(-1) * space.n_agents + agents) * self.N  # [B, n]: each row's node 0
         self.act_rows, self.next_rows = fsc.act.reshape(-1, space.A), fsc.next.reshape(-1, space.nodes)
         self.at = self.first.clone()
 
     def _draw(self, rows: torch.Tensor) -> torch.Tensor:
-        u = torch.rand(rows.shape[:-1], generator=self.g, dtype=torch.float64, device=rows.device)
+        B, rest = rows.shape[0], rows.shape[1:-1]
+        block = B // len(self.gens)
+        u = torch.cat([torch.rand((block, *rest), generator=g, dtype=torch.float64, device=rows.device)
+                       for g in self.gens])
         return categorical_draws(rows, u)
 
     def act(self, obs_index: torch.Tensor, is_init: torch.Tensor) -> torch.Tensor:

@@ -115,6 +115,7 @@ def exact_value_stochastic(model: ExplicitModel, fsc: StochasticFSC, horizon: in
     V(s, z) = Σ_a π(a|z)·[R(s, a) + γ·Σ_{s′,o} T(s′|s, a)·O(o|a, s′)·Σ_{z′} η(z′|z, o)·V(s′, z′)], every agent's
     action and next node drawn independently from its own rows."""
     check_exact(model, fsc)
+    fsc.check()
     finite = model.finite if horizon is None else True
     horizon = model.horizon if horizon is None else horizon
     S, W, A = model.n_states, math.prod(model.n_obs), math.prod(model.n_actions)
@@ -193,9 +194,9 @@ class RolloutEvaluator:
         if fsc.count != S * self.K:
             raise ValueError(f"{fsc.count} controllers for an evaluator of {S} × {self.K}")
         seeds = [derived_seed(s, salt) for s in self.seeds]
-        if isinstance(fsc, StochasticFSC):  # the controllers' draws from their own stream of the first seed
-            g = torch.Generator(device=self.env.device).manual_seed(seeds[0] + 7_777_777)
-            policy = StochasticFSCPolicy(fsc, self.policy_of, g)
+        if isinstance(fsc, StochasticFSC):  # each run's controller draws from a stream of its own seed
+            gens = [torch.Generator(device=self.env.device).manual_seed(s + 7_777_777) for s in seeds]
+            policy = StochasticFSCPolicy(fsc, self.policy_of, gens)
         else:
             policy = FSCPolicy(fsc, self.policy_of)
         seed = seeds if S > 1 else seeds[0]
