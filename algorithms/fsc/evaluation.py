@@ -19,10 +19,17 @@ seed derived from the run's seed and a salt (the iteration), so a resumed search
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import torch
 
-from algorithms.fsc.controllers import FSCBatch, FSCPolicy, StochasticFSC, StochasticFSCPolicy
+from algorithms.fsc.controllers import (
+    ControllerSpace,
+    FSCBatch,
+    FSCPolicy,
+    StochasticFSC,
+    StochasticFSCPolicy,
+)
 from dectl.schema import ConfigError
 from envs import make_env
 from envs.base import GROUP, BatchedDecPOMDP
@@ -51,40 +58,60 @@ def _joint_tables(model: ExplicitModel, fsc: FSCBatch):
     """Per controller: the joint action a(z) [K, Z], the next joint controller state δ(z, o) [K, Z, W] and the
     initial state z₀ (int) of the joint controller-state space."""
     space, flat = fsc.space, fsc.flat()
-    K, n, N, C = flat.act.shape[0], space.n_agents, space.nodes, space.columns
-    Zi = N * C
-    device = flat.act.device
-    act_z = flat.act.reshape(K, n, Zi)  # z_i = node·C + column
+    K, n, C = flat.act.shape[0], space.n_agents, space.columns
+    lay = _layout(model, space, flat.act.device)
+    act_z = flat.act.reshape(K, n, lay.Zi)  # z_i = node·C + column
+    next_z = flat.next * C + lay.column  # [K, n, N, O]: the next node, and (Mealy) the observation as its column
+    a_strides, z_strides = strides(model.n_actions), strides((lay.Zi,) * n)
+    joint_action = sum(act_z[:, i, lay.z_digits[:, i]] * a_strides[i] for i in range(n))
+    q_digits = torch.div(lay.z_digits, C, rounding_mode="floor")  # [Z, n] the nodes
+    delta = sum(next_z[:, i][:, q_digits[:, i]][:, :, lay.o_digits[:, i]] * z_strides[i] for i in range(n))
+    return joint_action, delta, lay.z0
+
+
+class _Layout(NamedTuple):
+    Zi: int
+    """Controller states of one agent: nodes × action-table columns."""
+    z_digits: torch.Tensor
+    """[Z, n] each joint controller state's per-agent states."""
+    o_digits: torch.Tensor
+    """[W, n] each joint observation's per-agent observations."""
+    column: torch.Tensor
+    """[O] the action-table column an observation gives (itself for Mealy, 0 for Moore)."""
+    z0: int
+    """The initial joint controller state: node 0, and (Mealy) the start symbol as the column."""
+
+
+def _layout(model: ExplicitModel, space: ControllerSpace, device) -> _Layout:
+    n, Zi = space.n_agents, space.nodes * space.columns
+    z_digits = joint_parts(torch.arange(Zi**n, device=device), (Zi,) * n)
+    o_digits = joint_parts(torch.arange(math.prod(model.n_obs), device=device), model.n_obs)
     column = torch.arange(space.O, device=device) if space.mealy else torch.zeros(space.O, dtype=torch.long,
                                                                                  device=device)
-    next_z = flat.next * C + column  # [K, n, N, O]: the next node, and (Mealy) the observation as its column
-    z_sizes = (Zi,) * n
-    z_digits = joint_parts(torch.arange(Zi**n, device=device), z_sizes)  # [Z, n]
-    o_digits = joint_parts(torch.arange(math.prod(model.n_obs), device=device), model.n_obs)  # [W, n]
-    a_strides, z_strides = strides(model.n_actions), strides(z_sizes)
-    joint_action = sum(act_z[:, i, z_digits[:, i]] * a_strides[i] for i in range(n))
-    q_digits = torch.div(z_digits, C, rounding_mode="floor")  # [Z, n] the nodes
-    delta = sum(next_z[:, i][:, q_digits[:, i]][:, :, o_digits[:, i]] * z_strides[i] for i in range(n))
-    start = model.n_obs if space.mealy else (0,) * n  # a Mealy controller's first column: the start symbol
-    z0 = sum(start[i] * z_strides[i] for i in range(n))
-    return joint_action, delta, z0
+    start = model.n_obs if space.mealy else (0,) * n
+    z0 = sum(start[i] * strides((Zi,) * n)[i] for i in range(n))
+    return _Layout(Zi, z_digits, o_digits, column, z0)
+
+
+def _in_chunks(model: ExplicitModel, fsc, horizon: int | None, entries, value) -> torch.Tensor:
+    """``value(model, chunk, finite, horizon)`` over chunks of ``fsc``'s controllers, each of at most
+    :data:`CHUNK_ENTRIES` intermediate entries (``entries(finite)`` per controller), concatenated."""
+    check_exact(model, fsc)
+    finite = model.finite if horizon is None else True
+    horizon = model.horizon if horizon is None else horizon
+    chunk = max(1, CHUNK_ENTRIES // entries(finite))
+    return torch.cat([value(model, fsc.select(slice(i, i + chunk)), finite, horizon)
+                      for i in range(0, fsc.count, chunk)])
 
 
 @torch.no_grad()
 def exact_value(model: ExplicitModel, fsc: FSCBatch, horizon: int | None = None) -> torch.Tensor:
     """The value [K] (float64) of every joint controller of ``fsc`` (any leading shape, flattened) from b₀: over
     ``horizon`` steps (default the model's, when it is finite-horizon), or infinite-horizon discounted."""
-    check_exact(model, fsc)
-    finite = model.finite if horizon is None else True
-    horizon = model.horizon if horizon is None else horizon
-    flat = fsc.flat()
-    K = flat.act.shape[0]
     S, W = model.n_states, math.prod(model.n_obs)
     Z = (fsc.space.nodes * fsc.space.columns) ** fsc.space.n_agents
-    per_controller = S * Z * S * W + (0 if finite else (S * Z) ** 2)
-    chunk = max(1, CHUNK_ENTRIES // per_controller)
-    values = [_exact_chunk(model, flat.select(slice(i, i + chunk)), finite, horizon) for i in range(0, K, chunk)]
-    return torch.cat(values)
+    return _in_chunks(model, fsc.flat(), horizon, lambda finite: S * Z * S * W + (0 if finite else (S * Z) ** 2),
+                      _exact_chunk)
 
 
 def _exact_chunk(model: ExplicitModel, fsc: FSCBatch, finite: bool, horizon: int) -> torch.Tensor:
@@ -114,30 +141,21 @@ def exact_value_stochastic(model: ExplicitModel, fsc: StochasticFSC, horizon: in
     """The value [K] (float64) of every stochastic joint controller of ``fsc`` from b₀, as :func:`exact_value`:
     V(s, z) = Σ_a π(a|z)·[R(s, a) + γ·Σ_{s′,o} T(s′|s, a)·O(o|a, s′)·Σ_{z′} η(z′|z, o)·V(s′, z′)], every agent's
     action and next node drawn independently from its own rows."""
-    check_exact(model, fsc)
     fsc.check()
-    finite = model.finite if horizon is None else True
-    horizon = model.horizon if horizon is None else horizon
     S, W, A = model.n_states, math.prod(model.n_obs), math.prod(model.n_actions)
     Z = (fsc.space.nodes * fsc.space.columns) ** fsc.space.n_agents
-    per_controller = Z * W * Z + A * S * Z * (S + Z) + (S * Z) ** 2
-    chunk = max(1, CHUNK_ENTRIES // per_controller)
-    K = fsc.count
-    return torch.cat([_stochastic_chunk(model, fsc.select(slice(i, i + chunk)), finite, horizon)
-                      for i in range(0, K, chunk)])
+    return _in_chunks(model, fsc, horizon, lambda finite: Z * W * Z + A * S * Z * (S + Z) + (S * Z) ** 2,
+                      _stochastic_chunk)
 
 
 def _stochastic_tables(model: ExplicitModel, fsc: StochasticFSC):
     """Per controller: π(a|z) [K, Z, A] over joint actions, η(z′|z, o) [K, Z, W, Z] and the initial state z₀."""
-    space = fsc.space
-    K, n, N, C = fsc.count, space.n_agents, space.nodes, space.columns
-    Zi, device = N * C, fsc.act.device
-    z_digits = joint_parts(torch.arange(Zi**n, device=device), (Zi,) * n)  # [Z, n]
-    o_digits = joint_parts(torch.arange(math.prod(model.n_obs), device=device), model.n_obs)  # [W, n]
+    space, device = fsc.space, fsc.act.device
+    K, n, C = fsc.count, space.n_agents, space.columns
+    Zi, z_digits, o_digits, column, z0 = _layout(model, space, device)
     a_digits = joint_parts(torch.arange(math.prod(model.n_actions), device=device), model.n_actions)  # [A, n]
-    column = torch.arange(space.O, device=device) if space.mealy else torch.zeros(space.O, dtype=torch.long,
-                                                                                 device=device)
-    z_node, z_col = torch.div(torch.arange(Zi, device=device), C, rounding_mode="floor"), torch.arange(Zi, device=device) % C
+    z = torch.arange(Zi, device=device)
+    z_node, z_col = torch.div(z, C, rounding_mode="floor"), z % C  # each controller state's node and column
     pi = torch.ones(K, 1, 1, dtype=torch.float64, device=device)
     eta = torch.ones(K, 1, 1, 1, dtype=torch.float64, device=device)
     for i in range(n):
@@ -146,8 +164,6 @@ def _stochastic_tables(model: ExplicitModel, fsc: StochasticFSC):
         # η_i(z′ | z, o) = next_i(q′ | q, o)·[c′ = the column o gives]
         eta_i = fsc.next[:, i][:, z_node][:, :, :, z_node] * (z_col.view(1, 1, -1) == column.view(1, -1, 1))
         eta = eta * eta_i[:, z_digits[:, i]][:, :, o_digits[:, i]][:, :, :, z_digits[:, i]]
-    start = model.n_obs if space.mealy else (0,) * n
-    z0 = sum(start[i] * strides((Zi,) * n)[i] for i in range(n))
     return pi, eta, z0
 
 
