@@ -54,6 +54,13 @@ class BatchedRun:
     """The algorithm options this run sets differently from the job (``algo.vary``)."""
 
 
+def seed_runs(config: Any, seed: int, seeds: int) -> list[BatchedRun]:
+    """``seeds`` runs of one config from ``seed`` (one ordinary run, unlabelled, when ``seeds`` is 1)."""
+    if seeds == 1:
+        return [BatchedRun("", seed, config)]
+    return [BatchedRun(f"seed={s}", s, config) for s in range(seed, seed + seeds)]
+
+
 def override_value(value) -> str:
     """A value as a command-line override spells it (true, null, 0.2)."""
     return "null" if value is None else str(value).lower() if isinstance(value, bool) else str(value)

@@ -33,7 +33,7 @@ from typing import Any
 import torch
 import yaml
 
-from algorithms.base import Algorithm, BatchedRun, Procedure
+from algorithms.base import Algorithm, BatchedRun, Procedure, seed_runs
 from algorithms.distillation.loss import LOSSES, distillation_loss
 from algorithms.recurrent.network import BACKWARDS
 from algorithms.recurrent.per_run import PerRunAdam, UpdateCredit, clip_per_run
@@ -222,9 +222,7 @@ class Distill(Algorithm):
 
     @classmethod
     def runs_of(cls, config: DistillConfig, seed: int, seeds: int) -> list[BatchedRun]:
-        if seeds == 1:
-            return [BatchedRun("", seed, config)]
-        return [BatchedRun(f"seed={s}", s, config) for s in range(seed, seed + seeds)]
+        return seed_runs(config, seed, seeds)
 
     def __init__(self, config: DistillConfig, info: EnvInfo, device, seed: int,
                  runs: list[BatchedRun] | None = None):

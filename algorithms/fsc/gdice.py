@@ -33,7 +33,7 @@ from typing import ClassVar
 
 import torch
 
-from algorithms.base import Algorithm, BatchedRun, Procedure
+from algorithms.base import Algorithm, BatchedRun, Procedure, seed_runs
 from algorithms.fsc.controllers import ControllerSpace, FSCBatch, FSCDistribution, tree_nodes
 from algorithms.fsc.evaluation import EXACT_STATES, RolloutEvaluator, exact_value
 from dectl.context import Outcome
@@ -360,9 +360,7 @@ class GDice(Algorithm):
     @classmethod
     def runs_of(cls, config: GDiceConfig, seed: int, seeds: int) -> list[BatchedRun]:
         """``seeds`` runs from ``seed``, searched together (seed-batched)."""
-        if seeds == 1:
-            return [BatchedRun("", seed, config)]
-        return [BatchedRun(f"seed={s}", s, config) for s in range(seed, seed + seeds)]
+        return seed_runs(config, seed, seeds)
 
     @classmethod
     def check_env(cls, info: EnvInfo) -> None:

@@ -20,7 +20,7 @@ from typing import Any, ClassVar
 import numpy as np
 import torch
 
-from algorithms.base import Algorithm, BatchedRun, Procedure
+from algorithms.base import Algorithm, BatchedRun, Procedure, seed_runs
 from dectl.context import Outcome
 from dectl.plots import Panel, plot_draws, plot_simplex_example
 from dectl.schema import ConfigError, check_ranges, param
@@ -301,9 +301,7 @@ class HBNIFiltering(Algorithm):
 
     @classmethod
     def runs_of(cls, config: HBNIFilteringConfig, seed: int, seeds: int) -> list[BatchedRun]:
-        if seeds == 1:
-            return [BatchedRun("", seed, config)]
-        return [BatchedRun(f"seed={s}", s, config) for s in range(seed, seed + seeds)]
+        return seed_runs(config, seed, seeds)
 
     @classmethod
     def check_env(cls, info: EnvInfo) -> None:
