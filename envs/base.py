@@ -348,6 +348,19 @@ class BatchedDecPOMDP(EnvBase):
         """[B, n] the agents' discrete observations now (a domain may skip building the float observations)."""
         return self._observe(None)[1]
 
+    def observation(self) -> torch.Tensor:
+        """[B, n, obs_dim] the agents' observations now (the fast path's counterpart of ``observation_index``)."""
+        return self._observe(None)[0]
+
+    asynchronous: bool = False
+    """Agents' macro-actions end at different steps (a Dec-POSMDP stepped per primitive time step): ``decisions()``
+    says whose ended, and a step ignores the actions of the others, whose macro-actions go on."""
+
+    def decisions(self) -> torch.Tensor:
+        """[B, n] bool: which agents choose a new action at the next step (their macro-action ended on the last
+        transition; every agent after a reset). All true unless the domain is ``asynchronous``."""
+        return torch.ones(self.batch_size[0], self.n_agents, dtype=torch.bool, device=self.device)
+
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
         return self._output(*self.advance(tensordict.get((GROUP, "action"))))
 

@@ -152,8 +152,9 @@ def evaluate(policy: Callable, env, gamma: float, seed: int | list[int], on_step
 @torch.no_grad()
 def discounted_returns(act: Callable, env, gamma: float, seed: int | list[int]) -> torch.Tensor:
     """The discounted return [M] of the first episode of every slot of a ``BatchedDecPOMDP``, as :func:`evaluate`
-    computes it, for a policy ``act(obs_index [M, n], is_init [M]) -> actions [M, n]`` that reads only the discrete
-    observations (a finite-state controller): the environment's dynamics without the step's TensorDicts or
+    computes it, for a policy ``act(obs_index [M, n], is_init [M], decide [M, n]) -> actions [M, n]`` that reads
+    only the discrete observations (a finite-state controller; ``decide``: which agents' macro-actions just ended,
+    all of them but in an ``asynchronous`` domain): the environment's dynamics without the step's TensorDicts or
     auto-resets (``BatchedDecPOMDP.advance``), the fast path of batched policy search."""
     M = env.batch_size[0]
     dev = env.device
@@ -165,7 +166,7 @@ def discounted_returns(act: Callable, env, gamma: float, seed: int | list[int]) 
     running = torch.ones(M, dtype=torch.bool, device=dev)
     epoch_steps = env.discount_steps
     for t in range(env.horizon):
-        reward, terminated, truncated, _ = env.advance(act(index, is_init))
+        reward, terminated, truncated, _ = env.advance(act(index, is_init, env.decisions()))
         disc += reward * running * (discount if epoch_steps else gamma**t)
         if epoch_steps:
             discount *= gamma ** env.step_values(False)[epoch_steps].double()

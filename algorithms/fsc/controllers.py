@@ -90,9 +90,10 @@ class FSCBatch:
 
 class FSCPolicy:
     """Executes one controller of a flat :class:`FSCBatch` in each of B episodes: episode b runs controller
-    ``policy_of[b]``. ``act(obs_index, is_init)`` moves every agent to its next node on the observation just
+    ``policy_of[b]``. ``act(obs_index, is_init, decide)`` moves every agent to its next node on the observation just
     received (to node 0 where an episode starts) and returns the actions [B, n] (a Mealy controller's at that
-    observation)."""
+    observation). In an asynchronous Dec-POSMDP only the agents whose macro-action ended (``decide`` [B, n]) move
+    on; the others keep their node and their action."""
 
     def __init__(self, batch: FSCBatch, policy_of: torch.Tensor):
         flat, space = batch.flat(), batch.space
@@ -101,12 +102,25 @@ class FSCPolicy:
         self.first = (policy_of.unsqueeze(-1) * space.n_agents + agents) * self.N  # [B, n]: each row's node 0
         self.act_table, self.next_table = flat.act.reshape(-1), flat.next.reshape(-1)
         self.at = self.first.clone()  # the current node's row of the tables
+        self.last = torch.zeros_like(self.first)  # each agent's action now
 
-    def act(self, obs_index: torch.Tensor, is_init: torch.Tensor) -> torch.Tensor:
-        """``obs_index`` [B, n] this step's observations, ``is_init`` [B] or [B, 1] bool; returns [B, n]."""
+    def act(self, obs_index: torch.Tensor, is_init: torch.Tensor, decide: torch.Tensor | None = None) -> torch.Tensor:
+        """``obs_index`` [B, n] this step's observations, ``is_init`` [B] or [B, 1] bool, ``decide`` [B, n] bool
+        (None: every agent); returns [B, n]."""
         moved = self.first + self.next_table[self.at * self.O + obs_index]
+        if decide is not None:
+            moved = torch.where(decide, moved, self.at)
         self.at = torch.where(is_init.view(-1, 1), self.first, moved)
-        return self.act_table[self.at * self.C + obs_index if self.mealy else self.at]
+        action = self.act_table[self.at * self.C + obs_index if self.mealy else self.at]
+        self.last = _held(action, self.last, is_init, decide)
+        return self.last
+
+
+def _held(action: torch.Tensor, last: torch.Tensor, is_init: torch.Tensor, decide: torch.Tensor | None):
+    """The new ``action`` of the agents that decide (every agent at an episode's start), ``last`` of the others."""
+    if decide is None:
+        return action
+    return torch.where(decide | is_init.view(-1, 1), action, last)
 
 
 @dataclass
@@ -157,6 +171,7 @@ class StochasticFSCPolicy:
         self.first = (policy_of.unsqueeze(-1) * space.n_agents + agents) * self.N  # [B, n]: each row's node 0
         self.act_rows, self.next_rows = fsc.act.reshape(-1, space.A), fsc.next.reshape(-1, space.nodes)
         self.at = self.first.clone()
+        self.last = torch.zeros_like(self.first)
 
     def _draw(self, rows: torch.Tensor) -> torch.Tensor:
         B, rest = rows.shape[0], rows.shape[1:-1]
@@ -165,10 +180,14 @@ class StochasticFSCPolicy:
                        for g in self.gens])
         return categorical_draws(rows, u)
 
-    def act(self, obs_index: torch.Tensor, is_init: torch.Tensor) -> torch.Tensor:
+    def act(self, obs_index: torch.Tensor, is_init: torch.Tensor, decide: torch.Tensor | None = None) -> torch.Tensor:
         moved = self.first + self._draw(self.next_rows[self.at * self.O + obs_index])
+        if decide is not None:  # every agent draws (the streams do not depend on who decides); the others stay
+            moved = torch.where(decide, moved, self.at)
         self.at = torch.where(is_init.view(-1, 1), self.first, moved)
-        return self._draw(self.act_rows[self.at * self.C + obs_index if self.mealy else self.at])
+        action = self._draw(self.act_rows[self.at * self.C + obs_index if self.mealy else self.at])
+        self.last = _held(action, self.last, is_init, decide)
+        return self.last
 
 
 def categorical_draws(probs: torch.Tensor, u: torch.Tensor) -> torch.Tensor:
