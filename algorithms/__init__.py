@@ -6,7 +6,7 @@ from collections.abc import Mapping
 
 from algorithms.base import Algorithm
 from algorithms.distillation import Distill
-from algorithms.fsc import GDice, MCSearch
+from algorithms.fsc import Epscko, GDice, MCSearch
 from algorithms.perception import HBNIFiltering
 from algorithms.random_policy import ConstantPolicy, RandomPolicy
 from algorithms.recurrent.dec_hdrqn import DecDRQN, DecHDRQN
@@ -17,7 +17,7 @@ from dectl.schema import ConfigError, build
 
 ALGORITHMS: dict[str, type[Algorithm]] = {
     cls.name: cls for cls in (TabularQ, RandomPolicy, ConstantPolicy, DecDRQN, DecHDRQN, *TEACHING_ALGORITHMS, Lectr,
-                     Distill, GDice, MCSearch, HBNIFiltering)
+                     Distill, GDice, MCSearch, Epscko, HBNIFiltering)
 }
 
 

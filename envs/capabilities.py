@@ -95,3 +95,9 @@ class RestartsEpisodes(Protocol):
 class HasExplicitModel(Protocol):
     def model(self) -> Any:
         """The domain's tensors (initial belief, transition, observation and reward functions)."""
+
+
+@runtime_checkable
+class BoundedObservations(Protocol):
+    def observation_bounds(self) -> tuple[torch.Tensor, torch.Tensor]:
+        """The box (low [obs_dim], high [obs_dim]) every continuous observation lies in."""

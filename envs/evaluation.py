@@ -150,17 +150,19 @@ def evaluate(policy: Callable, env, gamma: float, seed: int | list[int], on_step
 
 
 @torch.no_grad()
-def discounted_returns(act: Callable, env, gamma: float, seed: int | list[int]) -> torch.Tensor:
+def discounted_returns(act: Callable, env, gamma: float, seed: int | list[int], continuous: bool = False
+                       ) -> torch.Tensor:
     """The discounted return [M] of the first episode of every slot of a ``BatchedDecPOMDP``, as :func:`evaluate`
     computes it, for a policy ``act(obs_index [M, n], is_init [M], decide [M, n]) -> actions [M, n]`` that reads
     only the discrete observations (a finite-state controller; ``decide``: which agents' macro-actions just ended,
     all of them but in an ``asynchronous`` domain): the environment's dynamics without the step's TensorDicts or
-    auto-resets (``BatchedDecPOMDP.advance``), the fast path of batched policy search."""
+    auto-resets (``BatchedDecPOMDP.advance``), the fast path of batched policy search. ``continuous``: the policy
+    reads the observations [M, n, obs_dim] instead (a controller over continuous observations)."""
     M = env.batch_size[0]
     dev = env.device
     _seed(env, seed)
     td = env.reset()
-    index, is_init = td.get((GROUP, "observation_index")), td.get("is_init").view(M)
+    index, is_init = td.get((GROUP, "observation" if continuous else "observation_index")), td.get("is_init").view(M)
     disc = torch.zeros(M, dtype=torch.float64, device=dev)
     discount = torch.ones(M, dtype=torch.float64, device=dev)
     running = torch.ones(M, dtype=torch.bool, device=dev)
@@ -173,7 +175,7 @@ def discounted_returns(act: Callable, env, gamma: float, seed: int | list[int]) 
         running &= ~(terminated | truncated)
         if t + 1 < env.horizon and not bool(running.any()):
             break
-        index, is_init = env.observation_index(), torch.zeros_like(is_init)
+        index, is_init = env.observation() if continuous else env.observation_index(), torch.zeros_like(is_init)
     return disc
 
 

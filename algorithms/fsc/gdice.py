@@ -366,8 +366,9 @@ class GDice(Algorithm):
     def check_env(cls, info: EnvInfo) -> None:
         if info.obs_cardinality is None:
             raise ConfigError(f"algo={cls.name} samples controllers over observation indices and needs discrete "
-                              f"observations, but env={info.name} has continuous {info.obs_dim}-dimensional ones "
-                              f"and DecTL has no discretization of them.")
+                              f"observations, but env={info.name} has continuous {info.obs_dim}-dimensional ones: "
+                              f"grid them with env.discretize=d where the domain offers it, or search controllers "
+                              f"over them with algo=epscko.")
         super().check_env(info)
 
 

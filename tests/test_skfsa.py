@@ -1,0 +1,186 @@
+"""SK-FSA controllers and their weighted kernel logistic regression (docs/SPEC.md §3.10): the KLR gradient, the
+bundle weights, the reduction to G-DICE's weighted per-observation MLE, the simplex, and the executor."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+import torch
+
+from algorithms.fsc.epscko import point_weights, stack
+from algorithms.fsc.skfsa import (
+    SKFSA,
+    SKFSAPolicy,
+    batched_lbfgs,
+    bundle_weights,
+    fit_klr,
+    klr_gradient,
+    klr_objective,
+    rbf,
+)
+
+f64 = torch.float64
+
+
+def test_klr_gradient_is_autograd_of_the_weighted_log_likelihood():
+    g = torch.Generator().manual_seed(0)
+    P, Q, J, M, N = 3, 4, 7, 6, 5
+    K = torch.rand(P, J, M, generator=g, dtype=f64)
+    y = torch.randint(0, N, (P, J), generator=g)
+    c = torch.rand(P, Q, J, generator=g, dtype=f64)
+    W = torch.randn(P, Q, M, N, generator=g, dtype=f64, requires_grad=True)
+    (auto,) = torch.autograd.grad(klr_objective(W, K, y, c, 0.3).sum(), W)
+    assert torch.allclose(klr_gradient(W.detach(), K, y, c, 0.3), auto, atol=1e-12)
+
+
+def test_the_fit_reaches_the_maximum_of_every_problem_and_a_problem_does_not_depend_on_its_batch_mates():
+    g = torch.Generator().manual_seed(1)
+    P, Q, M, N = 4, 3, 8, 4
+    x = torch.rand(P, M, 2, generator=g, dtype=f64)
+    K = rbf(x, x, 0.4)
+    y = torch.randint(0, N, (P, M), generator=g)
+    c = torch.rand(P, Q, M, generator=g, dtype=f64)
+    W = fit_klr(K, y, c, N, l2=0.05, iterations=200)
+    assert klr_gradient(W, K, y, c, 0.05).abs().max() < 1e-6
+    alone = fit_klr(K[2:3], y[2:3], c[2:3], N, l2=0.05, iterations=200)
+    assert torch.allclose(alone, W[2:3], atol=1e-7)
+
+
+def test_batched_lbfgs_minimizes_independent_quadratics():
+    A = torch.stack([torch.diag(torch.tensor([1.0, 10.0, 100.0], dtype=f64)),
+                     torch.tensor([[2.0, 0.5, 0.0], [0.5, 1.0, 0.2], [0.0, 0.2, 3.0]], dtype=f64)])
+    b = torch.tensor([[1.0, -2.0, 3.0], [0.5, 0.5, -1.0]], dtype=f64)
+
+    def fg(x):
+        Ax = torch.einsum("rij,rj->ri", A, x)
+        return 0.5 * (x * Ax).sum(-1) - (b * x).sum(-1), Ax - b
+
+    x = batched_lbfgs(fg, torch.zeros(2, 3, dtype=f64), iterations=100, tol=1e-10)
+    assert torch.allclose(x, torch.linalg.solve(A, b), atol=1e-8)
+
+
+def test_bundle_weights_sum_to_one_and_are_repeated_smoothing_of_disjoint_one_hot_bundles():
+    alpha, L, N = 0.3, 5, 6
+    w = bundle_weights(L, alpha)
+    assert math.isclose(float(w.sum()), 1.0, abs_tol=1e-12)
+    assert torch.allclose(w, torch.tensor([0.7**4, 0.3 * 0.7**3, 0.3 * 0.7**2, 0.3 * 0.7, 0.3], dtype=f64))
+    bundles = torch.nn.functional.one_hot(torch.arange(L), N).double()  # bundle b: all its mass on node b
+    theta = bundles[0]
+    for b in range(1, L):
+        theta = alpha * bundles[b] + (1 - alpha) * theta
+    assert torch.allclose(theta, (w.unsqueeze(-1) * bundles).sum(0))
+    assert bundle_weights(1, alpha).tolist() == [1.0]
+
+
+def test_klr_with_an_indicator_kernel_and_no_l2_is_the_weighted_per_observation_mle_of_gdice():
+    """One-hot observations, a kernel that is 1 on equal observations and 0 otherwise, λ = 0: each observation's
+    fitted distribution over next nodes is the weighted frequency of the next nodes taken on it."""
+    g = torch.Generator().manual_seed(2)
+    O, N, J = 3, 3, 60
+    seen = torch.arange(J) % O
+    obs = torch.nn.functional.one_hot(seen, O).double().unsqueeze(0)
+    K = rbf(obs, obs, 1e-3)  # exp(−1/(2·10⁻⁶)) = 0 off the diagonal blocks
+    assert set(K.unique().tolist()) == {0.0, 1.0}
+    y = torch.cat([torch.arange(N).repeat(O), torch.randint(0, N, (J - N * O,), generator=g)]).unsqueeze(0)
+    c = torch.rand(1, 1, J, generator=g, dtype=f64) + 0.1  # every (observation, next node) has weight
+    W = fit_klr(K, y, c, N, l2=0.0, iterations=500, tol=1e-11)
+    fitted = torch.softmax(torch.einsum("pjm,pqmn->pqjn", K, W), -1)[0, 0]  # [J, N]
+    for o in range(O):
+        mine = seen == o
+        mle = torch.zeros(N, dtype=f64).index_add_(0, y[0, mine], c[0, 0, mine]) / c[0, 0, mine].sum()
+        assert torch.allclose(fitted[mine], mle.expand(int(mine.sum()), N), atol=1e-6)
+
+
+def test_point_weights_make_a_nodes_fit_the_bundle_weighted_mean_of_each_bundles_frequencies():
+    """Bundle b's transitions from node q share w_b equally: a node's weighted frequencies are Σ_b w_b·freq_b
+    (over the bundles holding transitions from q, renormalized), as repeated smoothing of the bundles gives."""
+    start = torch.tensor([0, 0, 0, 1, 0, 0, 1, 1])
+    bundle = torch.tensor([0, 0, 0, 0, 1, 1, 2, 2])
+    mask = torch.tensor([True] * 7 + [False])
+    w = bundle_weights(3, 0.4)
+    c = point_weights(start, bundle, mask, w, nodes=2)
+    assert torch.allclose(c[0], torch.tensor([w[0] / 3] * 3 + [0] + [w[1] / 2] * 2 + [0, 0], dtype=f64))
+    assert torch.allclose(c[1], torch.tensor([0, 0, 0, w[0], 0, 0, w[2], 0], dtype=f64))
+    assert math.isclose(float(c[0].sum()), float(w[0] + w[1]))
+
+
+def test_all_zero_weights_give_uniform_transitions_and_outputs_stay_on_the_simplex():
+    g = torch.Generator().manual_seed(3)
+    x = torch.rand(2, 10, 2, generator=g, dtype=f64)
+    K = rbf(x, x, 0.5)
+    y = torch.randint(0, 4, (2, 10), generator=g)
+    W = fit_klr(K, y, torch.zeros(2, 4, 10, dtype=f64), 4, l2=0.1)
+    assert W.abs().max() == 0
+    fsc = SKFSA.uniform(2, (3, 2), 4, 2, 0.5)
+    fsc = SKFSA(fsc.act[:, :1], x.unsqueeze(1), torch.ones(2, 1, 10, dtype=torch.bool),
+                torch.randn(2, 1, 4, 10, 4, generator=g, dtype=f64) * 5, torch.tensor([[[0.0, 0.2, 0.5, 1.0]]] * 2,
+                                                                                       dtype=f64), 0.5)
+    rows = fsc.transitions(torch.rand(2, 7, 1, 2, generator=g, dtype=f64) * 3)
+    assert (rows >= 0).all() and torch.allclose(rows.sum(-1), torch.ones_like(rows[..., 0]))
+    assert torch.allclose(rows[..., 3, :], torch.full_like(rows[..., 3, :], 0.25))  # ε = 1: uniform
+    zero = SKFSA(fsc.act, fsc.basis, fsc.basis_mask, torch.zeros_like(fsc.weights), torch.zeros_like(fsc.mix), 0.5)
+    assert torch.allclose(zero.transitions(torch.rand(2, 3, 1, 2, generator=g, dtype=f64)), torch.full((2, 3, 1, 4, 4),
+                                                                                                        0.25, dtype=f64))
+
+
+def test_entropy_of_uniform_controllers_is_one_and_of_a_peaked_transition_below():
+    fsc = SKFSA.uniform(1, (4, 2), 3, 2, 0.3)
+    h_act, h_next = fsc.entropies()
+    assert torch.allclose(h_act, torch.ones_like(h_act)) and torch.allclose(h_next, torch.ones_like(h_next))
+    basis = torch.tensor([[[[1.0, 1.0], [2.0, 2.0]]] * 2], dtype=f64)
+    W = torch.zeros(1, 2, 3, 2, 3, dtype=f64)
+    W[0, :, 1, :, 2] = 50.0  # node 1 always moves to node 2 near its kernel points
+    peaked = SKFSA(fsc.act, basis, torch.ones(1, 2, 2, dtype=torch.bool), W, torch.zeros(1, 2, 3, dtype=f64), 0.3)
+    h_next = peaked.entropies()[1]
+    assert h_next[0, :, 1].max() < 0.05 and torch.allclose(h_next[0, :, 0], torch.ones(2, dtype=f64))
+
+
+def test_the_executor_moves_only_the_agents_that_decide_and_records_their_decisions():
+    g = torch.Generator().manual_seed(4)
+    S, B, n, N = 2, 3, 2, 3
+    fsc = SKFSA.uniform(S, (2, 2), N, 2, 0.5)
+    fsc.act = torch.tensor([[1.0, 0.0], [0.0, 1.0], [1.0, 0.0]], dtype=f64).expand(S, n, N, 2).clone()
+    policy = SKFSAPolicy(fsc, S * B, [torch.Generator().manual_seed(s) for s in (5, 6)], record=4)
+    obs = torch.rand(S * B, n, 2, generator=g, dtype=f64)
+    first = policy.act(obs, torch.ones(S * B, dtype=torch.bool), torch.ones(S * B, n, dtype=torch.bool))
+    assert (first == 0).all() and (policy.node == 0).all()  # node 0 acts 0
+    decide = torch.zeros(S * B, n, dtype=torch.bool)
+    decide[:, 1] = True
+    for _ in range(5):
+        nodes_before = policy.node.clone()
+        actions = policy.act(obs, torch.zeros(S * B, dtype=torch.bool), decide)
+        assert (policy.node[..., 0] == nodes_before[..., 0]).all() and (actions[:, 0] == 0).all()
+        assert (actions.view(S, B, n)[..., 1] == fsc.act[0, 1, policy.node[..., 1]].argmax(-1)).all()
+    rec = policy.record
+    assert rec.count[..., 0].eq(1).all() and rec.count[..., 1].eq(4).all()  # the record holds 4 decisions
+    assert rec.start[..., 0].eq(-1).all() and rec.valid[..., 1, :].all() and not rec.valid[..., 0, 1:].any()
+    assert (rec.end[..., 1, :-1] == rec.start[..., 1, 1:]).all()  # a decision leaves the node the last entered
+
+
+def test_a_runs_draws_do_not_depend_on_the_runs_batched_beside_it():
+    g = torch.Generator().manual_seed(7)
+    fscs = []
+    for s in range(2):
+        base = SKFSA.uniform(1, (3, 3), 3, 2, 0.5)
+        M = 4 + 2 * s
+        fscs.append(SKFSA(torch.softmax(torch.randn(1, 2, 3, 3, generator=g, dtype=f64), -1),
+                          torch.rand(1, 2, M, 2, generator=g, dtype=f64), torch.ones(1, 2, M, dtype=torch.bool),
+                          torch.randn(1, 2, 3, M, 3, generator=g, dtype=f64), base.mix, 0.5))
+    obs = torch.rand(6, 4, 2, 2, generator=g, dtype=f64)
+    both = SKFSAPolicy(stack(fscs), 8, [torch.Generator().manual_seed(s) for s in (1, 2)])
+    alone = SKFSAPolicy(fscs[1], 4, [torch.Generator().manual_seed(2)])
+    for t in range(6):
+        init = torch.full((8,), t == 0)
+        a = both.act(torch.cat([obs[t], obs[t]]), init, torch.ones(8, 2, dtype=torch.bool))
+        b = alone.act(obs[t], init[:4], torch.ones(4, 2, dtype=torch.bool))
+        assert torch.equal(a[4:], b)
+
+
+@pytest.mark.parametrize("sigma", [0.0, -1.0])
+def test_a_kernel_radius_that_is_not_positive_is_refused(sigma):
+    from algorithms import algo_config
+    from dectl.schema import ConfigError
+
+    with pytest.raises(ConfigError, match="sigma"):
+        algo_config({"name": "epscko", "sigma": sigma})
