@@ -15,6 +15,7 @@ probing attribute names, so a domain learns here what implementing a method unlo
 | :class:`RendersFrames` | ``render_frame(episode)`` | ``experiments/evaluate.py --video`` |
 | :class:`RestartsEpisodes` | ``restart_episodes(salt)`` | resume of a simulator whose episodes cannot be checkpointed |
 | :class:`HasExplicitModel` | ``model()`` | exact evaluation of finite-state controllers (docs/SPEC.md §3.7) |
+| :class:`BoundedObservations` | ``observation_bounds()`` | a grid over the observations (``envs/discretize.py``), the PettingZoo view's box |
 
 Each check is structural (``runtime_checkable``: the names exist), as duck typing was; the protocol is the
 documentation of the signature.
@@ -100,4 +101,4 @@ class HasExplicitModel(Protocol):
 @runtime_checkable
 class BoundedObservations(Protocol):
     def observation_bounds(self) -> tuple[torch.Tensor, torch.Tensor]:
-        """The box (low [obs_dim], high [obs_dim]) every continuous observation lies in."""
+        """(low [obs_dim], high [obs_dim]): the box every observation lies in."""
