@@ -55,14 +55,17 @@ class EpsckoConfig:
     iterations: int = param(100, "iterations (N_k)", ge=1)
     samples: int = param(200, "episodes of the current controller per iteration (N_s; DecTL's)", ge=1)
     elites: int = param(10, "best episodes pushed as one bundle (N_b; DecTL's)", ge=1)
+    threshold: str = param("worst_elite", "worst_elite: only episodes at least the last iteration's worst elite "
+                                          "may be elites (G-DICE's rule); none: the N_b best of every iteration",
+                           choices=("worst_elite", "none"))
     queue: int = param(5, "bundles each agent's transition data keeps (N_KLR; DecTL's)", ge=1)
     alpha: float = param(0.2, "learning rate α: the bundles' weights and the macro-action update (DecTL's)",
                          gt=0.0, le=1.0)
     sigma: float = param(0.5, "RBF kernel radius σ, in observation units (DecTL's)", gt=0.0)
     l2: float = param(1e-3, "L2 weight λ of the KLR fit (DecTL's)", ge=0.0)
-    max_basis: int = param(512, "kernel points per agent at most (a random subset of the queue beyond; DecTL's)",
+    max_basis: int = param(256, "kernel points per agent at most (a random subset of the queue beyond; DecTL's)",
                            ge=1)
-    fit_iterations: int = param(60, "L-BFGS iterations of one KLR fit", ge=1)
+    fit_iterations: int = param(40, "L-BFGS iterations of one KLR fit", ge=1)
     inject: str = param("maxent", "none, or maxent: maximal entropy injection once converged (thesis eq. 4-10)",
                         choices=("none", "maxent"))
     inject_rate: float = param(0.03, "α_EI: the uniform distribution's share per injection", ge=0.0, lt=1.0)
@@ -270,7 +273,8 @@ class EpsckoProcedure(Procedure):
         for s in improved.nonzero().view(-1).tolist():
             self.best_fsc[s] = self.fsc.select(torch.tensor([s]))
         self.best = torch.where(improved, value, self.best)
-        order, is_elite = select_elites(values, self.worst, cfg.elites)
+        floor = self.worst if cfg.threshold == "worst_elite" else torch.full_like(self.worst, -math.inf)
+        order, is_elite = select_elites(values, floor, cfg.elites)
         elite_values = values.gather(1, order)
         has = is_elite.any(1)
         lowest = torch.where(is_elite, elite_values, torch.full_like(elite_values, math.inf)).min(1).values

@@ -59,15 +59,21 @@ def klr_gradient(W: torch.Tensor, K: torch.Tensor, targets: torch.Tensor, c: tor
 
 
 def fit_klr(K: torch.Tensor, targets: torch.Tensor, c: torch.Tensor, nodes: int, l2: float,
-            iterations: int = 100, tol: float = 1e-8) -> torch.Tensor:
+            iterations: int = 100, tol: float = 1e-7) -> torch.Tensor:
     """The maximizing W [P, Q, M, N] (from W = 0, the uniform transitions) of :func:`klr_objective`."""
     P, J, M = K.shape
     Q = c.shape[1]
     shape = (P, Q, M, nodes)
 
-    def loss_and_grad(x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    onehot = torch.nn.functional.one_hot(targets, nodes).to(K.dtype).unsqueeze(1)  # [P, 1, J, N]
+
+    def loss_and_grad(x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:  # both from one pass over the logits
         W = x.view(shape)
-        return -klr_objective(W, K, targets, c, l2).view(-1), -klr_gradient(W, K, targets, c, l2).reshape(P * Q, -1)
+        logp = torch.log_softmax(torch.einsum("pjm,pqmn->pqjn", K, W), -1)
+        objective = (c.unsqueeze(-1) * onehot * logp).sum((-2, -1)) - 0.5 * l2 * W.pow(2).sum((-2, -1))
+        residual = c.unsqueeze(-1) * (onehot - logp.exp())
+        grad = torch.einsum("pjm,pqjn->pqmn", K, residual) - l2 * W
+        return -objective.view(-1), -grad.reshape(P * Q, -1)
 
     x = torch.zeros(P * Q, M * nodes, dtype=K.dtype, device=K.device)
     if M == 0:
@@ -78,14 +84,15 @@ def fit_klr(K: torch.Tensor, targets: torch.Tensor, c: torch.Tensor, nodes: int,
 def batched_lbfgs(loss_and_grad, x: torch.Tensor, iterations: int, tol: float, history: int = 10) -> torch.Tensor:
     """Minimize R independent smooth functions at once: ``loss_and_grad(x [R, D]) -> (f [R], g [R, D])``. Each
     row has its own L-BFGS memory (``history`` pairs) and its own backtracking (Armijo) line search; a row stops
-    moving once its gradient's max-norm is at most ``tol``."""
+    once its gradient's max-norm is at most ``tol`` or its line search finds no decrease (rounding)."""
     R, D = x.shape
     f, g = loss_and_grad(x)
     S = torch.zeros(R, history, D, dtype=x.dtype, device=x.device)
     Y = torch.zeros_like(S)
     rho = torch.zeros(R, history, dtype=x.dtype, device=x.device)
+    stuck = torch.zeros(R, dtype=torch.bool, device=x.device)
     for _ in range(iterations):
-        active = g.abs().amax(-1) > tol
+        active = (g.abs().amax(-1) > tol) & ~stuck
         if not bool(active.any()):
             break
         q = g.clone()  # the two-loop recursion (empty pairs have rho = 0 and change nothing)
@@ -109,7 +116,7 @@ def batched_lbfgs(loss_and_grad, x: torch.Tensor, iterations: int, tol: float, h
         step = torch.where(first & active, 1.0 / g.abs().amax(-1).clamp(min=1.0), step)
         pending = active.clone()
         x_new, f_new, g_new = x, f, g
-        for _ in range(30):
+        for _ in range(20):
             trial = x + step.unsqueeze(-1) * direction
             f_trial, g_trial = loss_and_grad(trial)
             ok = pending & (f_trial <= f + 1e-4 * step * slope)
@@ -121,6 +128,7 @@ def batched_lbfgs(loss_and_grad, x: torch.Tensor, iterations: int, tol: float, h
                 break
             step = torch.where(pending, step * 0.5, step)
         moved = active & ~pending
+        stuck = stuck | pending
         s, y = x_new - x, g_new - g
         sy = (s * y).sum(-1)
         keep = moved & (sy > 1e-12)
