@@ -28,6 +28,7 @@ from envs.goal_games import GoalGameEnv, HallwayConfig, RoomConfig
 from envs.highway import DrivingBatch, HighwayConfig, IntersectionConfig
 from envs.multitask import MultitaskConfig, MultitaskEnv, check_multitask
 from envs.namo import NamoConfig, NamoEnv
+from envs.nuclear import NuclearConfig, NuclearEnv
 from envs.pettingzoo_view import DecPOMDPParallelEnv
 from envs.quadrotor import QuadrotorConfig, QuadrotorEnv
 from envs.repeated_game import RepeatedGameConfig, RepeatedGameEnv
@@ -78,6 +79,7 @@ ENVS: dict[str, EnvSpec] = {spec.name: spec for spec in (
     EnvSpec("recycling", RecyclingConfig, ExplicitDecPOMDP),
     EnvSpec("dpomdp", DpomdpConfig, ExplicitDecPOMDP),
     EnvSpec("namo", NamoConfig, NamoEnv),
+    EnvSpec("nuclear", NuclearConfig, NuclearEnv),
     EnvSpec("classifier_streams", ClassifierStreamsConfig, ClassifierStreamsEnv),
     EnvSpec("multitask", MultitaskConfig, MultitaskEnv, factory=family_env),
     EnvSpec("pettingzoo", PettingZooConfig, PettingZooBatch, factory=make_external, native=False,

@@ -15,6 +15,7 @@ probing attribute names, so a domain learns here what implementing a method unlo
 | :class:`RendersFrames` | ``render_frame(episode)`` | ``experiments/evaluate.py --video`` |
 | :class:`RestartsEpisodes` | ``restart_episodes(salt)`` | resume of a simulator whose episodes cannot be checkpointed |
 | :class:`HasExplicitModel` | ``model()`` | exact evaluation of finite-state controllers (docs/SPEC.md §3.7) |
+| :class:`BoundedObservations` | ``observation_bounds()`` | a grid over the observations (``envs/discretize.py``), the PettingZoo view's box |
 
 Each check is structural (``runtime_checkable``: the names exist), as duck typing was; the protocol is the
 documentation of the signature.
@@ -95,3 +96,9 @@ class RestartsEpisodes(Protocol):
 class HasExplicitModel(Protocol):
     def model(self) -> Any:
         """The domain's tensors (initial belief, transition, observation and reward functions)."""
+
+
+@runtime_checkable
+class BoundedObservations(Protocol):
+    def observation_bounds(self) -> tuple[torch.Tensor, torch.Tensor]:
+        """(low [obs_dim], high [obs_dim]): the box every observation lies in."""

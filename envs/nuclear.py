@@ -1,0 +1,189 @@
+"""Nuclear contamination with asynchronous macro-actions (``env=nuclear``, docs/SPEC.md §2.10) — a Dec-POSMDP with
+continuous observations, stepped per primitive time step.
+
+From the thesis (ch. 4) and its ICRA 2017 paper: n = 3 robots; four macro-actions, ``navigate_base``,
+``navigate_waste``, ``correct_position``, ``collect``; after each macro-action a robot observes a noisy (x, y) of
+itself; durations are random with means between 1 and 4 time steps; every macro-action fails with probability 0.3;
+robots start at the base B; ``navigate_base`` ends at a random point of B, ``navigate_waste`` at a random point of two
+large waste regions L, which hold the small regions S where collection is possible (elsewhere it wastes time);
+``correct_position`` re-samples the position inside S; a robot carrying waste must deposit it at the base before it
+collects again; +1 per collection, γ = 0.9, horizon 40. The geometry is read off the paper's figure (observation
+square [0, 5]²; B the disc of radius 0.4 at (0.5, 0.5); L the discs of radius 1.5 at (1.5, 3.5) and (3.5, 1.5); S
+the discs of radius 0.55 with the same centres).
+
+DecTL's where the paper is silent: ``navigate_base`` lands uniformly in B's area and deposits (carrying ← false);
+``navigate_waste`` lands uniformly in one of the two L discs, each with probability ½; ``correct_position`` lands
+uniformly in the S of the L disc the robot is in (the nearer centre's where the two L discs overlap) and does nothing
+outside L; ``collect`` succeeds when the robot is inside an S disc and carries nothing (carrying ← true, the team
+gets +1 at the step it completes). A failed macro-action spends its time and changes nothing. A macro-action of mean
+m lasts 1 + Binomial(k, (m − 1)/k) steps, k = ⌈2(m − 1)⌉ (mean m, between 1 and 1 + k; for a half-integer m the
+binomial's p is ½); ``fixed_durations`` makes it last round(m). Duration and failure are drawn when the macro-action
+starts, the landing point and the observation noise when it ends. An observation is the true position plus
+N(0, σ²) per coordinate, clipped to the square, held between the robot's decisions.
+
+Stepping: one step is one primitive time step. The robots whose macro-action ended at the last step (all of them
+after a reset) are the ones :meth:`NuclearEnv.decisions` flags; a step starts the given macro-action for them and
+ignores the others' actions, whose macro-actions go on. The team reward of a step is the number of collections that
+completed at it, so the standard per-step discount γᵗ is the Dec-POSMDP's; episodes are cut at the horizon (no
+termination). ``success`` marks a step with a collection.
+
+``discretize`` = d ≥ 1 gives the observation index of a uniform d × d grid over the square (``envs/discretize.py``)
+for the discrete-observation methods; the float observation stays the continuous (x, y).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import torch
+
+from dectl.schema import param, prob
+from envs.base import BatchedDecPOMDP
+from envs.discretize import grid_index
+
+NAVIGATE_BASE, NAVIGATE_WASTE, CORRECT_POSITION, COLLECT = range(4)
+ACTIONS = ("navigate_base", "navigate_waste", "correct_position", "collect")
+SIZE = 5.0
+"""The observation square is [0, SIZE]²."""
+BASE, BASE_RADIUS = (0.5, 0.5), 0.4
+WASTE = ((1.5, 3.5), (3.5, 1.5))
+"""Centres of the two waste regions (L and S discs)."""
+LARGE_RADIUS, SMALL_RADIUS = 1.5, 0.55
+
+_FAIL, _SITE, _RADIUS, _ANGLE, _NOISE_R, _NOISE_A, _DURATION = range(7)
+"""Columns of a step's uniform draws per robot (the duration's Bernoulli trials last)."""
+
+
+@dataclass
+class NuclearConfig:
+    """Nuclear contamination with asynchronous macro-actions (docs/SPEC.md §2.10)."""
+
+    name: str = param("nuclear", "environment name")
+    agents: int = param(3, "number of robots", ge=1)
+    horizon: int = param(40, "primitive time steps before the episode is cut", ge=1)
+    gamma: float = param(0.9, "discount per primitive time step", gt=0.0, le=1.0)
+    failure: float = prob(0.3, "probability that a macro-action fails (spends its time, changes nothing)")
+    obs_noise: float = param(0.15, "standard deviation of each observed coordinate (DecTL's; the paper is silent)",
+                             ge=0.0)
+    navigate_base_time: float = param(3.0, "mean steps of navigate_base", ge=1.0, le=20.0)
+    navigate_waste_time: float = param(3.0, "mean steps of navigate_waste", ge=1.0, le=20.0)
+    correct_time: float = param(1.0, "mean steps of correct_position", ge=1.0, le=20.0)
+    collect_time: float = param(2.0, "mean steps of collect", ge=1.0, le=20.0)
+    fixed_durations: bool = param(False, "every macro-action lasts round(mean) steps (a deterministic control)")
+    discretize: int = param(0, "observation index of a uniform d × d grid over the square (0: continuous, index 0)",
+                            ge=0)
+
+
+class NuclearEnv(BatchedDecPOMDP):
+    """B episodes of the nuclear contamination domain (module docstring)."""
+
+    asynchronous = True
+
+    def __init__(self, config: NuclearConfig, num_envs: int = 1, device="cpu", seed=None):
+        self.config, self.name = config, config.name
+        dev = torch.device(device)
+        B, n = num_envs, config.agents
+        means = torch.tensor([config.navigate_base_time, config.navigate_waste_time, config.correct_time,
+                              config.collect_time], dtype=torch.float64)
+        if config.fixed_durations:
+            self.base_steps = (means + 0.5).floor().long().clamp(min=1).to(dev)
+            self.trials = torch.zeros(4, dtype=torch.long, device=dev)
+        else:
+            self.base_steps = torch.ones(4, dtype=torch.long, device=dev)
+            self.trials = torch.ceil(2 * (means - 1) - 1e-9).clamp(min=0).long().to(dev)
+        self.success_p = ((means - 1) / self.trials.cpu().clamp(min=1)).float().to(dev)
+        self.max_trials = int(self.trials.max())
+        self.centres = torch.tensor([BASE, *WASTE], device=dev)  # [3, 2]: B, L₀/S₀, L₁/S₁
+        self.radii = torch.tensor([BASE_RADIUS, LARGE_RADIUS, SMALL_RADIUS, 0.0], device=dev)  # by macro-action
+        self.low, self.high = torch.zeros(2, device=dev), torch.full((2,), SIZE, device=dev)
+        self.position = torch.zeros(B, n, 2, device=dev)
+        self.carrying = torch.zeros(B, n, dtype=torch.bool, device=dev)
+        self.macro_action = torch.zeros(B, n, dtype=torch.long, device=dev)
+        self.remaining = torch.zeros(B, n, dtype=torch.long, device=dev)
+        self.fails = torch.zeros(B, n, dtype=torch.bool, device=dev)
+        self.seen = torch.zeros(B, n, 2, device=dev)
+        self.decide = torch.ones(B, n, dtype=torch.bool, device=dev)
+        d = config.discretize
+        super().__init__(n_agents=n, n_actions=(4,) * n, obs_dim=2, obs_cardinality=d * d if d else None,
+                         horizon=config.horizon, gamma=config.gamma, num_envs=num_envs, device=dev, seed=seed)
+
+    def state_tensors(self):
+        return {"t": self.t, "position": self.position, "carrying": self.carrying, "macro_action": self.macro_action,
+                "remaining": self.remaining, "fails": self.fails, "seen": self.seen, "decide": self.decide}
+
+    def observation_bounds(self) -> tuple[torch.Tensor, torch.Tensor]:
+        return self.low.clone(), self.high.clone()
+
+    def decisions(self) -> torch.Tensor:
+        return self.decide.clone()
+
+    def _disc_points(self, centre: torch.Tensor, radius: torch.Tensor, u_r: torch.Tensor, u_a: torch.Tensor):
+        """Uniform points of discs (centre [..., 2], radius [...]) from two uniforms each."""
+        r, a = radius * u_r.sqrt(), (2 * math.pi) * u_a
+        return centre + torch.stack([r * a.cos(), r * a.sin()], -1)
+
+    def _noisy(self, position: torch.Tensor, u_r: torch.Tensor, u_a: torch.Tensor) -> torch.Tensor:
+        """The observed position: Gaussian noise (Box–Muller from two uniforms), clipped to the square."""
+        r, a = self.config.obs_noise * (-2 * torch.log1p(-u_r)).sqrt(), (2 * math.pi) * u_a
+        return (position + torch.stack([r * a.cos(), r * a.sin()], -1)).clamp_(0.0, SIZE)
+
+    def _init_state(self, idx):
+        rows = slice(None) if idx is None else idx
+        k = self.batch_size[0] if idx is None else idx.numel()
+        u = self.rand(k, self.n_agents, 4, rows=idx)
+        position = self._disc_points(self.centres[0], self.radii[NAVIGATE_BASE], u[..., 0], u[..., 1])
+        self.position[rows] = position
+        self.seen[rows] = self._noisy(position, u[..., 2], u[..., 3])
+        self.carrying[rows] = False
+        self.macro_action[rows] = NAVIGATE_BASE
+        self.remaining[rows] = 0
+        self.fails[rows] = False
+        self.decide[rows] = True
+
+    def _transition(self, action):
+        B, n = self.batch_size[0], self.n_agents
+        u = self.rand(B, n, _DURATION + self.max_trials)
+        start = self.decide
+        chosen = action.to(torch.long)
+        steps = self.base_steps[chosen]
+        if self.max_trials:
+            trials = torch.arange(self.max_trials, device=self.device)
+            hits = (u[..., _DURATION:] < self.success_p[chosen].unsqueeze(-1)) & \
+                (trials < self.trials[chosen].unsqueeze(-1))
+            steps = steps + hits.sum(-1)
+        self.macro_action = torch.where(start, chosen, self.macro_action)
+        self.remaining = torch.where(start, steps, self.remaining) - 1
+        self.fails = torch.where(start, u[..., _FAIL] < self.config.failure, self.fails)
+        ends = self.remaining == 0
+        works = ends & ~self.fails
+        ma = self.macro_action
+        # where each robot is: the nearer waste centre, and whether it is inside that L (S) disc
+        offset = self.position.unsqueeze(-2) - self.centres[1:]  # [B, n, 2 sites, 2]
+        distance2 = (offset * offset).sum(-1)
+        near = (distance2[..., 1] < distance2[..., 0]).long()
+        nearest2 = distance2.min(-1).values
+        in_large, in_small = nearest2 <= LARGE_RADIUS**2, nearest2 <= SMALL_RADIUS**2
+        site = torch.where(ma == NAVIGATE_WASTE, (u[..., _SITE] < 0.5).long(), near) + 1
+        centre = torch.where((ma == NAVIGATE_BASE).unsqueeze(-1), self.centres[0], self.centres[site])
+        landing = self._disc_points(centre, self.radii[ma], u[..., _RADIUS], u[..., _ANGLE])
+        moves = works & ((ma == NAVIGATE_BASE) | (ma == NAVIGATE_WASTE) | ((ma == CORRECT_POSITION) & in_large))
+        self.position = torch.where(moves.unsqueeze(-1), landing, self.position)
+        collected = works & (ma == COLLECT) & in_small & ~self.carrying
+        self.carrying = (self.carrying | collected) & ~(works & (ma == NAVIGATE_BASE))
+        self.seen = torch.where(ends.unsqueeze(-1), self._noisy(self.position, u[..., _NOISE_R], u[..., _NOISE_A]),
+                                self.seen)
+        self.decide = ends
+        count = collected.sum(-1)
+        return count.float(), torch.zeros(B, dtype=torch.bool, device=self.device), count > 0
+
+    def observation_index(self):
+        d = self.config.discretize
+        if d == 0:
+            return torch.zeros(self.seen.shape[:2], dtype=torch.long, device=self.device)
+        return grid_index(self.seen, self.low, self.high, d)
+
+    def _observe(self, idx=None):
+        if idx is None:
+            return self.seen.clone(), self.observation_index()
+        return self.seen[idx], self.observation_index()[idx]
