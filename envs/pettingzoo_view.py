@@ -16,6 +16,7 @@ from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
 from envs.base import GROUP, BatchedDecPOMDP
+from envs.capabilities import BoundedObservations
 
 
 class DecPOMDPParallelEnv(ParallelEnv):
@@ -34,6 +35,9 @@ class DecPOMDPParallelEnv(ParallelEnv):
 
     @functools.cache  # noqa: B019 - PettingZoo requires the same space object per agent
     def observation_space(self, agent: str) -> spaces.Space:
+        if isinstance(self.env, BoundedObservations):
+            low, high = (bound.cpu().numpy().astype(np.float32) for bound in self.env.observation_bounds())
+            return spaces.Box(low, high, dtype=np.float32)
         return spaces.Box(-1.0, 1.0, shape=(self.env.info.obs_dim,), dtype=np.float32)
 
     @functools.cache  # noqa: B019
