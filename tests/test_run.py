@@ -45,6 +45,9 @@ DRIVING_ALGOS = ("random", "iql", "dec_hdrqn")
 DRIVING_BUDGET = {"frames": 64, "eval_every": 32, "eval_episodes": 2, "checkpoint_every": 32}  # a simulator's pace
 # a family of two 3×3 MAST tasks (walls, torus): the simultaneous learners and distillation run on it
 MULTITASK = {"name": "multitask", "tasks": [{"name": "mast", "grid": 3}, {"name": "mast", "grid": 3, "wrap": True}]}
+# the continuous nuclear domain through a 3 × 3 grid index, for the discrete-observation methods
+NUCLEAR_GRID = {"name": "nuclear", "discretize": 3}
+NUCLEAR_GRID_ALGOS = ("iql", "gdice", "mc_search")
 ENVS = [env_test_config(n) for n in env_names(native=True) if n not in ("quadrotor", "multitask")] + [EXTERNAL,
                                                                                                    MULTITASK]
 # every heuristic runs on the teaching domain; each other grid domain runs one, a different one each
@@ -73,7 +76,8 @@ def _refusal(algo: str, env: dict) -> str | None:
     if algo in TABULAR_TEAMS and env["name"] == "classifier_streams":  # one observer by default
         return f"algo={algo} needs a team of at least 2 agents"
     tabular = ALGORITHMS[algo].needs_discrete_observations or algo in TABULAR_TEAMS  # teams: tabular by default
-    if tabular and env["name"] in ("pettingzoo", "highway", "intersection", "multitask", "classifier_streams"):
+    continuous = ("pettingzoo", "highway", "intersection", "multitask", "classifier_streams", "nuclear")
+    if tabular and env["name"] in continuous and not env.get("discretize"):
         return f"algo={algo} .*needs discrete observations"
     if algo == "distill" and env["name"] != "multitask":
         return "algo=distill distils a family of tasks"
@@ -87,6 +91,7 @@ def _runs_in_the_matrix(algo: str, env: dict) -> bool:
 
 
 PAIRS = ([pytest.param(a, e, id=f"{a}-{e['name']}") for a in ALGORITHMS for e in ENVS if _runs_in_the_matrix(a, e)]
+         + [pytest.param(a, NUCLEAR_GRID, id=f"{a}-nuclear_grid") for a in NUCLEAR_GRID_ALGOS]
          + [pytest.param(a, e, id=f"{a}-{e['name']}", marks=pytest.mark.slow)
             for a, e in [*((a, QUADROTOR) for a in QUADROTOR_ALGOS), *((a, e) for a in DRIVING_ALGOS for e in DRIVING)]])
 
