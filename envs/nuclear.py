@@ -52,7 +52,7 @@ WASTE = ((1.5, 3.5), (3.5, 1.5))
 LARGE_RADIUS, SMALL_RADIUS = 1.5, 0.55
 
 _FAIL, _SITE, _RADIUS, _ANGLE, _NOISE_R, _NOISE_A, _DURATION = range(7)
-"""Columns of a step's uniform draws per robot (the duration's Bernoulli trials last)."""
+"""The uniform draws of a step, [B, 7, n]: one of each per robot."""
 
 
 @dataclass
@@ -76,7 +76,8 @@ class NuclearConfig:
 
 
 class NuclearEnv(BatchedDecPOMDP):
-    """B episodes of the nuclear contamination domain (module docstring)."""
+    """B episodes of the nuclear contamination domain (module docstring). Coordinates are held as separate [B, n]
+    tensors (x, y; the observed ones likewise): elementwise work on them is several times faster than on [B, n, 2]."""
 
     asynchronous = True
 
@@ -88,29 +89,45 @@ class NuclearEnv(BatchedDecPOMDP):
                               config.collect_time], dtype=torch.float64)
         if config.fixed_durations:
             self.base_steps = (means + 0.5).floor().long().clamp(min=1).to(dev)
-            self.trials = torch.zeros(4, dtype=torch.long, device=dev)
-        else:
+            self.cdf = torch.ones(4, 0, device=dev)
+        else:  # 1 + Binomial(k, (m − 1)/k), drawn by inverting its CDF (cdf[a, j] = P(X ≤ j))
             self.base_steps = torch.ones(4, dtype=torch.long, device=dev)
-            self.trials = torch.ceil(2 * (means - 1) - 1e-9).clamp(min=0).long().to(dev)
-        self.success_p = ((means - 1) / self.trials.cpu().clamp(min=1)).float().to(dev)
-        self.max_trials = int(self.trials.max())
-        self.centres = torch.tensor([BASE, *WASTE], device=dev)  # [3, 2]: B, L₀/S₀, L₁/S₁
+            trials = torch.ceil(2 * (means - 1) - 1e-9).clamp(min=0).long()
+            p = (means - 1) / trials.clamp(min=1)
+            j = torch.arange(int(trials.max()), dtype=torch.float64)
+            pmf = [torch.distributions.Binomial(int(k), float(q)).log_prob(j.clamp(max=int(k))).exp()
+                   if k else torch.zeros_like(j) for k, q in zip(trials, p, strict=True)]
+            cdf = torch.stack(pmf).cumsum(-1)
+            cdf[trials.unsqueeze(-1) <= j] = 1.0  # X ≤ k surely (no rounding past the last trial)
+            self.cdf = cdf.float().to(dev)
         self.radii = torch.tensor([BASE_RADIUS, LARGE_RADIUS, SMALL_RADIUS, 0.0], device=dev)  # by macro-action
         self.low, self.high = torch.zeros(2, device=dev), torch.full((2,), SIZE, device=dev)
-        self.position = torch.zeros(B, n, 2, device=dev)
+        self.x, self.y = torch.zeros(B, n, device=dev), torch.zeros(B, n, device=dev)
         self.carrying = torch.zeros(B, n, dtype=torch.bool, device=dev)
         self.macro_action = torch.zeros(B, n, dtype=torch.long, device=dev)
         self.remaining = torch.zeros(B, n, dtype=torch.long, device=dev)
         self.fails = torch.zeros(B, n, dtype=torch.bool, device=dev)
-        self.seen = torch.zeros(B, n, 2, device=dev)
+        self.seen_x, self.seen_y = torch.zeros(B, n, device=dev), torch.zeros(B, n, device=dev)
         self.decide = torch.ones(B, n, dtype=torch.bool, device=dev)
         d = config.discretize
         super().__init__(n_agents=n, n_actions=(4,) * n, obs_dim=2, obs_cardinality=d * d if d else None,
                          horizon=config.horizon, gamma=config.gamma, num_envs=num_envs, device=dev, seed=seed)
 
+    @property
+    def position(self) -> torch.Tensor:
+        """[B, n, 2] the robots' true positions (a copy)."""
+        return torch.stack([self.x, self.y], -1)
+
+    def place(self, position) -> None:
+        """Put the robots at ``position`` (broadcast to [B, n, 2]; scripted tests and replays)."""
+        position = torch.as_tensor(position, dtype=self.x.dtype, device=self.device).expand(*self.x.shape, 2)
+        self.x.copy_(position[..., 0])
+        self.y.copy_(position[..., 1])
+
     def state_tensors(self):
-        return {"t": self.t, "position": self.position, "carrying": self.carrying, "macro_action": self.macro_action,
-                "remaining": self.remaining, "fails": self.fails, "seen": self.seen, "decide": self.decide}
+        return {"t": self.t, "x": self.x, "y": self.y, "carrying": self.carrying, "macro_action": self.macro_action,
+                "remaining": self.remaining, "fails": self.fails, "seen_x": self.seen_x, "seen_y": self.seen_y,
+                "decide": self.decide}
 
     def observation_bounds(self) -> tuple[torch.Tensor, torch.Tensor]:
         return self.low.clone(), self.high.clone()
@@ -118,23 +135,24 @@ class NuclearEnv(BatchedDecPOMDP):
     def decisions(self) -> torch.Tensor:
         return self.decide.clone()
 
-    def _disc_points(self, centre: torch.Tensor, radius: torch.Tensor, u_r: torch.Tensor, u_a: torch.Tensor):
-        """Uniform points of discs (centre [..., 2], radius [...]) from two uniforms each."""
+    @staticmethod
+    def _disc_points(cx, cy, radius, u_r, u_a):
+        """Uniform points of discs (centre, radius) from two uniforms each."""
         r, a = radius * u_r.sqrt(), (2 * math.pi) * u_a
-        return centre + torch.stack([r * a.cos(), r * a.sin()], -1)
+        return cx + r * a.cos(), cy + r * a.sin()
 
-    def _noisy(self, position: torch.Tensor, u_r: torch.Tensor, u_a: torch.Tensor) -> torch.Tensor:
+    def _noisy(self, x, y, u_r, u_a):
         """The observed position: Gaussian noise (Box–Muller from two uniforms), clipped to the square."""
         r, a = self.config.obs_noise * (-2 * torch.log1p(-u_r)).sqrt(), (2 * math.pi) * u_a
-        return (position + torch.stack([r * a.cos(), r * a.sin()], -1)).clamp_(0.0, SIZE)
+        return (x + r * a.cos()).clamp_(0.0, SIZE), (y + r * a.sin()).clamp_(0.0, SIZE)
 
     def _init_state(self, idx):
         rows = slice(None) if idx is None else idx
         k = self.batch_size[0] if idx is None else idx.numel()
-        u = self.rand(k, self.n_agents, 4, rows=idx)
-        position = self._disc_points(self.centres[0], self.radii[NAVIGATE_BASE], u[..., 0], u[..., 1])
-        self.position[rows] = position
-        self.seen[rows] = self._noisy(position, u[..., 2], u[..., 3])
+        u = self.rand(k, 4, self.n_agents, rows=idx)
+        x, y = self._disc_points(BASE[0], BASE[1], BASE_RADIUS, u[:, 0], u[:, 1])
+        self.x[rows], self.y[rows] = x, y
+        self.seen_x[rows], self.seen_y[rows] = self._noisy(x, y, u[:, 2], u[:, 3])
         self.carrying[rows] = False
         self.macro_action[rows] = NAVIGATE_BASE
         self.remaining[rows] = 0
@@ -143,47 +161,49 @@ class NuclearEnv(BatchedDecPOMDP):
 
     def _transition(self, action):
         B, n = self.batch_size[0], self.n_agents
-        u = self.rand(B, n, _DURATION + self.max_trials)
+        u = self.rand(B, _DURATION + 1, n).transpose(0, 1).contiguous()  # per column a contiguous [B, n]
         start = self.decide
         chosen = action.to(torch.long)
         steps = self.base_steps[chosen]
-        if self.max_trials:
-            trials = torch.arange(self.max_trials, device=self.device)
-            hits = (u[..., _DURATION:] < self.success_p[chosen].unsqueeze(-1)) & \
-                (trials < self.trials[chosen].unsqueeze(-1))
-            steps = steps + hits.sum(-1)
-        self.macro_action = torch.where(start, chosen, self.macro_action)
+        if self.cdf.shape[1]:
+            steps = steps + (u[_DURATION].unsqueeze(-1) >= self.cdf[chosen]).sum(-1)
+        self.macro_action = ma = torch.where(start, chosen, self.macro_action)
         self.remaining = torch.where(start, steps, self.remaining) - 1
-        self.fails = torch.where(start, u[..., _FAIL] < self.config.failure, self.fails)
+        self.fails = torch.where(start, u[_FAIL] < self.config.failure, self.fails)
         ends = self.remaining == 0
         works = ends & ~self.fails
-        ma = self.macro_action
-        # where each robot is: the nearer waste centre, and whether it is inside that L (S) disc
-        offset = self.position.unsqueeze(-2) - self.centres[1:]  # [B, n, 2 sites, 2]
-        distance2 = (offset * offset).sum(-1)
-        near = (distance2[..., 1] < distance2[..., 0]).long()
-        nearest2 = distance2.min(-1).values
-        in_large, in_small = nearest2 <= LARGE_RADIUS**2, nearest2 <= SMALL_RADIUS**2
-        site = torch.where(ma == NAVIGATE_WASTE, (u[..., _SITE] < 0.5).long(), near) + 1
-        centre = torch.where((ma == NAVIGATE_BASE).unsqueeze(-1), self.centres[0], self.centres[site])
-        landing = self._disc_points(centre, self.radii[ma], u[..., _RADIUS], u[..., _ANGLE])
-        moves = works & ((ma == NAVIGATE_BASE) | (ma == NAVIGATE_WASTE) | ((ma == CORRECT_POSITION) & in_large))
-        self.position = torch.where(moves.unsqueeze(-1), landing, self.position)
+        x, y = self.x, self.y
+        (ax, ay), (bx, by) = WASTE
+        to_a, to_b = (x - ax) ** 2 + (y - ay) ** 2, (x - bx) ** 2 + (y - by) ** 2
+        near_b = to_b < to_a  # the nearer waste site (L and S discs)
+        nearest = torch.minimum(to_a, to_b)
+        in_large, in_small = nearest <= LARGE_RADIUS**2, nearest <= SMALL_RADIUS**2
+        base = ma == NAVIGATE_BASE
+        site_b = torch.where(ma == NAVIGATE_WASTE, u[_SITE] < 0.5, near_b)
+        cx = torch.where(base, BASE[0], torch.where(site_b, bx, ax))
+        cy = torch.where(base, BASE[1], torch.where(site_b, by, ay))
+        lx, ly = self._disc_points(cx, cy, self.radii[ma], u[_RADIUS], u[_ANGLE])
+        moves = works & ((ma <= NAVIGATE_WASTE) | ((ma == CORRECT_POSITION) & in_large))
+        self.x, self.y = torch.where(moves, lx, x), torch.where(moves, ly, y)
         collected = works & (ma == COLLECT) & in_small & ~self.carrying
-        self.carrying = (self.carrying | collected) & ~(works & (ma == NAVIGATE_BASE))
-        self.seen = torch.where(ends.unsqueeze(-1), self._noisy(self.position, u[..., _NOISE_R], u[..., _NOISE_A]),
-                                self.seen)
+        self.carrying = (self.carrying | collected) & ~(works & base)
+        sx, sy = self._noisy(self.x, self.y, u[_NOISE_R], u[_NOISE_A])
+        self.seen_x, self.seen_y = torch.where(ends, sx, self.seen_x), torch.where(ends, sy, self.seen_y)
         self.decide = ends
         count = collected.sum(-1)
         return count.float(), torch.zeros(B, dtype=torch.bool, device=self.device), count > 0
 
+    def observation(self):
+        return torch.stack([self.seen_x, self.seen_y], -1)
+
     def observation_index(self):
         d = self.config.discretize
         if d == 0:
-            return torch.zeros(self.seen.shape[:2], dtype=torch.long, device=self.device)
-        return grid_index(self.seen, self.low, self.high, d)
+            return torch.zeros(self.seen_x.shape, dtype=torch.long, device=self.device)
+        return grid_index(self.observation(), self.low, self.high, d)
 
     def _observe(self, idx=None):
-        if idx is None:
-            return self.seen.clone(), self.observation_index()
-        return self.seen[idx], self.observation_index()[idx]
+        obs = self.observation()
+        index = torch.zeros(obs.shape[:2], dtype=torch.long, device=self.device) if self.config.discretize == 0 \
+            else grid_index(obs, self.low, self.high, self.config.discretize)
+        return (obs, index) if idx is None else (obs[idx], index[idx])

@@ -39,7 +39,7 @@ def distance(points: torch.Tensor, centre) -> torch.Tensor:
 def test_collect_succeeds_only_inside_s_and_empty_handed():
     env = nuclear(**EXACT, agents=4)
     (cx, cy), (dx, dy) = WASTE
-    env.position[:] = torch.tensor([[cx + 0.54, cy], [cx + 0.56, cy], [dx, dy - 0.5], [dx, dy]])
+    env.place(torch.tensor([[cx + 0.54, cy], [cx + 0.56, cy], [dx, dy - 0.5], [dx, dy]]))
     env.carrying[:] = torch.tensor([False, False, False, True])
     rewards = [act(env, COLLECT), act(env, COLLECT)]  # collect lasts 2 steps
     assert rewards[0].tolist() == [0.0] * 4, "nothing before the macro-action ends"
@@ -53,7 +53,7 @@ def test_failure_rate_is_the_configured_probability():
     """correct_position (1 step) from inside L but outside S moves the robot into S unless it fails."""
     env = nuclear(num_envs=4000, seed=1)
     start = torch.tensor(WASTE[0]) + torch.tensor([1.0, 0.0])
-    env.position[:] = start
+    env.place(start)
     act(env, CORRECT_POSITION)
     failed = (env.position == start).all(-1)
     assert env.decisions().all()
@@ -63,14 +63,14 @@ def test_failure_rate_is_the_configured_probability():
     assert (distance(env.position[moved], WASTE[0]) <= domain.SMALL_RADIUS + 1e-5).all()
     for failure, rate in ((0.0, 0.0), (1.0, 1.0)):
         env = nuclear(num_envs=50, failure=failure)
-        env.position[:] = start
+        env.place(start)
         act(env, CORRECT_POSITION)
         assert (env.position == start).all(-1).float().mean().item() == rate
 
 
 def test_navigation_lands_in_its_region_and_the_base_deposits():
     env = nuclear(num_envs=2000, **EXACT)
-    env.position[:] = torch.tensor(WASTE[1])
+    env.place(torch.tensor(WASTE[1]))
     env.carrying[:] = True
     for _ in range(3):
         act(env, NAVIGATE_BASE)
@@ -89,7 +89,7 @@ def test_correct_position_lands_in_the_s_of_its_l_disc_and_does_nothing_elsewher
     env = nuclear(num_envs=500, agents=3, **EXACT)
     (ax, ay), (bx, by) = WASTE
     start = torch.tensor([[ax - 1.2, ay], [bx, by + 1.3], list(BASE)])
-    env.position[:] = start
+    env.place(start)
     act(env, CORRECT_POSITION)
     assert (distance(env.position[:, 0], WASTE[0]) <= domain.SMALL_RADIUS + 1e-5).all()
     assert (distance(env.position[:, 1], WASTE[1]) <= domain.SMALL_RADIUS + 1e-5).all()
@@ -99,14 +99,14 @@ def test_correct_position_lands_in_the_s_of_its_l_disc_and_does_nothing_elsewher
 def test_the_team_reward_counts_the_collections_completed_at_the_step():
     env = nuclear(num_envs=2, **EXACT)
     centre = torch.tensor(WASTE[0])
-    env.position[:] = torch.stack([centre, centre, centre + torch.tensor([0.0, 1.0])])
-    env.position[1, 2] = centre
+    away = centre + torch.tensor([0.0, 1.0])
+    env.place(torch.stack([torch.stack([centre, centre, away]), torch.stack([centre, centre, centre])]))
     assert act(env, COLLECT).tolist() == [0.0, 0.0]
     out = act(env, COLLECT)
     assert out.tolist() == [2.0, 3.0]
     # asynchronous: robots finishing at different steps are counted at their own steps
     env = nuclear(num_envs=1, **EXACT)
-    env.position[:] = centre
+    env.place(centre)
     assert act(env, [COLLECT, CORRECT_POSITION, NAVIGATE_BASE]).item() == 0.0  # robot 1 decides again
     assert act(env, [COLLECT, COLLECT, COLLECT]).item() == 1.0  # robot 0's collect ends; robot 1 starts one
     assert act(env, [COLLECT, COLLECT, COLLECT]).item() == 1.0  # robot 1's ends
@@ -152,7 +152,7 @@ def test_returns_are_discounted_per_primitive_step():
 def test_only_the_robots_whose_macro_action_ended_decide():
     env = nuclear(num_envs=2, agents=2, obs_noise=0.2, **EXACT)
     assert env.asynchronous and env.decisions().all()
-    env.position[:, 0] = torch.tensor(WASTE[0])
+    env.place(torch.stack([torch.tensor(WASTE[0]), env.position[0, 1]]))
     first = env.observation().clone()
     act(env, [NAVIGATE_BASE, CORRECT_POSITION])  # 3 steps and 1
     assert env.decisions().tolist() == [[False, True]] * 2
