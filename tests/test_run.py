@@ -65,12 +65,16 @@ SMOKE_ALGO["distill"] = {"store_episodes": 8, "specialist": {"name": "dec_hdrqn"
 # same 400 frames in a quarter of the steps
 SMOKE_ALGO["iql"] = {"num_envs": 4}
 SMOKE_ALGO.update({name: {"sessions": 4} for name in HEURISTICS})
-SEARCHES = ("gdice", "mc_search")
+SEARCHES = ("gdice", "mc_search", "epscko")
 SMOKE_ALGO.update({name: {**ALGORITHMS[name].smoke, "final_rollouts": 200} for name in SEARCHES})
 
 
 def _refusal(algo: str, env: dict) -> str | None:
     """The start-up error an algorithm × environment pair gets (None: it runs)."""
+    if algo == "epscko" and env["name"] in ("pettingzoo", "multitask"):
+        return "algo=epscko rolls its controllers out on DecTL's own batched domains"
+    if algo == "epscko" and env["name"] not in ("nuclear", "classifier_streams"):
+        return "algo=epscko learns controllers over continuous observations.* use algo=gdice"
     if algo == "hbni_filtering" and env["name"] != "classifier_streams":
         return "algo=hbni_filtering filters classifier output streams and needs env=classifier_streams"
     if algo in TABULAR_TEAMS and env["name"] == "classifier_streams":  # one observer by default

@@ -54,12 +54,12 @@ class EpsckoConfig:
     nodes: int = param(6, "controller nodes per agent (N_n)", ge=1)
     iterations: int = param(100, "iterations (N_k)", ge=1)
     samples: int = param(200, "episodes of the current controller per iteration (N_s; DecTL's)", ge=1)
-    elites: int = param(10, "best episodes pushed as one bundle (N_b; DecTL's)", ge=1)
-    threshold: str = param("worst_elite", "worst_elite: only episodes at least the last iteration's worst elite "
+    elites: int = param(20, "best episodes pushed as one bundle (N_b; DecTL's)", ge=1)
+    threshold: str = param("none", "worst_elite: only episodes at least the last iteration's worst elite "
                                           "may be elites (G-DICE's rule); none: the N_b best of every iteration",
                            choices=("worst_elite", "none"))
     queue: int = param(5, "bundles each agent's transition data keeps (N_KLR; DecTL's)", ge=1)
-    alpha: float = param(0.2, "learning rate α: the bundles' weights and the macro-action update (DecTL's)",
+    alpha: float = param(0.5, "learning rate α: the bundles' weights and the macro-action update (DecTL's)",
                          gt=0.0, le=1.0)
     sigma: float = param(0.5, "RBF kernel radius σ, in observation units (DecTL's)", gt=0.0)
     l2: float = param(1e-3, "L2 weight λ of the KLR fit (DecTL's)", ge=0.0)

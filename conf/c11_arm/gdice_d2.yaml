@@ -1,0 +1,7 @@
+# @package _global_
+# G-DICE with 6-node controllers on a 2 × 2 grid of the observations.
+defaults:
+  - gdice
+
+env:
+  discretize: 2
