@@ -90,7 +90,7 @@ class Procedure:
         cfg = copy.deepcopy(self.exp.raw or {})
         cfg.update({"seed": run.seed, "seeds": 1, "resume": None})
         if "algo" in cfg:
-            cfg["algo"] = {**cfg["algo"], **run.values, "vary": None}
+            cfg["algo"] = {**cfg["algo"], **run.values, **({"vary": None} if "vary" in cfg["algo"] else {})}
         job = self.ctx.run_dir / ".hydra" / "overrides.yaml"
         overrides = (yaml.safe_load(job.read_text()) or []) if job.is_file() else []
         batched = {"seed", "seeds", "algo.vary", *(f"algo.{k}" for k in run.values)}

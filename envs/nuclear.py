@@ -80,6 +80,7 @@ class NuclearEnv(BatchedDecPOMDP):
     tensors (x, y; the observed ones likewise): elementwise work on them is several times faster than on [B, n, 2]."""
 
     asynchronous = True
+    action_names = ACTIONS
 
     def __init__(self, config: NuclearConfig, num_envs: int = 1, device="cpu", seed=None):
         self.config, self.name = config, config.name

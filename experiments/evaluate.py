@@ -14,6 +14,11 @@ and writes each run's ``final_eval.json`` into that run's directory.
 ``--probe`` reads a LeCTR run's ``advisers.pt`` and prints how its request and advice depend on the student's
 observation, its own values and the teacher's (``algorithms/teaching/lectr/probe.py``; also ``probe.json``).
 
+``--maps`` draws, for a G-DICE or EPSCKO run on a domain with 2-D bounded observations (``env=nuclear``; a
+seed-batched job: each run's directory), where agent 0 of the returned controller decides in each node and which
+node it moves to from each point (thesis Figs 4-3 and 4-5; ``algorithms/fsc/maps.py``; ``maps.png`` in the run
+directory).
+
 ``--video`` records the greedy policy of one run (of a seed-batched job: its first run) on fresh episodes as a
 GIF or MP4, for a domain that renders frames (the driving domains, rendered by highway-env; the quadrotors, where
 MuJoCo's offscreen rendering works).
@@ -32,6 +37,7 @@ import torch  # noqa: E402
 from omegaconf import OmegaConf  # noqa: E402
 from torchrl.envs.utils import step_mdp  # noqa: E402
 
+from algorithms.fsc.maps import draw_maps, node_maps  # noqa: E402
 from algorithms.teaching.lectr.policies import make_policies  # noqa: E402
 from algorithms.teaching.lectr.probe import probe, probe_table  # noqa: E402
 from algorithms.teaching.lectr.procedure import load_advisers  # noqa: E402
@@ -143,6 +149,19 @@ def probe_run(run: Path) -> str:
     return probe_table(rows)
 
 
+def maps_run(run: Path) -> Path:
+    """``maps.png`` of a policy search's returned controller (module docstring)."""
+    if not (run / ".hydra").is_dir() or not (run / "policy.pt").is_file():
+        raise SystemExit(f"error: --maps reads one G-DICE or EPSCKO run; {run} holds no .hydra/ and policy.pt.")
+    exp = validate(OmegaConf.load(run / ".hydra" / "config.yaml"))
+    try:
+        maps = node_maps(exp, run)
+    except ValueError as err:
+        raise SystemExit(f"error: {err}.") from None
+    grid = f", {exp.env.discretize} × {exp.env.discretize} grid" if getattr(exp.env, "discretize", 0) else ""
+    return draw_maps(maps, run / "maps.png", f"{exp.algo.name} on {exp.info.name}{grid}, seed {exp.top.seed}")
+
+
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("path", type=Path, help="a run directory or a sweep directory")
@@ -151,9 +170,14 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--video-episodes", type=int, default=1)
     parser.add_argument("--fps", type=float, default=4.0)
     parser.add_argument("--probe", action="store_true", help="probe a LeCTR run's advising policies")
+    parser.add_argument("--maps", action="store_true",
+                        help="per-node decision and transition maps of a G-DICE or EPSCKO run (maps.png)")
     args = parser.parse_args(argv)
     if args.probe:
         print(probe_run(args.path))
+        return
+    if args.maps:
+        print(maps_run(args.path))
         return
     if args.video is not None:
         if not (args.path / ".hydra").is_dir():

@@ -14,6 +14,14 @@ directories of its sessions, each with the overrides of the single run it equals
 not finish is counted under ``incomplete`` and left out of the statistics. Writes ``report.md``, ``report.csv``,
 ``tests.csv`` and ``curves.png`` into the sweep directory (or ``--out``) and prints the Markdown table.
 
+``--value KEY`` reports instead each run's returned policy's value — its ``summary.json`` entry KEY (a policy
+search's re-evaluated ``value``), or, for a run without one (a learner), the final value of the ``--metric`` column —
+per group with 95% bootstrap CIs and Welch tests against the best group (``values.md``, ``values.csv``); ``--x
+CONFIG_KEY`` also plots it against a numeric config entry read off each run's ``.hydra/config.yaml`` (e.g.
+``env.discretize``: one line per algorithm, runs without the entry as horizontal bands; ``values.png``)::
+
+    python experiments/report.py outputs/multirun/<date>/<time> --value value --metric eval_discounted_return --x env.discretize
+
 ``--tasks`` reports runs on a task family (``env=multitask``) per task instead: every group's final greedy return and
 success on each task (its ``eval_return[<task>]`` columns) beside the specialists a distill job trained for that task
 (``<job>/specialists/<task>/``, evaluated on their own task), with Welch tests between them (``tasks.md``,
@@ -316,6 +324,109 @@ def task_report(sweep: Path, out: Path) -> str:
     return text
 
 
+@dataclass
+class ValueGroup:
+    label: str
+    algo: str = ""
+    x: float | None = None
+    values: list[float] = field(default_factory=list)
+    incomplete: int = 0
+
+
+def config_entry(run: Path, dotted: str):
+    """A run's resolved config entry (``.hydra/config.yaml``), None where it has none."""
+    node = yaml.safe_load((run / ".hydra" / "config.yaml").read_text()) if (run / ".hydra" / "config.yaml").is_file() \
+        else None
+    for part in dotted.split("."):
+        if not isinstance(node, dict) or part not in node:
+            return None
+        node = node[part]
+    return node
+
+
+def collect_values(sweep: Path, key: str, metric: str, x: str | None) -> dict[str, ValueGroup]:
+    """Groups (as :func:`collect`) of each run's returned policy's value (module docstring)."""
+    runs = {run: without_seed(yaml.safe_load((run / ".hydra" / "overrides.yaml").read_text()) or [])
+            for run in run_dirs(sweep)}
+    common = set.intersection(*(set(o) for o in runs.values())) if runs else set()
+    groups: dict[str, ValueGroup] = {}
+    for run, overrides in runs.items():
+        label = " ".join(o for o in overrides if o not in common) or "(all runs)"
+        at = config_entry(run, x) if x else None
+        group = groups.setdefault(label, ValueGroup(label, str(config_entry(run, "algo.name") or ""),
+                                                    float(at) if isinstance(at, (int, float)) and at else None))
+        try:
+            summary = json.loads((run / "summary.json").read_text())
+            rows = read_metrics(run / "metrics.csv")
+        except (OSError, ValueError):
+            group.incomplete += 1
+            continue
+        if summary.get("status") != "completed":
+            group.incomplete += 1
+        elif key in summary:
+            group.values.append(float(summary[key]))
+        elif rows and metric in rows[0]:
+            group.values.append(curve_final([r[metric] for r in rows]))
+        else:
+            group.incomplete += 1
+    return groups
+
+
+def value_report(sweep: Path, key: str, metric: str, x: str | None, out: Path) -> str:
+    groups = collect_values(sweep, key, metric, x)
+    if not groups:
+        raise SystemExit(f"error: {sweep} holds no run directories (no */.hydra/overrides.yaml).")
+    ordered = sorted(groups.values(), key=lambda g: (g.algo, g.x if g.x is not None else -math.inf, g.label))
+    best = max((g for g in ordered if g.values), key=lambda g: float(np.mean(g.values)), default=None)
+    rows = []
+    for g in ordered:
+        t, p = welch_test(g.values, best.values) if best is not None and g is not best else (math.nan, math.nan)
+        rows.append({"group": g.label, "algo": g.algo, **({x: "—" if g.x is None else f"{g.x:g}"} if x else {}),
+                     "runs": str(len(g.values)), "incomplete": str(g.incomplete), key: fmt_ci(g.values),
+                     "vs best: p": "—" if g is best or math.isnan(p) else f"{p:.3g}"})
+    text = (f"# Values: {sweep}\n\nEach run's `{key}` (summary.json), or the final `{metric}` where it has none; "
+            f"mean [95% bootstrap CI] over runs; Welch t-test against the best group "
+            f"({best.label if best else '—'}).\n\n" + markdown(rows))
+    write_text(out / "values.md", text)
+    write_csv(out / "values.csv", rows)
+    if x:
+        plot_values(ordered, key, x, out / "values.png")
+    return text
+
+
+def plot_values(groups: list[ValueGroup], key: str, x: str, path: Path) -> None:
+    """Mean [95% CI] of the value against ``x``: a line per algorithm; groups without ``x`` as bands."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6.4, 4.2))
+    lines: dict[str, list[tuple[float, float, float, float]]] = {}
+    xs = [g.x for g in groups if g.x is not None and g.values]
+    for g in groups:
+        if not g.values:
+            continue
+        mean, lo, hi = bootstrap_ci(g.values)
+        if g.x is None:
+            span = (min(xs), max(xs)) if xs else (0, 1)
+            ax.fill_between(span, lo, hi, alpha=0.2)
+            ax.plot(span, [mean, mean], label=f"{g.algo or g.label} (n={len(g.values)})")
+        else:
+            lines.setdefault(g.algo or g.label, []).append((g.x, mean, lo, hi))
+    for algo, points in lines.items():
+        points.sort()
+        px, mean, lo, hi = (np.array(v) for v in zip(*points, strict=True))
+        ax.errorbar(px, mean, yerr=[mean - lo, hi - mean], marker="o", capsize=3, label=algo)
+    ax.set_xlabel(x)
+    ax.set_ylabel(key)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
 def report(sweep: Path, metric: str = "eval_return", out: Path | None = None, also: tuple[str, ...] = (),
            reach: float | None = None) -> str:
     out = out or sweep
@@ -347,6 +458,10 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--reach", type=float, default=None, metavar="F",
                         help="also report when each run first gets F (e.g. 0.95) of the way from the start to the "
                              "best group's final value")
+    parser.add_argument("--value", default=None, metavar="KEY",
+                        help="report each run's summary.json KEY (a search's returned value; else the final --metric)")
+    parser.add_argument("--x", default=None, metavar="CONFIG_KEY",
+                        help="with --value: plot it against this numeric config entry (e.g. env.discretize)")
     parser.add_argument("--tasks", action="store_true",
                         help="per-task table of task-family runs and their specialists (env=multitask; tasks.md)")
     args = parser.parse_args(argv)
@@ -356,6 +471,11 @@ def main(argv: list[str] | None = None) -> None:
         out = args.out or args.sweep
         out.mkdir(parents=True, exist_ok=True)
         print(task_report(args.sweep, out))
+        return
+    if args.value:
+        out = args.out or args.sweep
+        out.mkdir(parents=True, exist_ok=True)
+        print(value_report(args.sweep, args.value, args.metric, args.x, out))
         return
     print(report(args.sweep, args.metric, args.out, tuple(args.also), args.reach))
 

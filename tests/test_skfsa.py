@@ -184,3 +184,106 @@ def test_a_kernel_radius_that_is_not_positive_is_refused(sigma):
 
     with pytest.raises(ConfigError, match="sigma"):
         algo_config({"name": "epscko", "sigma": sigma})
+
+
+# ---------------------------------------------------------------------------------------------- algo=epscko
+import json  # noqa: E402
+
+from conftest import run_killed_in_checkpoint, smoke_config  # noqa: E402
+
+from dectl.outputs import read_metrics  # noqa: E402
+from dectl.schema import ConfigError  # noqa: E402
+from envs import make_env  # noqa: E402
+from runtime.config import validate  # noqa: E402
+from runtime.run import run_experiment  # noqa: E402
+
+NUCLEAR = {"name": "nuclear"}
+SMALL = {"iterations": 4, "samples": 12, "elites": 3, "final_rollouts": 100, "checkpoint_every": 2,
+         "fit_iterations": 15, "max_basis": 64}
+
+
+def epscko_cfg(env: dict = NUCLEAR, **algo) -> dict:
+    return smoke_config(env, {"name": "epscko", **algo}, progress=False)
+
+
+def rows_of(path):
+    return [{k: v for k, v in r.items() if k not in ("wall_time_s", "fit_s")} for r in read_metrics(path)]
+
+
+def test_a_killed_epscko_search_resumes_to_the_uninterrupted_run(tmp_path, monkeypatch):
+    cfg = epscko_cfg(**SMALL, inject="maxent", inject_patience=1, inject_tol=10.0)  # the gate opens at once
+    run_experiment(validate(cfg), tmp_path / "whole")
+    run_killed_in_checkpoint(validate(cfg), tmp_path / "cut", monkeypatch, which=2)
+    run_experiment(validate(cfg), tmp_path / "cut", resume=True)
+    whole = rows_of(tmp_path / "whole" / "metrics.csv")
+    assert len(whole) == 4 and repr(rows_of(tmp_path / "cut" / "metrics.csv")) == repr(whole)
+    assert any(r["injected"] == 1.0 for r in whole)
+    summary = json.loads((tmp_path / "cut" / "summary.json").read_text())
+    assert summary["value"] == json.loads((tmp_path / "whole" / "summary.json").read_text())["value"]
+
+
+def test_a_seed_batched_epscko_search_equals_each_seeds_own_run(tmp_path):
+    batched = epscko_cfg(**SMALL)
+    batched["seeds"] = 2
+    run_experiment(validate(batched), tmp_path / "batched")
+    for seed in (0, 1):
+        alone = epscko_cfg(**SMALL)
+        alone["seed"] = seed
+        run_experiment(validate(alone), tmp_path / f"alone{seed}")
+        mine = rows_of(tmp_path / f"alone{seed}" / "metrics.csv")
+        together = rows_of(tmp_path / "batched" / f"seed={seed}" / "metrics.csv")
+        assert [r["value"] for r in mine] == [r["value"] for r in together]
+        for a, b in zip(mine, together, strict=True):  # the KLR fits agree to rounding
+            assert all(math.isclose(a[k], b[k], rel_tol=1e-9, abs_tol=1e-9) or (a[k] != a[k] and b[k] != b[k])
+                       for k in a)
+
+
+@pytest.mark.slow
+def test_epscko_learns_controllers_that_beat_the_uniform_one_on_the_nuclear_domain(tmp_path):
+    cfg = epscko_cfg(iterations=15, samples=100, elites=10, final_rollouts=4000, fit_iterations=30)
+    run_experiment(validate(cfg), tmp_path)
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    first = read_metrics(tmp_path / "metrics.csv")[0]["value"]  # iteration 1: the uniform controllers
+    uniform = SKFSA.uniform(1, (4, 4, 4), 6, 2, 0.5)
+    env = make_env(NUCLEAR, num_envs=4000, seed=99)
+    from envs.evaluation import discounted_returns
+
+    policy = SKFSAPolicy(uniform, 4000, [torch.Generator().manual_seed(1)])
+    random_value = float(discounted_returns(policy.act, env, 0.9, 99, continuous=True).mean())
+    assert abs(first - random_value) < 0.1
+    assert summary["value"] > random_value + 6 * summary["value_se"] + 0.05
+
+
+def test_the_controllers_of_agents_whose_macro_action_goes_on_do_not_move():
+    from algorithms.fsc.controllers import ControllerSpace, FSCBatch, FSCPolicy, StochasticFSC, StochasticFSCPolicy
+
+    env = make_env({"name": "nuclear", "discretize": 3}, num_envs=64, seed=3)
+    space = ControllerSpace((4, 4, 4), 9, 4)
+    g = torch.Generator().manual_seed(0)
+    fsc = FSCBatch(torch.randint(0, 4, (1, 3, 4, 1), generator=g), torch.randint(0, 4, (1, 3, 4, 9), generator=g),
+                   space)
+    for policy in (FSCPolicy(fsc, torch.zeros(64, dtype=torch.long)),
+                   StochasticFSCPolicy(StochasticFSC.of(fsc), torch.zeros(64, dtype=torch.long),
+                                       [torch.Generator().manual_seed(1)])):
+        td = env.reset()
+        index, init, waited = td.get(("agents", "observation_index")), torch.ones(64, dtype=torch.bool), 0
+        action = policy.act(index, init, env.decisions())
+        for _ in range(30):
+            env.advance(action)
+            decide, before, last = env.decisions(), policy.at.clone(), action
+            action = policy.act(env.observation_index(), torch.zeros(64, dtype=torch.bool), decide)
+            assert torch.equal(policy.at[~decide], before[~decide]) and torch.equal(action[~decide], last[~decide])
+            waited += int((~decide).sum())
+        assert waited > 0
+
+
+@pytest.mark.parametrize("algo,env,message", [
+    ({"queue": 0}, NUCLEAR, r"algo.queue must be ≥ 1"),
+    ({"samples": 4, "elites": 5}, NUCLEAR, r"algo.elites \(N_b = 5\) must be at most algo.samples"),
+    ({}, {"name": "dectiger"}, r"algo=epscko learns controllers over continuous observations, but env=dectiger "
+                               r"has discrete ones only: use algo=gdice"),
+    ({}, {"name": "nuclear", "discretize": -1}, r"env.discretize must be ≥ 0"),
+])
+def test_bad_epscko_configs_are_refused_in_one_sentence(algo, env, message):
+    with pytest.raises(ConfigError, match=message):
+        validate(epscko_cfg(env, **algo))
