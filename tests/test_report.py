@@ -137,3 +137,29 @@ def test_the_task_report_sets_family_runs_beside_their_specialists(tmp_path):
         ("wrap=False", "specialist (own task)")]
     assert {r["seeds"] for r in rows} == {"1"}, "the specialists of the two distill arms are one run each"
     assert "Welch t-tests per task" in text and (tmp_path / "tasks.png").stat().st_size > 0
+
+
+def test_the_value_report_reads_each_runs_returned_value_and_plots_it_against_a_config_entry(tmp_path):
+    """Searches report their summary's value; a learner without one its final --metric; --x reads the config."""
+    rng = np.random.default_rng(1)
+    job = 0
+    for arm, algo, d, level in (("g2", "gdice", 2, 0.7), ("g4", "gdice", 4, 0.5), ("e", "epscko", 0, 0.9),
+                                ("q", "dec_hdrqn", 0, 0.3)):
+        for seed in range(5):
+            run = tmp_path / str(job)
+            write_run(run, [f"arm={arm}"], seed, [0.1, level])
+            value = level + rng.normal(0, 0.01)
+            summary = {"status": "completed", "seed": seed, **({} if algo == "dec_hdrqn" else {"value": value})}
+            (run / "summary.json").write_text(json.dumps(summary))
+            (run / ".hydra" / "config.yaml").write_text(f"algo:\n  name: {algo}\nenv:\n  discretize: {d}\n")
+            job += 1
+    result = run_cli("report.py", str(tmp_path), "--value", "value", "--metric", "eval_return", "--x",
+                     "env.discretize", cwd=tmp_path)
+    assert result.returncode == 0, result.stderr
+    rows = {r["group"]: r for r in csv.DictReader((tmp_path / "values.csv").open())}
+    assert rows["arm=g2"]["env.discretize"] == "2" and rows["arm=e"]["env.discretize"] == "—"
+    assert abs(float(rows["arm=e"]["value"].split()[0]) - 0.9) < 0.02 and rows["arm=e"]["vs best: p"] == "—"
+    assert rows["arm=q"]["value"].startswith("0.300")  # no summary value: the final of eval_return (0.3, twice)
+    assert float(rows["arm=g4"]["vs best: p"]) < 1e-6
+    assert (tmp_path / "values.png").is_file() and "Welch t-test against the best group (arm=e)" in \
+        (tmp_path / "values.md").read_text()

@@ -287,3 +287,30 @@ def test_the_controllers_of_agents_whose_macro_action_goes_on_do_not_move():
 def test_bad_epscko_configs_are_refused_in_one_sentence(algo, env, message):
     with pytest.raises(ConfigError, match=message):
         validate(epscko_cfg(env, **algo))
+
+
+@pytest.mark.parametrize("algo,env", [({"name": "epscko", **SMALL}, NUCLEAR),
+                                      ({"name": "gdice", "iterations": 2, "samples": 6, "elites": 2, "rollouts": 10,
+                                        "final_rollouts": 100, "nodes": 3}, {"name": "nuclear", "discretize": 3})])
+def test_the_maps_of_a_returned_controller_follow_its_tables(tmp_path, algo, env):
+    from algorithms.fsc.maps import node_maps
+    from experiments.evaluate import maps_run
+
+    cfg = smoke_config(env, algo, progress=False)
+    exp = validate(cfg)
+    run_experiment(exp, tmp_path)
+    (tmp_path / ".hydra").mkdir()
+    (tmp_path / ".hydra" / "config.yaml").write_text(json.dumps(cfg))  # JSON is YAML
+    maps = node_maps(exp, tmp_path, episodes=200, resolution=10)
+    saved = torch.load(tmp_path / "policy.pt", weights_only=False)
+    N = maps.next_node.shape[0]
+    assert maps.nodes.min() >= 0 and maps.nodes.max() < N and len(maps.points) == len(maps.nodes) > 0
+    if algo["name"] == "gdice":  # cell (x, y) → next[q, x·d + y]; the maps' rows run over y
+        d = env["discretize"]
+        x, y = torch.meshgrid(torch.arange(10), torch.arange(10), indexing="xy")
+        cell = ((x * d // 9).clamp(max=d - 1)) * d + (y * d // 9).clamp(max=d - 1)
+        assert torch.equal(maps.next_node, saved["next"][0][:, cell])
+    else:
+        fsc = SKFSA.from_state(saved["best"])
+        assert maps.actions == fsc.act[0, 0].argmax(-1).tolist()
+    assert maps_run(tmp_path).is_file()

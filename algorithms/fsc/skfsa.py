@@ -25,8 +25,16 @@ import torch
 
 def rbf(a: torch.Tensor, b: torch.Tensor, sigma: float) -> torch.Tensor:
     """K(a_p, b_m) [..., P, M] for points a [..., P, D] and b [..., M, D]."""
-    d2 = (a.unsqueeze(-2) - b.unsqueeze(-3)).pow(2).sum(-1)
-    return torch.exp(-0.5 * d2 / sigma**2)
+    return torch.exp(-0.5 * squared_distances(a, b) / sigma**2)
+
+
+def squared_distances(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
+    """‖a_p − b_m‖² [..., P, M], one coordinate at a time (exact, and several times faster than a reduction over
+    a trailing dimension of 2)."""
+    total = torch.zeros(*a.shape[:-1], b.shape[-2], dtype=torch.promote_types(a.dtype, b.dtype), device=a.device)
+    for d in range(a.shape[-1]):
+        total += (a[..., d].unsqueeze(-1) - b[..., d].unsqueeze(-2)).square_()
+    return total
 
 
 def bundle_weights(filled: int, alpha: float, dtype=torch.float64) -> torch.Tensor:
@@ -176,7 +184,7 @@ class SKFSA:
 
     def kernel(self, obs: torch.Tensor) -> torch.Tensor:
         """K(o, x_m) [S, B, n, M] for observations obs [S, B, n, D] (0 on padding)."""
-        d2 = (obs.unsqueeze(-2) - self.basis.unsqueeze(1)).pow(2).sum(-1)  # [S, B, n, M]
+        d2 = squared_distances(obs.transpose(1, 2), self.basis).transpose(1, 2)  # [S, B, n, M]
         return torch.exp(-0.5 * d2 / self.sigma**2) * self.basis_mask.unsqueeze(1)
 
     def transitions(self, obs: torch.Tensor) -> torch.Tensor:

@@ -1,4 +1,4 @@
-"""Finite-state controller evaluation and G-DICE (docs/SPEC.md §3.7-3.8)."""
+"""Finite-state controller evaluation, G-DICE and EPSCKO (docs/SPEC.md §3.7-3.10)."""
 
 from __future__ import annotations
 
@@ -6,6 +6,7 @@ import torch
 
 from algorithms.fsc.controllers import ControllerSpace, FSCDistribution, FSCPolicy
 from algorithms.fsc.evaluation import RolloutEvaluator, exact_value
+from algorithms.fsc.skfsa import SKFSA, SKFSAPolicy, fit_klr, rbf
 from envs import env_info, make_env
 from envs.evaluation import discounted_returns
 from envs.explicit import DecTigerConfig, RecyclingConfig
@@ -14,7 +15,8 @@ from experiments.benchmarks.timing import Timing, print_table
 EXACT_CASES = (("dectiger h=3, 7-node tree", DecTigerConfig(horizon=3), 7, False),
                ("dectiger h=4, 3-node Mealy", DecTigerConfig(horizon=4), 3, True),
                ("recycling γ=0.9, 3-node Moore", RecyclingConfig(), 3, False))
-ROLLOUT_CASES = ("dectiger", "namo")
+ROLLOUT_CASES = ({"name": "dectiger", "horizon": 25}, {"name": "namo", "horizon": 25},
+                 {"name": "nuclear", "horizon": 25, "discretize": 4})
 
 
 def bench_fsc(args) -> list[dict]:
@@ -29,8 +31,8 @@ def bench_fsc(args) -> list[dict]:
         rate = timing.rate(lambda fsc=fsc, model=model: exact_value(model, fsc), 2)
         rows.append({"what": "exact value", "case": label, "size": args.controllers,
                      "per_s": rate * args.controllers, "unit": "controllers", "seconds": 1 / rate})
-    for name in ROLLOUT_CASES:
-        cfg = {"name": name, "horizon": 25}
+    for cfg in ROLLOUT_CASES:
+        name = cfg["name"] + (f" d={cfg['discretize']}" if "discretize" in cfg else "")
         info = env_info(cfg)
         space = ControllerSpace(info.n_actions, info.obs_cardinality, 5, True)
         for batch in args.batches:
@@ -58,5 +60,38 @@ def bench_fsc(args) -> list[dict]:
         rate = timing.rate(lambda evaluator=evaluator, fsc=fsc: evaluator(fsc, 1), 2)
         rows.append({"what": "G-DICE iteration", "case": "namo, 50 × 1,000 rollouts, 5-node Mealy", "size": runs,
                      "per_s": rate * runs, "unit": "run-iterations", "seconds": 1 / rate})
+    rows += epscko_rows(args, timing)
     print_table(rows, ["what", "case", "size", "per_s", "unit", "seconds"])
+    return rows
+
+
+def epscko_rows(args, timing: Timing, nodes: int = 6, basis: int = 256, samples: int = 200) -> list[dict]:
+    """EPSCKO's two costs per iteration at the c11 preset's sizes, for ``runs`` seed-batched runs: the KLR fit of
+    3 agents × 6 nodes on a full kernel basis of 256 points, and the recorded rollouts of 200 nuclear episodes per
+    run (40 steps)."""
+    rows = []
+    for runs in args.runs:
+        g = torch.Generator().manual_seed(0)
+        points = torch.rand(runs * 3, basis, 2, generator=g, dtype=torch.float64) * 5
+        K = rbf(points, points, 0.5)
+        targets = torch.randint(0, nodes, (runs * 3, basis), generator=g)
+        start = torch.randint(0, nodes, (runs * 3, 1, basis), generator=g)
+        c = (start == torch.arange(nodes).view(1, -1, 1)).double() / (basis / nodes)
+        rate = timing.rate(lambda K=K, targets=targets, c=c: fit_klr(K, targets, c, nodes, 1e-3, 40), 1)
+        rows.append({"what": "EPSCKO KLR fit", "case": f"3 agents × {nodes} nodes, {basis} kernel points, 40 L-BFGS "
+                     "iterations", "size": runs, "per_s": rate * runs, "unit": "run-fits", "seconds": 1 / rate})
+        fsc = SKFSA(torch.full((runs, 3, nodes, 4), 0.25, dtype=torch.float64), points.view(runs, 3, basis, 2),
+                    torch.ones(runs, 3, basis, dtype=torch.bool),
+                    torch.randn(runs, 3, nodes, basis, nodes, generator=g, dtype=torch.float64),
+                    torch.zeros(runs, 3, nodes, dtype=torch.float64), 0.5)
+        env = make_env({"name": "nuclear"}, num_envs=runs * samples, seed=list(range(runs)) if runs > 1 else 0)
+
+        def rollout(env=env, fsc=fsc, runs=runs):
+            policy = SKFSAPolicy(fsc, env.batch_size[0], [torch.Generator().manual_seed(s) for s in range(runs)], 41)
+            discounted_returns(policy.act, env, 0.9, list(range(runs)) if runs > 1 else 0, continuous=True)
+
+        rate = timing.rate(rollout, 1)
+        rows.append({"what": "EPSCKO rollouts", "case": f"nuclear, {samples} episodes per run, {basis} kernel points, "
+                     "recorded", "size": runs, "per_s": rate * runs * samples * 40, "unit": "joint steps",
+                     "seconds": 1 / rate})
     return rows
