@@ -3,12 +3,23 @@ bundle weights, the reduction to G-DICE's weighted per-observation MLE, the simp
 
 from __future__ import annotations
 
+import json
 import math
 
 import pytest
 import torch
+from conftest import run_killed_in_checkpoint, smoke_config
 
+from algorithms import algo_config
+from algorithms.fsc.controllers import (
+    ControllerSpace,
+    FSCBatch,
+    FSCPolicy,
+    StochasticFSC,
+    StochasticFSCPolicy,
+)
 from algorithms.fsc.epscko import point_weights, stack
+from algorithms.fsc.maps import node_maps
 from algorithms.fsc.skfsa import (
     SKFSA,
     SKFSAPolicy,
@@ -19,6 +30,13 @@ from algorithms.fsc.skfsa import (
     klr_objective,
     rbf,
 )
+from dectl.outputs import read_metrics
+from dectl.schema import ConfigError
+from envs import make_env
+from envs.evaluation import discounted_returns
+from experiments.evaluate import maps_run
+from runtime.config import validate
+from runtime.run import run_experiment
 
 f64 = torch.float64
 
@@ -77,16 +95,16 @@ def test_klr_with_an_indicator_kernel_and_no_l2_is_the_weighted_per_observation_
     """One-hot observations, a kernel that is 1 on equal observations and 0 otherwise, λ = 0: each observation's
     fitted distribution over next nodes is the weighted frequency of the next nodes taken on it."""
     g = torch.Generator().manual_seed(2)
-    O, N, J = 3, 3, 60
-    seen = torch.arange(J) % O
-    obs = torch.nn.functional.one_hot(seen, O).double().unsqueeze(0)
+    n_obs, N, J = 3, 3, 60
+    seen = torch.arange(J) % n_obs
+    obs = torch.nn.functional.one_hot(seen, n_obs).double().unsqueeze(0)
     K = rbf(obs, obs, 1e-3)  # exp(−1/(2·10⁻⁶)) = 0 off the diagonal blocks
     assert set(K.unique().tolist()) == {0.0, 1.0}
-    y = torch.cat([torch.arange(N).repeat(O), torch.randint(0, N, (J - N * O,), generator=g)]).unsqueeze(0)
+    y = torch.cat([torch.arange(N).repeat(n_obs), torch.randint(0, N, (J - N * n_obs,), generator=g)]).unsqueeze(0)
     c = torch.rand(1, 1, J, generator=g, dtype=f64) + 0.1  # every (observation, next node) has weight
     W = fit_klr(K, y, c, N, l2=0.0, iterations=500, tol=1e-11)
     fitted = torch.softmax(torch.einsum("pjm,pqmn->pqjn", K, W), -1)[0, 0]  # [J, N]
-    for o in range(O):
+    for o in range(n_obs):
         mine = seen == o
         mle = torch.zeros(N, dtype=f64).index_add_(0, y[0, mine], c[0, 0, mine]) / c[0, 0, mine].sum()
         assert torch.allclose(fitted[mine], mle.expand(int(mine.sum()), N), atol=1e-6)
@@ -179,23 +197,11 @@ def test_a_runs_draws_do_not_depend_on_the_runs_batched_beside_it():
 
 @pytest.mark.parametrize("sigma", [0.0, -1.0])
 def test_a_kernel_radius_that_is_not_positive_is_refused(sigma):
-    from algorithms import algo_config
-    from dectl.schema import ConfigError
-
     with pytest.raises(ConfigError, match="sigma"):
         algo_config({"name": "epscko", "sigma": sigma})
 
 
 # ---------------------------------------------------------------------------------------------- algo=epscko
-import json  # noqa: E402
-
-from conftest import run_killed_in_checkpoint, smoke_config  # noqa: E402
-
-from dectl.outputs import read_metrics  # noqa: E402
-from dectl.schema import ConfigError  # noqa: E402
-from envs import make_env  # noqa: E402
-from runtime.config import validate  # noqa: E402
-from runtime.run import run_experiment  # noqa: E402
 
 NUCLEAR = {"name": "nuclear"}
 SMALL = {"iterations": 4, "samples": 12, "elites": 3, "final_rollouts": 100, "checkpoint_every": 2,
@@ -246,8 +252,6 @@ def test_epscko_learns_controllers_that_beat_the_uniform_one_on_the_nuclear_doma
     first = read_metrics(tmp_path / "metrics.csv")[0]["value"]  # iteration 1: the uniform controllers
     uniform = SKFSA.uniform(1, (4, 4, 4), 6, 2, 0.5)
     env = make_env(NUCLEAR, num_envs=4000, seed=99)
-    from envs.evaluation import discounted_returns
-
     policy = SKFSAPolicy(uniform, 4000, [torch.Generator().manual_seed(1)])
     random_value = float(discounted_returns(policy.act, env, 0.9, 99, continuous=True).mean())
     assert abs(first - random_value) < 0.1
@@ -255,8 +259,6 @@ def test_epscko_learns_controllers_that_beat_the_uniform_one_on_the_nuclear_doma
 
 
 def test_the_controllers_of_agents_whose_macro_action_goes_on_do_not_move():
-    from algorithms.fsc.controllers import ControllerSpace, FSCBatch, FSCPolicy, StochasticFSC, StochasticFSCPolicy
-
     env = make_env({"name": "nuclear", "discretize": 3}, num_envs=64, seed=3)
     space = ControllerSpace((4, 4, 4), 9, 4)
     g = torch.Generator().manual_seed(0)
@@ -293,9 +295,6 @@ def test_bad_epscko_configs_are_refused_in_one_sentence(algo, env, message):
                                       ({"name": "gdice", "iterations": 2, "samples": 6, "elites": 2, "rollouts": 10,
                                         "final_rollouts": 100, "nodes": 3}, {"name": "nuclear", "discretize": 3})])
 def test_the_maps_of_a_returned_controller_follow_its_tables(tmp_path, algo, env):
-    from algorithms.fsc.maps import node_maps
-    from experiments.evaluate import maps_run
-
     cfg = smoke_config(env, algo, progress=False)
     exp = validate(cfg)
     run_experiment(exp, tmp_path)
