@@ -313,3 +313,18 @@ def test_the_maps_of_a_returned_controller_follow_its_tables(tmp_path, algo, env
         fsc = SKFSA.from_state(saved["best"])
         assert maps.actions == fsc.act[0, 0].argmax(-1).tolist()
     assert maps_run(tmp_path).is_file()
+
+
+def test_the_executors_rows_are_the_transition_functions_at_the_current_nodes():
+    g = torch.Generator().manual_seed(8)
+    S, B, n, N, M = 2, 5, 3, 4, 7
+    fsc = SKFSA(torch.full((S, n, N, 2), 0.5, dtype=f64), torch.rand(S, n, M, 2, generator=g, dtype=f64),
+                torch.rand(S, n, M, generator=g) > 0.3, torch.randn(S, n, N, M, N, generator=g, dtype=f64),
+                torch.rand(S, n, N, generator=g, dtype=f64) * 0.5, 0.4)
+    obs = torch.rand(S, B, n, 2, generator=g, dtype=f64)
+    node = torch.randint(0, N, (S, B, n), generator=g)
+    where = torch.rand(S, B, n, generator=g) > 0.4
+    full = fsc.transitions(obs).gather(3, node.view(S, B, n, 1, 1).expand(S, B, n, 1, N)).squeeze(3)
+    rows = fsc.rows_at(obs, node, where)
+    assert torch.allclose(rows[where], full[where], atol=1e-12)
+    assert torch.allclose(rows[~where], torch.full_like(rows[~where], 1 / N))

@@ -194,6 +194,28 @@ class SKFSA:
         mix = self.mix.view(S, 1, n, N, 1)
         return (1 - mix) * torch.softmax(logits, -1) + mix / N
 
+    def rows_at(self, obs: torch.Tensor, node: torch.Tensor, where: torch.Tensor) -> torch.Tensor:
+        """δ(· | q, o) [S, B, n, N] of each agent's current node ``node`` [S, B, n] at obs [S, B, n, D], computed
+        only ``where`` [S, B, n] (uniform elsewhere): per (run, agent), the kernel rows of those episodes only."""
+        S, B, n = node.shape
+        N, M = self.nodes, self.basis.shape[2]
+        out = torch.full((S, B, n, N), 1.0 / N, dtype=self.act.dtype, device=self.act.device)
+        if M == 0:
+            return out
+        for s in range(S):
+            for i in range(n):
+                rows = where[s, :, i].nonzero().squeeze(-1)
+                if rows.numel() == 0:
+                    continue
+                k = torch.exp(-0.5 * squared_distances(obs[s, rows, i], self.basis[s, i]) / self.sigma**2)
+                k = k * self.basis_mask[s, i]
+                logits = k @ self.weights[s, i].permute(1, 0, 2).reshape(M, N * N)  # [rows, (q, q′)]
+                q = node[s, rows, i]
+                mine = logits.view(-1, N, N).gather(1, q.view(-1, 1, 1).expand(-1, 1, N)).squeeze(1)
+                mix = self.mix[s, i, q].unsqueeze(-1)
+                out[s, rows, i] = (1 - mix) * torch.softmax(mine, -1) + mix / N
+        return out
+
     def entropies(self) -> tuple[torch.Tensor, torch.Tensor]:
         """Normalized entropies (1 = uniform): of each node's action distribution [S, n, N] and of its transition
         function averaged over the agent's kernel points [S, n, N] (1 where there is no basis yet)."""
@@ -249,9 +271,7 @@ class SKFSAPolicy:
         obs = obs.view(S, Bs, n, -1).double()
         init = is_init.view(S, Bs, 1).expand(S, Bs, n)
         decide = decide.view(S, Bs, n) | init
-        rows = self.fsc.transitions(obs)  # [S, Bs, n, N, N]
-        here = rows.gather(3, self.node.view(S, Bs, n, 1, 1).expand(S, Bs, n, 1, rows.shape[-1])).squeeze(3)
-        moved = categorical_draws(here, self._uniforms(n))
+        moved = categorical_draws(self.fsc.rows_at(obs, self.node, decide & ~init), self._uniforms(n))
         before = self.node
         self.node = torch.where(init, torch.zeros_like(moved), torch.where(decide, moved, self.node))
         act_rows = self.fsc.act.unsqueeze(1).expand(S, Bs, *self.fsc.act.shape[1:])
