@@ -5,4 +5,4 @@ defaults:
   - override /algo: dec_hdrqn
 
 budget:
-  frames: 100000
+  frames: 30000
