@@ -7,6 +7,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import math
 import sys
@@ -27,6 +28,7 @@ from runtime.config import validate  # noqa: E402
 from runtime.run import run_experiment  # noqa: E402
 
 log = logging.getLogger("dectl")
+CONFIG = Path(__file__).resolve().parents[1] / "conf" / "config.yaml"
 
 OmegaConf.register_new_resolver("dectl_run_dir", lambda resume, default: resume or default, replace=True)
 OmegaConf.register_new_resolver("dectl_output_subdir", lambda resume: None if resume else ".hydra", replace=True)
@@ -70,5 +72,24 @@ def main(cfg: DictConfig) -> float:
         sys.exit(2)
 
 
+def check_discretize(argv: list[str]) -> None:
+    """``env.discretize`` on a domain without bounded continuous observations: one sentence and exit 2 here, where
+    Hydra would stop with its own multi-line "not in struct" error."""
+    if not any(a.split("=", 1)[0] == "env.discretize" for a in argv):
+        return
+    from envs import ENVS  # noqa: PLC0415 - only when the option is given
+
+    chosen = [a.split("=", 1)[1] for a in argv if a.split("=", 1)[0] == "env"]
+    default = next(d["env"] for d in OmegaConf.load(CONFIG)["defaults"] if isinstance(d, DictConfig) and "env" in d)
+    names = chosen[-1].split(",") if chosen else [str(default)]
+    offered = [n for n, spec in ENVS.items() if "discretize" in {f.name for f in dataclasses.fields(spec.schema)}]
+    for name in names:
+        if name in ENVS and name not in offered:
+            print(f"error: env.discretize grids a domain's bounded continuous observations, and env={name} has none "
+                  f"(the domains that offer it: {', '.join(offered)}).", file=sys.stderr)
+            sys.exit(2)
+
+
 if __name__ == "__main__":
+    check_discretize(sys.argv[1:])
     main()

@@ -289,3 +289,18 @@ def test_episode_state_round_trips():
 def test_bad_configs_are_refused(bad):
     with pytest.raises(ConfigError):
         env_config({"name": "nuclear", **bad})
+
+
+@pytest.mark.parametrize("argv,domain", [(["env=mast", "env.discretize=3"], "mast"), (["env.discretize=4"], "hallway"),
+                                         (["env=nuclear,dectiger", "env.discretize=2"], "dectiger")])
+def test_discretize_on_a_domain_without_bounded_continuous_observations_stops_in_one_sentence(argv, domain, capsys):
+    from experiments.run import check_discretize
+
+    with pytest.raises(SystemExit) as stop:
+        check_discretize(argv)
+    assert stop.value.code == 2
+    err = capsys.readouterr().err.strip()
+    assert err == (f"error: env.discretize grids a domain's bounded continuous observations, and env={domain} has "
+                   "none (the domains that offer it: nuclear).")
+    check_discretize(["env=nuclear", "env.discretize=3"])  # offered: no stop
+    check_discretize(["env=mast"])

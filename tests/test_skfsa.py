@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import math
+from types import SimpleNamespace
 
 import pytest
 import torch
@@ -18,10 +19,11 @@ from algorithms.fsc.controllers import (
     StochasticFSC,
     StochasticFSCPolicy,
 )
-from algorithms.fsc.epscko import point_weights, stack
+from algorithms.fsc.epscko import EpsckoProcedure, point_weights, stack
 from algorithms.fsc.maps import node_maps
 from algorithms.fsc.skfsa import (
     SKFSA,
+    Decisions,
     SKFSAPolicy,
     batched_lbfgs,
     bundle_weights,
@@ -328,3 +330,68 @@ def test_the_executors_rows_are_the_transition_functions_at_the_current_nodes():
     rows = fsc.rows_at(obs, node, where)
     assert torch.allclose(rows[where], full[where], atol=1e-12)
     assert torch.allclose(rows[~where], torch.full_like(rows[~where], 1 / N))
+
+
+# ---------------------------------------------------------------------------------------------- the search's updates
+def _record(S, E, n, K):
+    rec = Decisions.empty(S, E, n, K, 2, "cpu")
+    rec.valid[:] = True
+    rec.start[..., 1:] = 0
+    return rec
+
+
+def test_a_run_without_elites_pushes_no_bundle_and_a_run_with_pushes_its_transitions_last():
+    S, E, n, K, L = 2, 2, 1, 3, 3
+    queue = {"obs": torch.zeros(S, n, L, E * K, 2, dtype=f64),
+             "start": torch.zeros(S, n, L, E * K, dtype=torch.long),
+             "end": torch.zeros(S, n, L, E * K, dtype=torch.long),
+             "valid": torch.zeros(S, n, L, E * K, dtype=torch.bool)}
+    queue["valid"][:, :, -1] = True  # an old bundle in the newest slot
+    me = SimpleNamespace(info=SimpleNamespace(n_agents=n), queue=queue, filled=torch.tensor([1, 1]),
+                         cfg=SimpleNamespace(queue=L))
+    EpsckoProcedure.push(me, _record(S, E, n, K), torch.tensor([[0, 1], [0, 1]]),
+                         torch.tensor([[True, True], [False, False]]))
+    assert me.filled.tolist() == [2, 1]
+    assert me.queue["valid"][1, 0, -1].all()  # run 1 keeps its bundle where it was
+    assert me.queue["valid"][0, 0, -1].sum() == E * (K - 1)  # run 0's newest: the k ≥ 1 transitions only
+
+
+def test_the_macro_action_update_counts_each_action_at_the_node_it_was_chosen_in():
+    S, E, n, K, N, A = 1, 1, 1, 2, 3, 4
+    rec = _record(S, E, n, K)
+    rec.end[..., 0], rec.action[..., 0] = 0, 1
+    rec.start[..., 1], rec.end[..., 1], rec.action[..., 1] = 0, 2, 3
+    act = torch.full((S, n, N, A), 1 / A, dtype=f64)
+    me = SimpleNamespace(fsc=SimpleNamespace(act=act), device="cpu", cfg=SimpleNamespace(alpha=1.0))
+    new = EpsckoProcedure.act_update(me, rec, torch.tensor([[0]]), torch.tensor([[True]]))
+    assert new[0, 0, 0].tolist() == [0, 1, 0, 0] and new[0, 0, 2].tolist() == [0, 0, 0, 1]
+    assert torch.allclose(new[0, 0, 1], act[0, 0, 1])  # a node the elites never reached keeps its distribution
+
+
+def test_the_refit_weighs_bundles_not_transitions():
+    """One observation, node 0: the older bundle moves to node 1 three times, the newer to node 2 once; at α = ½ both
+    bundles weigh ½, so the fit is (0, ½, ½) (counting transitions would give ¾ / ¼)."""
+    S, n, L, P, N = 1, 1, 2, 4, 3
+    queue = {"obs": torch.full((S, n, L, P, 2), 1.0, dtype=f64), "start": torch.zeros(S, n, L, P, dtype=torch.long),
+             "end": torch.zeros(S, n, L, P, dtype=torch.long), "valid": torch.zeros(S, n, L, P, dtype=torch.bool)}
+    queue["valid"][0, 0, 0, :3], queue["end"][0, 0, 0, :3] = True, 1
+    queue["valid"][0, 0, 1, 0], queue["end"][0, 0, 1, 0] = True, 2
+    cfg = SimpleNamespace(nodes=N, alpha=0.5, max_basis=64, sigma=0.5, l2=0.0, fit_iterations=300)
+    me = SimpleNamespace(cfg=cfg, queue=queue, device="cpu", filled=torch.tensor([2]),
+                         generators=[torch.Generator().manual_seed(0)], fsc=SKFSA.uniform(S, (2,), N, 2, 0.5))
+    row = EpsckoProcedure.refit(me).transitions(torch.full((1, 1, 1, 2), 1.0, dtype=f64))[0, 0, 0, 0]
+    assert torch.allclose(row, torch.tensor([0.0, 0.5, 0.5], dtype=f64), atol=1e-3), row
+
+
+def test_a_degenerate_action_distribution_has_entropy_zero_and_injection_brings_its_actions_back():
+    """At α = 1 a node's distribution can be one-hot: its entropy is normalized by the agent's own action count
+    and the injection's uniform share covers every action the agent has (not only those with probability)."""
+    fsc = SKFSA.uniform(1, (4, 2), 2, 2, 0.5)
+    fsc.act[0, 0, 0] = torch.tensor([0.5, 0.5, 0.0, 0.0], dtype=f64)
+    fsc.act[0, 0, 1] = torch.tensor([0.0, 0.0, 1.0, 0.0], dtype=f64)
+    h_act = fsc.entropies()[0]
+    assert math.isclose(float(h_act[0, 0, 0]), 0.5) and float(h_act[0, 0, 1]) == 0.0
+    me = SimpleNamespace(cfg=SimpleNamespace(inject_threshold=0.3, inject_rate=0.1))
+    injected = EpsckoProcedure.inject(me, fsc, torch.tensor([True]))
+    assert torch.allclose(injected.act[0, 0, 1], torch.tensor([0.025, 0.025, 0.925, 0.025], dtype=f64))
+    assert torch.equal(injected.act[0, 1], fsc.act[0, 1])  # agent 1's uniform rows are not injected

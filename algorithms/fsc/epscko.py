@@ -6,8 +6,9 @@ every agent's decisions (node left, observation, node entered, macro-action); ke
 at least the previous iteration's worst elite V_w (−∞ at first); pushes the transitions of the ``elites`` (N_b)
 best as one bundle into each agent's FIFO of ``queue`` (N_KLR) bundles; sets V_w to the lowest elite return;
 moves each node's macro-action distribution to α·(the elites' choice frequencies at that node) + (1 − α)·itself;
-and refits every node's transition function by weighted KLR on the whole queue (the kernel basis: the queue's
-observations), each transition of bundle b weighted w_b / (transitions from its node in bundle b). The uniform
+and refits every node's transition function by weighted KLR on the queue's transitions — at most ``max_basis``
+per agent, a random subset beyond, whose observations are the kernel basis — each transition of bundle b weighted
+w_b / (transitions from its node in bundle b, among those kept). The uniform
 share ε_q of a node decays as α smooths it out, ε ← (1 − α)·ε (DecTL's). With ``inject=maxent``, once the
 elite mean has settled (the gate of ``algo=gdice``), every distribution whose normalized entropy (a transition
 function's: averaged over the kernel points) is below ``inject_threshold`` is mixed with the uniform one at
@@ -23,6 +24,7 @@ iteration: ``iteration``, ``evaluations``, ``wall_time_s``, ``value`` (the mean 
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from dataclasses import dataclass
@@ -102,7 +104,7 @@ def stack(fscs: list[SKFSA]) -> SKFSA:
 
     return SKFSA(torch.cat([f.act for f in fscs]), torch.cat([pad(f.basis, 2) for f in fscs]),
                  torch.cat([pad(f.basis_mask, 2) for f in fscs]), torch.cat([pad(f.weights, 3) for f in fscs]),
-                 torch.cat([f.mix for f in fscs]), fscs[0].sigma)
+                 torch.cat([f.mix for f in fscs]), fscs[0].sigma, fscs[0].n_actions)
 
 
 def point_weights(start: torch.Tensor, bundle: torch.Tensor, mask: torch.Tensor, weights: torch.Tensor,
@@ -231,7 +233,7 @@ class EpsckoProcedure(Procedure):
         c = point_weights(start, take(bundle), mask, weights.unsqueeze(1).expand(S, n, L), N)
         K = rbf(obs, obs, cfg.sigma) * (mask.unsqueeze(-1) & mask.unsqueeze(-2))
         W = fit_klr(K.view(S * n, M, M), end.view(S * n, M), c.view(S * n, N, M), N, cfg.l2, cfg.fit_iterations)
-        return SKFSA(self.fsc.act, obs, mask, W.view(S, n, N, M, N), self.fsc.mix, cfg.sigma)
+        return dataclasses.replace(self.fsc, basis=obs, basis_mask=mask, weights=W.view(S, n, N, M, N))
 
     def act_update(self, record, order: torch.Tensor, is_elite: torch.Tensor) -> torch.Tensor:
         """The macro-action distributions moved toward the elites' choice frequencies at each node."""
@@ -252,14 +254,14 @@ class EpsckoProcedure(Procedure):
         """Maximal entropy injection in the runs ``runs`` [S] (module docstring)."""
         cfg = self.cfg
         h_act, h_next = fsc.entropies()
-        valid = fsc.act > 0
+        valid = fsc.action_mask().unsqueeze(0).unsqueeze(2).expand_as(fsc.act)
         uniform = valid.double() / valid.sum(-1, keepdim=True)
         low_act = runs.view(-1, 1, 1) & (h_act < cfg.inject_threshold)
         act = torch.where(low_act.unsqueeze(-1), (1 - cfg.inject_rate) * fsc.act + cfg.inject_rate * uniform,
                           fsc.act)
         low_next = runs.view(-1, 1, 1) & (h_next < cfg.inject_threshold)
         mix = torch.where(low_next, 1 - (1 - cfg.inject_rate) * (1 - fsc.mix), fsc.mix)
-        return SKFSA(act, fsc.basis, fsc.basis_mask, fsc.weights, mix, fsc.sigma)
+        return dataclasses.replace(fsc, act=act, mix=mix)
 
     def step(self) -> dict[str, torch.Tensor]:
         cfg = self.cfg
@@ -282,7 +284,7 @@ class EpsckoProcedure(Procedure):
         act = self.act_update(record, order, is_elite)
         self.push(record, order, is_elite)
         mix = torch.where(has.view(-1, 1, 1), (1 - cfg.alpha) * self.fsc.mix, self.fsc.mix)
-        self.fsc = SKFSA(act, self.fsc.basis, self.fsc.basis_mask, self.fsc.weights, mix, cfg.sigma)
+        self.fsc = dataclasses.replace(self.fsc, act=act, mix=mix)
         start = time.perf_counter()
         self.fsc = self.refit()
         fit_s = time.perf_counter() - start

@@ -165,6 +165,14 @@ class SKFSA:
     mix: torch.Tensor
     """[S, n, N] ε_q, the uniform share of each node's transition function."""
     sigma: float
+    n_actions: tuple[int, ...] = ()
+    """Each agent's action count (() : every agent has all A)."""
+
+    def action_mask(self) -> torch.Tensor:
+        """[n, A] bool: which actions each agent has (not which have probability, which may be 0 at α = 1)."""
+        n, A = self.act.shape[1], self.act.shape[-1]
+        counts = torch.tensor(self.n_actions or (A,) * n, device=self.act.device)
+        return torch.arange(A, device=self.act.device) < counts.unsqueeze(-1)
 
     @classmethod
     def uniform(cls, runs: int, n_actions: tuple[int, ...], nodes: int, obs_dim: int, sigma: float,
@@ -176,7 +184,8 @@ class SKFSA:
         f64 = dict(dtype=torch.float64, device=device)
         return cls(act, torch.zeros(runs, n, 0, obs_dim, **f64), torch.zeros(runs, n, 0, dtype=torch.bool,
                                                                                   device=device),
-                   torch.zeros(runs, n, nodes, 0, nodes, **f64), torch.zeros(runs, n, nodes, **f64), sigma)
+                   torch.zeros(runs, n, nodes, 0, nodes, **f64), torch.zeros(runs, n, nodes, **f64), sigma,
+                   tuple(n_actions))
 
     @property
     def nodes(self) -> int:
@@ -219,7 +228,7 @@ class SKFSA:
     def entropies(self) -> tuple[torch.Tensor, torch.Tensor]:
         """Normalized entropies (1 = uniform): of each node's action distribution [S, n, N] and of its transition
         function averaged over the agent's kernel points [S, n, N] (1 where there is no basis yet)."""
-        A_i = (self.act > 0).sum(-1).double()
+        A_i = self.action_mask().sum(-1).double().view(1, -1, 1)
         h_act = _entropy(self.act) / A_i.log().clamp(min=1e-300)
         N = self.nodes
         if self.basis.shape[2] == 0 or N == 1:
@@ -232,16 +241,16 @@ class SKFSA:
 
     def state_dict(self) -> dict:
         return {"act": self.act, "basis": self.basis, "basis_mask": self.basis_mask, "weights": self.weights,
-                "mix": self.mix, "sigma": self.sigma}
+                "mix": self.mix, "sigma": self.sigma, "n_actions": list(self.n_actions)}
 
     @classmethod
     def from_state(cls, state: dict) -> SKFSA:
         return cls(state["act"], state["basis"], state["basis_mask"], state["weights"], state["mix"],
-                   float(state["sigma"]))
+                   float(state["sigma"]), tuple(state.get("n_actions", ())))
 
     def select(self, runs: torch.Tensor) -> SKFSA:
         return SKFSA(self.act[runs], self.basis[runs], self.basis_mask[runs], self.weights[runs], self.mix[runs],
-                     self.sigma)
+                     self.sigma, self.n_actions)
 
 
 class SKFSAPolicy:

@@ -3,7 +3,8 @@
 # continuous observations (EPSCKO, §3.10) beat G-DICE on any d × d grid of them. Arms conf/c11_arm/*.yaml, each job
 # seed-batched over 10 seeds: EPSCKO, G-DICE at d = 2 … 10, and Dec-HDRQN (DecTL's extra arm).
 #   python experiments/run.py -m +experiment=c11_discretization hydra/launcher=joblib hydra.launcher.n_jobs=2
-#   python experiments/report.py outputs/multirun/<date>/<time> --metric value
+#   python experiments/report.py outputs/multirun/<date>/<time> --value value --metric eval_discounted_return --x env.discretize
+#   python experiments/evaluate.py outputs/multirun/<date>/<time>/<job>/seed=0 --maps   # Figs 4-3, 4-5
 defaults:
   - /c11_arm: epscko
   - override /env: nuclear
