@@ -304,3 +304,21 @@ def test_discretize_on_a_domain_without_bounded_continuous_observations_stops_in
                    "none (the domains that offer it: nuclear).")
     check_discretize(["env=nuclear", "env.discretize=3"])  # offered: no stop
     check_discretize(["env=mast"])
+
+
+def test_the_blind_cycle_control_is_the_four_node_controller_and_beats_uniform_macro_actions():
+    from algorithms.fsc.controllers import ControllerSpace, FSCBatch, FSCPolicy
+    from envs.evaluation import discounted_returns
+    from experiments.nuclear_controls import Scripted, controls
+
+    order = torch.tensor([1, 2, 3, 0])  # navigate_waste → correct_position → collect → navigate_base
+    space = ControllerSpace((4, 4, 4), 1, 4)
+    fsc = FSCBatch(order.view(1, 1, 4, 1).expand(1, 3, 4, 1), torch.tensor([1, 2, 3, 0]).view(1, 1, 4, 1)
+                   .expand(1, 3, 4, 1), space)
+    grid = make_env({"name": "nuclear", "discretize": 1}, num_envs=300, seed=5)
+    plain = make_env({"name": "nuclear"}, num_envs=300, seed=5)
+    as_fsc = discounted_returns(FSCPolicy(fsc, torch.zeros(300, dtype=torch.long)).act, grid, 0.9, 5)
+    scripted = discounted_returns(Scripted(False).act, plain, 0.9, 5, continuous=True)
+    assert torch.equal(as_fsc, scripted)
+    values = controls(2000, 3)
+    assert values["blind cycle"][0] > values["uniform"][0] + 10 * values["blind cycle"][1]
