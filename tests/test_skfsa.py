@@ -72,7 +72,7 @@ def test_batched_lbfgs_minimizes_independent_quadratics():
                      torch.tensor([[2.0, 0.5, 0.0], [0.5, 1.0, 0.2], [0.0, 0.2, 3.0]], dtype=f64)])
     b = torch.tensor([[1.0, -2.0, 3.0], [0.5, 0.5, -1.0]], dtype=f64)
 
-    def fg(x):
+    def fg(x, rows=None):
         Ax = torch.einsum("rij,rj->ri", A, x)
         return 0.5 * (x * Ax).sum(-1) - (b * x).sum(-1), Ax - b
 

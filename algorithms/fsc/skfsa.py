@@ -75,13 +75,20 @@ def fit_klr(K: torch.Tensor, targets: torch.Tensor, c: torch.Tensor, nodes: int,
 
     onehot = torch.nn.functional.one_hot(targets, nodes).to(K.dtype).unsqueeze(1)  # [P, 1, J, N]
 
-    def loss_and_grad(x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:  # both from one pass over the logits
+    def loss_and_grad(x: torch.Tensor, rows: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+        """Both from one pass over the logits, for the problems holding a row of ``rows`` (None: all)."""
         W = x.view(shape)
-        logp = torch.log_softmax(torch.einsum("pjm,pqmn->pqjn", K, W), -1)
-        objective = (c.unsqueeze(-1) * onehot * logp).sum((-2, -1)) - 0.5 * l2 * W.pow(2).sum((-2, -1))
-        residual = c.unsqueeze(-1) * (onehot - logp.exp())
-        grad = torch.einsum("pjm,pqjn->pqmn", K, residual) - l2 * W
-        return -objective.view(-1), -grad.reshape(P * Q, -1)
+        blocks = slice(None) if rows is None else rows.view(P, Q).any(1)
+        Kb, Wb, cb = K[blocks], W[blocks], c[blocks]
+        logp = torch.log_softmax(torch.einsum("pjm,pqmn->pqjn", Kb, Wb), -1)
+        objective = (cb.unsqueeze(-1) * onehot[blocks] * logp).sum((-2, -1)) - 0.5 * l2 * Wb.pow(2).sum((-2, -1))
+        residual = cb.unsqueeze(-1) * (onehot[blocks] - logp.exp())
+        grad = torch.einsum("pjm,pqjn->pqmn", Kb, residual) - l2 * Wb
+        if rows is None:
+            return -objective.view(-1), -grad.reshape(P * Q, -1)
+        f, g = torch.zeros(P, Q, dtype=x.dtype, device=x.device), torch.zeros_like(W)
+        f[blocks], g[blocks] = -objective, -grad
+        return f.view(-1), g.view(P * Q, -1)
 
     x = torch.zeros(P * Q, M * nodes, dtype=K.dtype, device=K.device)
     if M == 0:
@@ -90,9 +97,10 @@ def fit_klr(K: torch.Tensor, targets: torch.Tensor, c: torch.Tensor, nodes: int,
 
 
 def batched_lbfgs(loss_and_grad, x: torch.Tensor, iterations: int, tol: float, history: int = 10) -> torch.Tensor:
-    """Minimize R independent smooth functions at once: ``loss_and_grad(x [R, D]) -> (f [R], g [R, D])``. Each
-    row has its own L-BFGS memory (``history`` pairs) and its own backtracking (Armijo) line search; a row stops
-    once its gradient's max-norm is at most ``tol`` or its line search finds no decrease (rounding)."""
+    """Minimize R independent smooth functions at once: ``loss_and_grad(x [R, D], rows) -> (f [R], g [R, D])``,
+    correct at least on the rows ``rows`` [R] bool (None: all; a line search asks only for the rows still
+    searching). Each row has its own L-BFGS memory (``history`` pairs) and its own backtracking (Armijo) line
+    search; a row stops once its gradient's max-norm is at most ``tol`` or its line search finds no decrease."""
     R, D = x.shape
     f, g = loss_and_grad(x)
     S = torch.zeros(R, history, D, dtype=x.dtype, device=x.device)
@@ -126,7 +134,7 @@ def batched_lbfgs(loss_and_grad, x: torch.Tensor, iterations: int, tol: float, h
         x_new, f_new, g_new = x, f, g
         for _ in range(20):
             trial = x + step.unsqueeze(-1) * direction
-            f_trial, g_trial = loss_and_grad(trial)
+            f_trial, g_trial = loss_and_grad(trial, pending)
             ok = pending & (f_trial <= f + 1e-4 * step * slope)
             x_new = torch.where(ok.unsqueeze(-1), trial, x_new)
             f_new = torch.where(ok, f_trial, f_new)
