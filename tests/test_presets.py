@@ -37,6 +37,8 @@ SWEEPS = {  # preset: (env, algo, budget, sweeper params)
     "highway_coop_controls": ("intersection", "random", "default", {"seed": "range(4)"}),
     "c10_entropy_injection": ("namo", "gdice", "default",
                               {"gdice_arm": "fixed_0.5,fixed_0.15,dynamic,linear_noise,maxent"}),
+    "c11_discretization": ("nuclear", "epscko", "default", {"c11_arm": "epscko," + ",".join(
+        f"gdice_d{d}" for d in range(2, 11)) + ",dec_hdrqn"}),
     "gdice_known_answers": ("dectiger", "gdice", "default",
                             {"known_answer": "tiger_h2,tiger_h3_tree,tiger_h3_graph,recycling_n2,recycling_n3"}),
     "c12_hbni_filtering": ("classifier_streams", "hbni_filtering", "default",
@@ -116,3 +118,10 @@ def test_the_distillation_preset_gives_specialists_and_baseline_the_same_frames(
     assert [t["grid"] for t in distill.env.tasks] == [3, 4, 5, 6]
     assert 4 * specialist_frames(distill) == baseline.budget.frames == distill.budget.frames
     assert (baseline.env, baseline.top.seeds) == (distill.env, 10)
+
+
+def test_the_c11_grid_arms_run_gdice_on_their_own_grid():
+    for d in range(2, 11):
+        with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
+            exp = validate(compose("config", overrides=["+experiment=c11_discretization", f"c11_arm=gdice_d{d}"]))
+        assert (exp.algo.name, exp.env.discretize, exp.algo.nodes, exp.info.obs_cardinality) == ("gdice", d, 6, d * d)
