@@ -161,7 +161,7 @@ def test_returns_are_discounted_per_step_at_the_epochs_of_a_semi_markov_domain()
     plan = [(GO_HEAVY, GO_HEAVY), (PUSH, PUSH), (GO_GOAL, GO_GOAL)]
     cfg = {"name": "namo", "slip": 0.0, "heavy_push": 1.0, "gamma": 0.9}
 
-    def act(index, is_init, step={"t": 0}):  # noqa: B006 - the script's position
+    def act(index, is_init, decide=None, step={"t": 0}):  # noqa: B006 - the script's position
         step["t"] = 0 if bool(is_init.all()) else step["t"] + 1
         return torch.tensor([plan[min(step["t"], 2)]] * index.shape[0])
 
