@@ -24,6 +24,7 @@ from omegaconf import DictConfig, OmegaConf  # noqa: E402
 from dectl.checkpoint import CheckpointError  # noqa: E402
 from dectl.cluster import ClusterError  # noqa: E402
 from dectl.schema import ConfigError  # noqa: E402
+from envs import ENVS  # noqa: E402
 from runtime.config import validate  # noqa: E402
 from runtime.run import run_experiment  # noqa: E402
 
@@ -77,8 +78,6 @@ def check_discretize(argv: list[str]) -> None:
     Hydra would stop with its own multi-line "not in struct" error."""
     if not any(a.split("=", 1)[0] == "env.discretize" for a in argv):
         return
-    from envs import ENVS  # noqa: PLC0415 - only when the option is given
-
     chosen = [a.split("=", 1)[1] for a in argv if a.split("=", 1)[0] == "env"]
     default = next(d["env"] for d in OmegaConf.load(CONFIG)["defaults"] if isinstance(d, DictConfig) and "env" in d)
     names = chosen[-1].split(",") if chosen else [str(default)]

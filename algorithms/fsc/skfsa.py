@@ -22,6 +22,8 @@ from dataclasses import dataclass
 
 import torch
 
+from algorithms.fsc.controllers import categorical_draws
+
 
 def rbf(a: torch.Tensor, b: torch.Tensor, sigma: float) -> torch.Tensor:
     """K(a_p, b_m) [..., P, M] for points a [..., P, D] and b [..., M, D]."""
@@ -282,8 +284,6 @@ class SKFSAPolicy:
 
     def act(self, obs: torch.Tensor, is_init: torch.Tensor, decide: torch.Tensor) -> torch.Tensor:
         """obs [B, n, D], is_init [B], decide [B, n] → actions [B, n]."""
-        from algorithms.fsc.controllers import categorical_draws
-
         S, Bs, n = self.S, self.Bs, self.n
         obs = obs.view(S, Bs, n, -1).double()
         init = is_init.view(S, Bs, 1).expand(S, Bs, n)
