@@ -20,7 +20,15 @@ import torch  # noqa: E402
 
 from envs import make_env  # noqa: E402
 from envs.evaluation import discounted_returns  # noqa: E402
-from envs.nuclear import COLLECT, CORRECT_POSITION, NAVIGATE_BASE, NAVIGATE_WASTE, SMALL_RADIUS, WASTE  # noqa: E402
+from envs.nuclear import (  # noqa: E402
+    ACTIONS,
+    COLLECT,
+    CORRECT_POSITION,
+    NAVIGATE_BASE,
+    NAVIGATE_WASTE,
+    SMALL_RADIUS,
+    WASTE,
+)
 
 CYCLE = {NAVIGATE_WASTE: CORRECT_POSITION, CORRECT_POSITION: COLLECT, COLLECT: NAVIGATE_BASE,
          NAVIGATE_BASE: NAVIGATE_WASTE}
@@ -50,7 +58,7 @@ class Scripted:
 
 def controls(episodes: int, seed: int) -> dict[str, tuple[float, float]]:
     g = torch.Generator().manual_seed(seed)
-    policies = {"uniform": lambda obs, init, decide: torch.randint(0, 4, decide.shape, generator=g),
+    policies = {"uniform": lambda obs, init, decide: torch.randint(0, len(ACTIONS), decide.shape, generator=g),
                 "blind cycle": Scripted(False).act, "cycle steered by the observation": Scripted(True).act}
     out = {}
     for name, act in policies.items():

@@ -76,7 +76,8 @@ def main(cfg: DictConfig) -> float:
 def check_discretize(argv: list[str]) -> None:
     """``env.discretize`` on a domain without bounded continuous observations: one sentence and exit 2 here, where
     Hydra would stop with its own multi-line "not in struct" error."""
-    if not any(a.split("=", 1)[0] == "env.discretize" for a in argv):
+    keys = [a.split("=", 1)[0].lstrip("+~") for a in argv]
+    if "env.discretize" not in keys or {"experiment", "c11_arm"} & set(keys):  # a preset may choose the domain
         return
     chosen = [a.split("=", 1)[1] for a in argv if a.split("=", 1)[0] == "env"]
     default = next(d["env"] for d in OmegaConf.load(CONFIG)["defaults"] if isinstance(d, DictConfig) and "env" in d)

@@ -303,6 +303,7 @@ def test_discretize_on_a_domain_without_bounded_continuous_observations_stops_in
     assert err == (f"error: env.discretize grids a domain's bounded continuous observations, and env={domain} has "
                    "none (the domains that offer it: nuclear).")
     check_discretize(["env=nuclear", "env.discretize=3"])  # offered: no stop
+    check_discretize(["+experiment=c11_discretization", "env.discretize=3"])  # the preset picks the domain
     check_discretize(["env=mast"])
 
 
