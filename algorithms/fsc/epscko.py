@@ -32,12 +32,12 @@ from typing import ClassVar
 
 import torch
 
-from algorithms.base import Algorithm, BatchedRun, Procedure, seed_runs
+from algorithms.base import Algorithm, BatchedRun, seed_runs
 from algorithms.fsc.evaluation import derived_seed
 from algorithms.fsc.gdice import converged, select_elites
+from algorithms.fsc.search import SearchProcedure
 from algorithms.fsc.skfsa import SKFSA, SKFSAPolicy, bundle_weights, fit_klr, rbf
 from dectl.context import Outcome
-from dectl.plots import Panel
 from dectl.schema import ConfigError, param
 from dectl.stats import curve_auc, curve_final
 from envs import ENVS, make_env
@@ -121,7 +121,7 @@ def point_weights(start: torch.Tensor, bundle: torch.Tensor, mask: torch.Tensor,
     return torch.where(from_node, w / per_bundle.gather(-1, slot).clamp(min=1), torch.zeros_like(w))
 
 
-class EpsckoProcedure(Procedure):
+class EpsckoProcedure(SearchProcedure):
     """The search loop (module docstring) on the runtime's context."""
 
     @classmethod
@@ -137,19 +137,12 @@ class EpsckoProcedure(Procedure):
                               f"discrete ones only: use algo=gdice.")
 
     def __init__(self, exp, ctx):
-        super().__init__(exp, ctx)
-        cfg, info = exp.algo, exp.info
-        self.cfg, self.info, self.device = cfg, info, exp.device()
-        self.runs = exp.algorithm.runs_of(cfg, exp.top.seed, exp.top.seeds)
-        self.seeds = [run.seed for run in self.runs]
+        super().__init__(exp, ctx, COLUMNS)
+        cfg, info = self.cfg, self.info
         S = len(self.seeds)
         self.fsc = SKFSA.uniform(S, info.n_actions, cfg.nodes, info.obs_dim, cfg.sigma, self.device)
         self.best_fsc = [self.fsc.select(torch.tensor([s])) for s in range(S)]
-        self.generators = [torch.Generator(device=self.device).manual_seed(s) for s in self.seeds]
         f64 = dict(dtype=torch.float64, device=self.device)
-        self.worst = torch.full((S,), -math.inf, **f64)
-        self.best = torch.full((S,), -math.inf, **f64)
-        self.history = torch.empty(S, 0, **f64)
         self.decisions = info.horizon + 1
         P, n, L, D = cfg.elites * self.decisions, info.n_agents, cfg.queue, info.obs_dim
         self.queue = {"obs": torch.zeros(S, n, L, P, D, **f64),
@@ -157,14 +150,8 @@ class EpsckoProcedure(Procedure):
                       "end": torch.zeros(S, n, L, P, dtype=torch.long, device=self.device),
                       "valid": torch.zeros(S, n, L, P, dtype=torch.bool, device=self.device)}
         self.filled = torch.zeros(S, dtype=torch.long, device=self.device)
-        self.iteration = self.evaluations = 0
         self.env = make_env(exp.env, num_envs=S * cfg.samples, device=self.device,
                             seed=self.seeds if S > 1 else self.seeds[0])
-        if len(self.runs) > 1:
-            self.children = [self.child(run) for run in self.runs]
-            self.tables = [child.table("metrics.csv", list(COLUMNS)) for child in self.children]
-        else:
-            self.children, self.tables = [], [ctx.table("metrics.csv", list(COLUMNS))]
 
     # ------------------------------------------------------------------ state
     def state(self) -> dict:
@@ -306,25 +293,11 @@ class EpsckoProcedure(Procedure):
                 "fit_s": torch.full_like(value, fit_s)}
 
     # ------------------------------------------------------------------ the run
-    def run(self) -> Outcome:
-        ctx, cfg = self.ctx, self.cfg
-        ctx.restore(self.load)
-        bar = ctx.progress(cfg.iterations, f"{cfg.name} on {self.info.name}", self.iteration, unit="iteration")
-        try:
-            while self.iteration < cfg.iterations:
-                stats = self.step()
-                for s, (run, table) in enumerate(zip(self.runs, self.tables, strict=True)):
-                    row = {"iteration": self.iteration, "evaluations": self.evaluations, "wall_time_s": ctx.wall(),
-                           "best": float(self.best[s]), **{key: float(v[s]) for key, v in stats.items()}}
-                    ctx.write(table, row, self.iteration, prefix=f"{run.label}/" if run.label else "")
-                bar.update(1)
-                bar.set_postfix(value=f"{float(stats['value'].mean()):.3f}", best=f"{float(self.best.mean()):.3f}")
-                if self.iteration % cfg.checkpoint_every == 0 or self.iteration == cfg.iterations:
-                    ctx.save_checkpoint(self.state())
-        finally:
-            bar.close()
-            self.env.close()
-        return self.finish()
+    def postfix(self, stats: dict[str, torch.Tensor]) -> dict[str, str]:
+        return {"value": f"{float(stats['value'].mean()):.3f}", **super().postfix(stats)}
+
+    def close(self) -> None:
+        self.env.close()
 
     def final_values(self, fsc: SKFSA, salt: int) -> tuple[torch.Tensor, torch.Tensor]:
         """Mean and standard error [S] of ``fsc`` on ``final_rollouts`` fresh episodes per run (in chunks)."""
@@ -343,38 +316,19 @@ class EpsckoProcedure(Procedure):
         return r.mean(1), se
 
     def finish(self) -> Outcome:
-        ctx, cfg = self.ctx, self.cfg
         value, se = self.final_values(stack(self.best_fsc), salt=10**6 - 200)  # episodes no iteration drew
         last, last_se = self.final_values(self.fsc, salt=10**6 - 100)
-        how = f"{cfg.final_rollouts} rollouts"
-        summaries, panels = [], {}
-        for s, (run, table) in enumerate(zip(self.runs, self.tables, strict=True)):
-            rows = table.read()
-            where = f"{run.label}/policy.pt" if run.label else "policy.pt"
-            ctx.save(where, {"best": self.best_fsc[s].state_dict(), "final": self.fsc.select(torch.tensor([s]))
-                             .state_dict(), "nodes": cfg.nodes})
-            summary = {"seed": run.seed, "value": float(value[s]), "value_se": float(se[s]), "value_by": how,
-                       "value_final": float(last[s]), "value_final_se": float(last_se[s]),
-                       "best_estimate": float(self.best[s]), "iterations": self.iteration,
-                       "evaluations": self.evaluations, "wall_time_s": ctx.wall(),
-                       "final_value": curve_final([r["value"] for r in rows]),
-                       "auc_value": curve_auc([r["value"] for r in rows])}
-            summaries.append(self.children[s].finish(summary) if self.children else summary)
-            x = [r["iteration"] for r in rows]
-            for key in ("value", "entropy", "fit_s"):
-                panels.setdefault(key, (x, []))[1].append([r[key] for r in rows])
-        shown = [Panel("mean return of the iteration's episodes", {"value": panels["value"]}),
-                 Panel("mean normalized entropy", {"entropy": panels["entropy"]}),
-                 Panel("KLR fit time (s)", {"fit_s": panels["fit_s"]})]
-        mean = sum(x["value"] for x in summaries) / len(summaries)
-        headline = (f"returned controller{'s' if len(summaries) > 1 else ''}: value {mean:.4f} ({how}"
-                    + (f"; mean of {len(summaries)} runs" if len(summaries) > 1 else "")
-                    + f") | {self.iteration} iterations, {self.evaluations} episodes per run in {ctx.wall():.1f} s")
-        summary = summaries[0] if not self.children else {
-            "runs": [run.label for run in self.runs], "value": mean, "values": [x["value"] for x in summaries],
-            "value_by": how, "iterations": self.iteration, "wall_time_s": ctx.wall()}
-        return ctx.finish(summary, panels=shown, title=f"{cfg.name} on {self.info.name}", xlabel="iteration",
-                          headline=headline)
+
+        def per_run(s: int, rows: list[dict]) -> tuple[dict, dict]:
+            values = [r["value"] for r in rows]
+            return ({"value_final": float(last[s]), "value_final_se": float(last_se[s]),
+                     "final_value": curve_final(values), "auc_value": curve_auc(values)},
+                    {"best": self.best_fsc[s].state_dict(), "final": self.fsc.select(torch.tensor([s])).state_dict(),
+                     "nodes": self.cfg.nodes})
+
+        return self.conclude(value, se, f"{self.cfg.final_rollouts} rollouts", per_run,
+                             {"value": "mean return of the iteration's episodes", "entropy": "mean normalized entropy",
+                              "fit_s": "KLR fit time (s)"}, "episodes")
 
 
 class Epscko(Algorithm):

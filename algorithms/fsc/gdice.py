@@ -33,11 +33,11 @@ from typing import ClassVar
 
 import torch
 
-from algorithms.base import Algorithm, BatchedRun, Procedure, seed_runs
+from algorithms.base import Algorithm, BatchedRun, seed_runs
 from algorithms.fsc.controllers import ControllerSpace, FSCBatch, FSCDistribution, tree_nodes
 from algorithms.fsc.evaluation import EXACT_STATES, RolloutEvaluator, exact_value
+from algorithms.fsc.search import SearchProcedure
 from dectl.context import Outcome
-from dectl.plots import Panel
 from dectl.schema import ConfigError, param
 from dectl.stats import curve_auc, curve_final
 from envs import ENVS
@@ -157,7 +157,7 @@ def tree_shape(exp) -> tuple[int, int]:
     return branching, nodes
 
 
-class GDiceProcedure(Procedure):
+class GDiceProcedure(SearchProcedure):
     """The search loop (module docstring) on the runtime's context."""
 
     @classmethod
@@ -183,33 +183,20 @@ class GDiceProcedure(Procedure):
                                   f"{EXACT_STATES:,}): use algo.evaluator=mc.")
 
     def __init__(self, exp, ctx):
-        super().__init__(exp, ctx)
-        cfg, info = exp.algo, exp.info
-        self.cfg, self.info, self.device = cfg, info, exp.device()
-        self.runs = exp.algorithm.runs_of(cfg, exp.top.seed, exp.top.seeds)
-        self.seeds = [run.seed for run in self.runs]
+        super().__init__(exp, ctx, COLUMNS)
+        cfg, info = self.cfg, self.info
         self.model = exp.env.model() if isinstance(exp.env, ExplicitConfig) else None
         branching, nodes = tree_shape(exp) if cfg.structure == "tree" else (0, cfg.nodes)
         self.space = ControllerSpace(info.n_actions, info.obs_cardinality, nodes, cfg.controller == "mealy")
-        if cfg.structure == "tree":
-            self.dist = FSCDistribution.tree(self.space, branching, len(self.seeds), cfg.centralized, self.device)
-        else:
-            self.dist = FSCDistribution.uniform(self.space, len(self.seeds), cfg.centralized, self.device)
-        self.generators = [torch.Generator(device=self.device).manual_seed(s) for s in self.seeds]
         S = len(self.seeds)
-        self.worst = torch.full((S,), -math.inf, dtype=torch.float64, device=self.device)
-        self.best = torch.full((S,), -math.inf, dtype=torch.float64, device=self.device)
+        if cfg.structure == "tree":
+            self.dist = FSCDistribution.tree(self.space, branching, S, cfg.centralized, self.device)
+        else:
+            self.dist = FSCDistribution.uniform(self.space, S, cfg.centralized, self.device)
         self.best_policy = self.dist.sample(1, [torch.Generator(device=self.device).manual_seed(0)] * S)
-        self.history = torch.empty(S, 0, dtype=torch.float64, device=self.device)
-        self.iteration = self.evaluations = 0
         self.exact = self.model is not None and cfg.evaluator != "mc" and self._fits_exact()
         self.rollouts = None if self.exact else RolloutEvaluator(exp.env, cfg.samples, cfg.rollouts, self.seeds,
                                                                  info.gamma, self.device)
-        if len(self.runs) > 1:  # a seed-batched job: one run directory per seed
-            self.children = [self.child(run) for run in self.runs]
-            self.tables = [child.table("metrics.csv", list(COLUMNS)) for child in self.children]
-        else:
-            self.children, self.tables = [], [ctx.table("metrics.csv", list(COLUMNS))]
 
     def _fits_exact(self) -> bool:
         states = self.model.n_states * (self.space.nodes * self.space.columns) ** self.space.n_agents
@@ -278,26 +265,12 @@ class GDiceProcedure(Procedure):
                 "alpha": torch.full_like(top, alpha)}
 
     # ------------------------------------------------------------------ the run
-    def run(self) -> Outcome:
-        ctx, cfg = self.ctx, self.cfg
-        ctx.restore(self.load)
-        bar = ctx.progress(cfg.iterations, f"{cfg.name} on {self.info.name}", self.iteration, unit="iteration")
-        try:
-            while self.iteration < cfg.iterations:
-                stats = self.step()
-                for s, (run, table) in enumerate(zip(self.runs, self.tables, strict=True)):
-                    row = {"iteration": self.iteration, "evaluations": self.evaluations, "wall_time_s": ctx.wall(),
-                           "best": float(self.best[s]), **{key: float(v[s]) for key, v in stats.items()}}
-                    ctx.write(table, row, self.iteration, prefix=f"{run.label}/" if run.label else "")
-                bar.update(1)
-                bar.set_postfix(best=f"{float(self.best.mean()):.3f}", entropy=f"{float(stats['entropy'].mean()):.2f}")
-                if self.iteration % cfg.checkpoint_every == 0 or self.iteration == cfg.iterations:
-                    ctx.save_checkpoint(self.state())
-        finally:
-            bar.close()
-            if self.rollouts is not None:
-                self.rollouts.close()
-        return self.finish()
+    def postfix(self, stats: dict[str, torch.Tensor]) -> dict[str, str]:
+        return {**super().postfix(stats), "entropy": f"{float(stats['entropy'].mean()):.2f}"}
+
+    def close(self) -> None:
+        if self.rollouts is not None:
+            self.rollouts.close()
 
     def final_values(self) -> tuple[torch.Tensor, torch.Tensor, str]:
         """The returned controllers' values [S] and standard errors, re-evaluated (exactly where possible)."""
@@ -312,36 +285,18 @@ class GDiceProcedure(Procedure):
         return mean[:, 0], se[:, 0], f"{self.cfg.final_rollouts} rollouts"
 
     def finish(self) -> Outcome:
-        ctx, cfg = self.ctx, self.cfg
         value, se, how = self.final_values()
-        summaries, panels = [], {}
-        for s, (run, table) in enumerate(zip(self.runs, self.tables, strict=True)):
-            rows = table.read()
-            where = f"{run.label}/policy.pt" if run.label else "policy.pt"
-            ctx.save(where, {"act": self.best_policy.act[s, 0], "next": self.best_policy.next[s, 0],
-                             "controller": cfg.controller, "nodes": self.space.nodes})
-            summary = {"seed": run.seed, "value": float(value[s]), "value_se": float(se[s]), "value_by": how,
-                       "best_estimate": float(self.best[s]), "iterations": self.iteration,
-                       "evaluations": self.evaluations, "wall_time_s": ctx.wall(),
-                       "final_best": curve_final([r["iteration_best"] for r in rows]),
-                       "auc_best": curve_auc([r["iteration_best"] for r in rows]),
-                       "policy_space_log10": self.space.policy_count_log10()}
-            summaries.append(self.children[s].finish(summary) if self.children else summary)
-            x = [r["iteration"] for r in rows]
-            for key in ("iteration_best", "sample_mean", "entropy"):
-                panels.setdefault(key, (x, []))[1].append([r[key] for r in rows])
-        shown = [Panel("value of the iteration's best sample", {"iteration_best": panels["iteration_best"]}),
-                 Panel("mean value of the samples", {"sample_mean": panels["sample_mean"]}),
-                 Panel("mean normalized entropy", {"entropy": panels["entropy"]})]
-        mean = sum(x["value"] for x in summaries) / len(summaries)
-        headline = (f"returned controller{'s' if len(summaries) > 1 else ''}: value {mean:.4f} ({how}"
-                    + (f"; mean of {len(summaries)} runs" if len(summaries) > 1 else "")
-                    + f") | {self.iteration} iterations, {self.evaluations} evaluations per run in {ctx.wall():.1f} s")
-        summary = summaries[0] if not self.children else {
-            "runs": [run.label for run in self.runs], "value": mean, "values": [x["value"] for x in summaries],
-            "value_by": how, "iterations": self.iteration, "wall_time_s": ctx.wall()}
-        return ctx.finish(summary, panels=shown, title=f"{cfg.name} on {self.info.name}", xlabel="iteration",
-                          headline=headline)
+
+        def per_run(s: int, rows: list[dict]) -> tuple[dict, dict]:
+            best = [r["iteration_best"] for r in rows]
+            return ({"final_best": curve_final(best), "auc_best": curve_auc(best),
+                     "policy_space_log10": self.space.policy_count_log10()},
+                    {"act": self.best_policy.act[s, 0], "next": self.best_policy.next[s, 0],
+                     "controller": self.cfg.controller, "nodes": self.space.nodes})
+
+        return self.conclude(value, se, how, per_run, {"iteration_best": "value of the iteration's best sample",
+                                                       "sample_mean": "mean value of the samples",
+                                                       "entropy": "mean normalized entropy"}, "evaluations")
 
 
 def _expand(order: torch.Tensor, table: torch.Tensor) -> torch.Tensor:
