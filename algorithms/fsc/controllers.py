@@ -312,8 +312,8 @@ class FSCDistribution:
     def entropies(self) -> tuple[torch.Tensor, torch.Tensor]:
         """Each distribution's entropy divided by its maximum (the log of its support): ``act`` [S, n′, N, C],
         ``next`` [S, n′, N, O]; 1 = uniform, 0 = degenerate."""
-        h_act = _entropy(self.act) / self._max_act_entropy()
-        h_next = _entropy(self.next) / math.log(self.space.nodes) if self.space.nodes > 1 else \
+        h_act = entropy(self.act) / self._max_act_entropy()
+        h_next = entropy(self.next) / math.log(self.space.nodes) if self.space.nodes > 1 else \
             torch.zeros(self.next.shape[:-1], dtype=torch.float64, device=self.next.device)
         return h_act, h_next
 
@@ -370,5 +370,6 @@ def _normalized(p: torch.Tensor) -> torch.Tensor:
     return p / p.sum(-1, keepdim=True).clamp(min=1e-300)
 
 
-def _entropy(p: torch.Tensor) -> torch.Tensor:
+def entropy(p: torch.Tensor) -> torch.Tensor:
+    """The entropy (nats) of each categorical row of p [..., K]."""
     return -(p * p.clamp(min=1e-300).log()).sum(-1)

@@ -22,7 +22,7 @@ from dataclasses import dataclass
 
 import torch
 
-from algorithms.fsc.controllers import categorical_draws
+from algorithms.fsc.controllers import categorical_draws, entropy
 
 
 def rbf(a: torch.Tensor, b: torch.Tensor, sigma: float) -> torch.Tensor:
@@ -49,23 +49,29 @@ def bundle_weights(filled: int, alpha: float, dtype=torch.float64) -> torch.Tens
     return w
 
 
+def klr_terms(W: torch.Tensor, K: torch.Tensor, targets: torch.Tensor, c: torch.Tensor,
+              l2: float) -> tuple[torch.Tensor, torch.Tensor]:
+    """The weighted log-likelihood of every problem [P, Q] and its gradient ∂/∂W [P, Q, M, N] in closed form,
+    Kᵀ·(c ⊙ (Y − P)) − λW, from one pass over the logits: W [P, Q, M, N] the weights of each node q of problem p
+    on its kernel basis, K [P, J, M] the kernel between the training inputs and the basis, targets [P, J] the next
+    nodes taken, c [P, Q, J] each input's weight for node q (0: not from node q)."""
+    logp = torch.log_softmax(torch.einsum("pjm,pqmn->pqjn", K, W), -1)
+    onehot = torch.nn.functional.one_hot(targets, W.shape[-1]).to(W.dtype).unsqueeze(1)  # [P, 1, J, N]
+    objective = (c.unsqueeze(-1) * onehot * logp).sum((-2, -1)) - 0.5 * l2 * W.pow(2).sum((-2, -1))
+    residual = c.unsqueeze(-1) * (onehot - logp.exp())
+    return objective, torch.einsum("pjm,pqjn->pqmn", K, residual) - l2 * W
+
+
 def klr_objective(W: torch.Tensor, K: torch.Tensor, targets: torch.Tensor, c: torch.Tensor,
                   l2: float) -> torch.Tensor:
-    """The weighted log-likelihood of every problem, [P, Q]: W [P, Q, M, N] the weights of each node q of
-    problem p on its kernel basis, K [P, J, M] the kernel between the training inputs and the basis, targets
-    [P, J] the next nodes taken, c [P, Q, J] each input's weight for node q (0: not from node q)."""
-    logp = torch.log_softmax(torch.einsum("pjm,pqmn->pqjn", K, W), -1)
-    chosen = logp.gather(-1, targets.view(targets.shape[0], 1, -1, 1).expand(*c.shape, 1)).squeeze(-1)
-    return (c * chosen).sum(-1) - 0.5 * l2 * W.pow(2).sum((-2, -1))
+    """The weighted log-likelihood [P, Q] of :func:`klr_terms`."""
+    return klr_terms(W, K, targets, c, l2)[0]
 
 
 def klr_gradient(W: torch.Tensor, K: torch.Tensor, targets: torch.Tensor, c: torch.Tensor,
                  l2: float) -> torch.Tensor:
-    """∂ objective / ∂W [P, Q, M, N] in closed form: Kᵀ·(c ⊙ (Y − P)) − λW."""
-    probs = torch.softmax(torch.einsum("pjm,pqmn->pqjn", K, W), -1)
-    onehot = torch.nn.functional.one_hot(targets, W.shape[-1]).to(W.dtype).unsqueeze(1)  # [P, 1, J, N]
-    residual = c.unsqueeze(-1) * (onehot - probs)
-    return torch.einsum("pjm,pqjn->pqmn", K, residual) - l2 * W
+    """Its closed-form gradient [P, Q, M, N] of :func:`klr_terms`."""
+    return klr_terms(W, K, targets, c, l2)[1]
 
 
 def fit_klr(K: torch.Tensor, targets: torch.Tensor, c: torch.Tensor, nodes: int, l2: float,
@@ -75,17 +81,11 @@ def fit_klr(K: torch.Tensor, targets: torch.Tensor, c: torch.Tensor, nodes: int,
     Q = c.shape[1]
     shape = (P, Q, M, nodes)
 
-    onehot = torch.nn.functional.one_hot(targets, nodes).to(K.dtype).unsqueeze(1)  # [P, 1, J, N]
-
     def loss_and_grad(x: torch.Tensor, rows: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
-        """Both from one pass over the logits, for the problems holding a row of ``rows`` (None: all)."""
+        """Both, negated, for the problems holding a row of ``rows`` (None: all)."""
         W = x.view(shape)
         blocks = slice(None) if rows is None else rows.view(P, Q).any(1)
-        Kb, Wb, cb = K[blocks], W[blocks], c[blocks]
-        logp = torch.log_softmax(torch.einsum("pjm,pqmn->pqjn", Kb, Wb), -1)
-        objective = (cb.unsqueeze(-1) * onehot[blocks] * logp).sum((-2, -1)) - 0.5 * l2 * Wb.pow(2).sum((-2, -1))
-        residual = cb.unsqueeze(-1) * (onehot[blocks] - logp.exp())
-        grad = torch.einsum("pjm,pqjn->pqmn", Kb, residual) - l2 * Wb
+        objective, grad = klr_terms(W[blocks], K[blocks], targets[blocks], c[blocks], l2)
         if rows is None:
             return -objective.view(-1), -grad.reshape(P * Q, -1)
         f, g = torch.zeros(P, Q, dtype=x.dtype, device=x.device), torch.zeros_like(W)
@@ -203,8 +203,7 @@ class SKFSA:
 
     def kernel(self, obs: torch.Tensor) -> torch.Tensor:
         """K(o, x_m) [S, B, n, M] for observations obs [S, B, n, D] (0 on padding)."""
-        d2 = squared_distances(obs.transpose(1, 2), self.basis).transpose(1, 2)  # [S, B, n, M]
-        return torch.exp(-0.5 * d2 / self.sigma**2) * self.basis_mask.unsqueeze(1)
+        return rbf(obs.transpose(1, 2), self.basis, self.sigma).transpose(1, 2) * self.basis_mask.unsqueeze(1)
 
     def transitions(self, obs: torch.Tensor) -> torch.Tensor:
         """δ(q′ | q, o) [S, B, n, N, N] of every node for observations obs [S, B, n, D]."""
@@ -226,8 +225,7 @@ class SKFSA:
                 rows = where[s, :, i].nonzero().squeeze(-1)
                 if rows.numel() == 0:
                     continue
-                k = torch.exp(-0.5 * squared_distances(obs[s, rows, i], self.basis[s, i]) / self.sigma**2)
-                k = k * self.basis_mask[s, i]
+                k = rbf(obs[s, rows, i], self.basis[s, i], self.sigma) * self.basis_mask[s, i]
                 logits = k @ self.weights[s, i].permute(1, 0, 2).reshape(M, N * N)  # [rows, (q, q′)]
                 q = node[s, rows, i]
                 mine = logits.view(-1, N, N).gather(1, q.view(-1, 1, 1).expand(-1, 1, N)).squeeze(1)
@@ -239,12 +237,12 @@ class SKFSA:
         """Normalized entropies (1 = uniform): of each node's action distribution [S, n, N] and of its transition
         function averaged over the agent's kernel points [S, n, N] (1 where there is no basis yet)."""
         A_i = self.action_mask().sum(-1).double().view(1, -1, 1)
-        h_act = _entropy(self.act) / A_i.log().clamp(min=1e-300)
+        h_act = entropy(self.act) / A_i.log().clamp(min=1e-300)
         N = self.nodes
         if self.basis.shape[2] == 0 or N == 1:
             return h_act, torch.ones_like(h_act)
         at_basis = self.transitions(self.basis.permute(0, 2, 1, 3).contiguous())  # [S, M, n, N, N]: agent i's points
-        h = _entropy(at_basis) / math.log(N)  # [S, M, n, N]
+        h = entropy(at_basis) / math.log(N)  # [S, M, n, N]
         w = self.basis_mask.transpose(1, 2).unsqueeze(-1).double()  # [S, M, n, 1]
         h_next = (h * w).sum(1) / w.sum(1).clamp(min=1)
         return h_act, torch.where(self.basis_mask.any(-1, keepdim=True), h_next, torch.ones_like(h_next))
@@ -337,7 +335,3 @@ class Decisions:
                               -2, k.unsqueeze(-1).expand(*k.shape, obs.shape[-1])).squeeze(-2)).unsqueeze(-2))
         self.valid.scatter_(-1, k, (write | self.valid.gather(-1, k).squeeze(-1)).unsqueeze(-1))
         self.count = self.count + write.long()
-
-
-def _entropy(p: torch.Tensor) -> torch.Tensor:
-    return -(p * p.clamp(min=1e-300).log()).sum(-1)
