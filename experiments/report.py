@@ -92,17 +92,21 @@ def run_dirs(sweep: Path) -> list[Path]:
     return out
 
 
+def labelled_runs(sweep: Path) -> tuple[list[tuple[Path, str]], list[str]]:
+    """Each run with its group's label (the overrides, without ``seed``, that vary across the sweep), and the
+    overrides common to all runs."""
+    runs = {run: without_seed(yaml.safe_load((run / ".hydra" / "overrides.yaml").read_text()) or [])
+            for run in run_dirs(sweep)}
+    common = sorted(set.intersection(*(set(o) for o in runs.values()))) if runs else []
+    return [(run, " ".join(o for o in overrides if o not in common) or "(all runs)")
+            for run, overrides in runs.items()], common
+
+
 def collect(sweep: Path, metric: str, also: tuple[str, ...] = ()) -> tuple[dict[str, Group], list[str]]:
     """Groups keyed by the overrides that vary across the sweep, and the overrides common to all runs."""
-    runs = {}
-    for run in run_dirs(sweep):
-        overrides_file = run / ".hydra" / "overrides.yaml"
-        if overrides_file.is_file():
-            runs[run] = without_seed(yaml.safe_load(overrides_file.read_text()) or [])
-    common = sorted(set.intersection(*(set(o) for o in runs.values()))) if runs else []
+    runs, common = labelled_runs(sweep)
     groups: dict[str, Group] = {}
-    for run, overrides in runs.items():
-        label = " ".join(o for o in overrides if o not in common) or "(all runs)"
+    for run, label in runs:
         group = groups.setdefault(label, Group(label))
         summary_file, metrics_file = run / "summary.json", run / "metrics.csv"
         try:
@@ -346,12 +350,8 @@ def config_entry(run: Path, dotted: str):
 
 def collect_values(sweep: Path, key: str, metric: str, x: str | None) -> dict[str, ValueGroup]:
     """Groups (as :func:`collect`) of each run's returned policy's value (module docstring)."""
-    runs = {run: without_seed(yaml.safe_load((run / ".hydra" / "overrides.yaml").read_text()) or [])
-            for run in run_dirs(sweep)}
-    common = set.intersection(*(set(o) for o in runs.values())) if runs else set()
     groups: dict[str, ValueGroup] = {}
-    for run, overrides in runs.items():
-        label = " ".join(o for o in overrides if o not in common) or "(all runs)"
+    for run, label in labelled_runs(sweep)[0]:
         at = config_entry(run, x) if x else None
         group = groups.setdefault(label, ValueGroup(label, str(config_entry(run, "algo.name") or ""),
                                                     float(at) if isinstance(at, (int, float)) and at else None))
