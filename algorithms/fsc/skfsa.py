@@ -212,11 +212,19 @@ class SKFSA:
         mix = self.mix.view(S, 1, n, N, 1)
         return (1 - mix) * torch.softmax(logits, -1) + mix / N
 
-    def rows_at(self, obs: torch.Tensor, node: torch.Tensor, where: torch.Tensor) -> torch.Tensor:
+    def flat_weights(self) -> torch.Tensor:
+        """[S, n, M, N·N] every node's weights side by side, as :meth:`rows_at` multiplies them."""
+        S, n, N, M = self.weights.shape[:4]
+        return self.weights.permute(0, 1, 3, 2, 4).reshape(S, n, M, N * N)
+
+    def rows_at(self, obs: torch.Tensor, node: torch.Tensor, where: torch.Tensor,
+                flat: torch.Tensor | None = None) -> torch.Tensor:
         """δ(· | q, o) [S, B, n, N] of each agent's current node ``node`` [S, B, n] at obs [S, B, n, D], computed
-        only ``where`` [S, B, n] (uniform elsewhere): per (run, agent), the kernel rows of those episodes only."""
+        only ``where`` [S, B, n] (uniform elsewhere): per (run, agent), the kernel rows of those episodes only.
+        ``flat``: :meth:`flat_weights`, where a caller steps many times with the same controller."""
         S, B, n = node.shape
         N, M = self.nodes, self.basis.shape[2]
+        flat = self.flat_weights() if flat is None else flat
         out = torch.full((S, B, n, N), 1.0 / N, dtype=self.act.dtype, device=self.act.device)
         if M == 0:
             return out
@@ -226,7 +234,7 @@ class SKFSA:
                 if rows.numel() == 0:
                     continue
                 k = rbf(obs[s, rows, i], self.basis[s, i], self.sigma) * self.basis_mask[s, i]
-                logits = k @ self.weights[s, i].permute(1, 0, 2).reshape(M, N * N)  # [rows, (q, q′)]
+                logits = k @ flat[s, i]  # [rows, (q, q′)]
                 q = node[s, rows, i]
                 mine = logits.view(-1, N, N).gather(1, q.view(-1, 1, 1).expand(-1, 1, N)).squeeze(1)
                 mix = self.mix[s, i, q].unsqueeze(-1)
@@ -274,6 +282,7 @@ class SKFSAPolicy:
         dev = fsc.act.device
         self.node = torch.zeros(S, self.Bs, n, dtype=torch.long, device=dev)
         self.last = torch.zeros(S, self.Bs, n, dtype=torch.long, device=dev)
+        self.flat = fsc.flat_weights()
         self.record = Decisions.empty(S, self.Bs, n, record, fsc.basis.shape[-1], dev) if record else None
 
     def _uniforms(self, *shape: int) -> torch.Tensor:
@@ -286,7 +295,7 @@ class SKFSAPolicy:
         obs = obs.view(S, Bs, n, -1).double()
         init = is_init.view(S, Bs, 1).expand(S, Bs, n)
         decide = decide.view(S, Bs, n) | init
-        moved = categorical_draws(self.fsc.rows_at(obs, self.node, decide & ~init), self._uniforms(n))
+        moved = categorical_draws(self.fsc.rows_at(obs, self.node, decide & ~init, self.flat), self._uniforms(n))
         before = self.node
         self.node = torch.where(init, torch.zeros_like(moved), torch.where(decide, moved, self.node))
         act_rows = self.fsc.act.unsqueeze(1).expand(S, Bs, *self.fsc.act.shape[1:])
