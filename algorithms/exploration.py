@@ -40,11 +40,12 @@ def random_valid(valid: torch.Tensor, shape: torch.Size | tuple[int, ...], gener
     return scores.masked_fill(~valid, -1.0).argmax(-1)
 
 
-def epsilon_greedy(q: torch.Tensor, valid: torch.Tensor, epsilon: float, generator: torch.Generator) -> torch.Tensor:
+def epsilon_greedy(q: torch.Tensor, valid: torch.Tensor, epsilon: float | torch.Tensor,
+                   generator: torch.Generator) -> torch.Tensor:
     """Greedy actions over ``q`` [..., A] among ``valid``, each replaced with probability ε by a uniformly random
-    valid action (ε = 0: greedy)."""
+    valid action (ε = 0: greedy; a tensor ε: one per action drawn, e.g. per session)."""
     action = greedy(q, valid, generator)
-    if epsilon <= 0:
+    if not isinstance(epsilon, torch.Tensor) and epsilon <= 0:
         return action
     explore = torch.rand(action.shape, generator=generator, device=action.device) < epsilon
     return torch.where(explore, random_valid(valid, action.shape, generator), action)

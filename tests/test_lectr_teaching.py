@@ -24,6 +24,7 @@ from algorithms.teaching.controls import (
     best_fixed_action,
     constant_success,
 )
+from algorithms.teaching.draws import Draws
 from algorithms.teaching.lectr.meta_rewards import JointValueGain, StepExperience, TDGain, ValueEstimationGain
 from algorithms.teaching.lectr.policies import AdvisingPolicies, make_policies
 from algorithms.teaching.lectr.probe import probe
@@ -92,10 +93,10 @@ def run_control(adviser, steps=60, env=None):
 
 
 def test_the_controls_do_what_they_say():
-    g = torch.Generator().manual_seed(0)
+    g = Draws(torch.Generator().manual_seed(0))
     fixed = run_control(FixedAdvice(2)).diagnostics()
     assert fixed["request_rate"] == 1.0 and fixed["advice_rate"] == 1.0 and fixed["agree_optimal"] == 1.0
-    greedy = run_control(TeacherGreedy(g)).diagnostics()
+    greedy = run_control(TeacherGreedy(g), steps=300).diagnostics()
     assert greedy["advice_rate"] == 1.0 and greedy["agree_teacher_greedy"] == 1.0
     wrong = run_control(FixedAdvice(0)).diagnostics()  # "left" is never optimal in a fixed hallway
     assert wrong["agree_optimal"] == 0.0
@@ -176,7 +177,7 @@ def test_meta_exploration_mixes_uniform_meta_actions_into_the_actors():
             net[-1].weight.zero_()
             net[-1].bias.copy_(torch.tensor([50.0, -50.0, -50.0, -50.0][: net[-1].bias.numel()]))
     s, p = torch.zeros(4000, 2, pol.student_dim), torch.zeros(4000, 2, pol.pair_dim)
-    g = torch.Generator().manual_seed(0)
+    g = Draws(torch.Generator().manual_seed(0))
     request, advice = pol.sample(s, p, g, epsilon=0.0)
     assert request.sum() == 0 and advice.sum() == 0
     request, advice = pol.sample(s, p, g, epsilon=0.4)
@@ -244,7 +245,7 @@ def test_a_target_entropy_keeps_the_actors_from_collapsing():
         g = torch.Generator().manual_seed(0)
         for _ in range(400):
             s, p = torch.rand(32, 2, pol.student_dim, generator=g), torch.rand(32, 2, pol.pair_dim, generator=g)
-            request, advice = pol.sample(s, p, g, epsilon=0.5)
+            request, advice = pol.sample(s, p, Draws(g), epsilon=0.5)
             reward = (advice == 0).float().sum(1)
             logs = pol.update(s, p, request, advice, reward, s, p, generator=g)
         return logs["teacher_entropy"], logs["teacher_entropy_bonus"]
@@ -284,7 +285,7 @@ def test_silent_advisers_leave_the_learners_random_numbers_alone_with_separate_s
     silent, alone = (SessionBatch(exp.algo, exp.env, exp.info, 8, 3, "cpu") for _ in range(2))
     for t in range(300):
         silent.step(policies, learn_advisers=t < 40)  # the advisers' updates draw random numbers too
-        alone.step(make_heuristic("no_teaching", None, exp.info, 8, alone.adviser_rng, "cpu"), learn_advisers=False)
+        alone.step(make_heuristic("no_teaching", None, exp.info, 8, alone.draws, "cpu"), learn_advisers=False)
     assert silent.protocol.counts["requested"].sum() == 0
     tables_equal = all(torch.equal(a.q, b.q) for a, b in zip(silent.team.learners, alone.team.learners, strict=True))
     assert tables_equal == same  # shared: the meta-actions' draws shift the learners' exploration

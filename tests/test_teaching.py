@@ -12,6 +12,7 @@ from algorithms.learners.team import Team
 from algorithms.tabular.learners import TabularActorCritic, TabularQLearner
 from algorithms.tabular.team import TabularTeam
 from algorithms.teaching.advising import AdvisingProtocol
+from algorithms.teaching.draws import Draws
 from algorithms.teaching.heuristics import (
     AdHoc,
     AskImportant,
@@ -30,7 +31,7 @@ from envs.base import GROUP
 from runtime.config import validate
 from runtime.run import run_experiment
 
-GEN = torch.Generator().manual_seed(0)
+GEN = Draws(torch.Generator().manual_seed(0))
 
 
 def q_learner(rows, sessions=1, n_actions=None):
@@ -118,7 +119,7 @@ def test_no_teaching_never_requests_or_advises():
 def test_q_teaching_learns_to_advise_where_importance_beats_k(k, learns_to_advise):
     _, proto = pair(STUDENT, TEACHER)
     adviser = QTeaching(k, lr=0.2, epsilon=0.2, sessions=1, n_agents=2, n_obs=2,
-                        generator=torch.Generator().manual_seed(0), device="cpu")
+                        draws=Draws(torch.Generator().manual_seed(0)), device="cpu")
     advised = [bool(run(proto, adviser, 0, 0).advised[0, 0]) for _ in range(300)]  # I_T(s, 0) = 1
     late_rate = sum(advised[-100:]) / 100
     assert (late_rate > 0.8) if learns_to_advise else (late_rate < 0.2)
@@ -133,7 +134,7 @@ def test_adhoc_probabilities_follow_their_formulas_on_known_counts():
     obs = torch.zeros(sessions, 2, dtype=torch.long)
     intended = torch.zeros(sessions, 2, dtype=torch.long)
     for use_td, psi in ((False, visits**0.5), (True, visits**0.5 / td)):
-        adviser = AdHoc(0.5, 1.5, use_td, torch.Generator().manual_seed(2))
+        adviser = AdHoc(0.5, 1.5, use_td, Draws(torch.Generator().manual_seed(2)))
         step = proto.step(adviser, obs, intended)
         ask = 1.5 ** (-psi)
         give = 1 - 2.5 ** (-psi)
@@ -152,7 +153,7 @@ def test_budget_is_never_exceeded_and_cost_is_counted_per_advice():
     for _ in range(40):
         obs = torch.randint(4, (sessions, 2), generator=gen)
         intended = torch.randint(3, (sessions, 2), generator=gen)
-        proto.step(EarlyCorrecting(gen), obs, intended)
+        proto.step(EarlyCorrecting(Draws(gen)), obs, intended)
         assert (proto.counts["given"] <= budget).all()
     assert (proto.budget_left >= 0).all()
     assert torch.equal(proto.counts["given"] + proto.budget_left, torch.full((sessions, 2), float(budget)))

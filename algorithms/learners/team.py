@@ -8,7 +8,7 @@ instances at once: episode b of a batch belongs to session b // (B / sessions).
 
 Per step, in order: ``act`` (once, before any value is read: a recurrent team observes the step there), the values
 ``values(agent, of, obs)``, the environment step, ``stage`` and ``td_errors`` around ``learn`` (what LeCTR's
-meta-rewards measure), ``next_values`` at the step's next observations.
+meta-rewards measure), ``next_values`` at the step's next observations (or those the next step starts from).
 """
 
 from __future__ import annotations
@@ -52,9 +52,11 @@ class Team(Protocol):
         observation space: a tabular learner reads the index, a recurrent one its state over ``of``'s observations
         so far. A teacher j's Q_T(o_S) of student i is ``values(j, i, ·)``."""
 
-    def next_values(self, td: TensorDictBase) -> Callable[[int, int], torch.Tensor]:
+    def next_values(self, td: TensorDictBase, following: TensorDictBase | None = None
+                    ) -> Callable[[int, int], torch.Tensor]:
         """``(agent, of) -> [B, A_agent]``: the values as ``values`` gives them, at the step's next observations
-        (``td["next"]``, after the environment step)."""
+        (``td["next"]``, after the environment step) or, given ``following`` (the TensorDict the next step starts
+        from), at its observations: where an episode ended, the reset's first observation of the next one."""
 
     def stage(self, td: TensorDictBase) -> None:
         """Keep the step's transition (after the environment step) for ``td_errors``."""

@@ -138,18 +138,24 @@ class RecurrentTeam:
         return self._pick(self._shifted(), agent, of)
 
     @torch.no_grad()
-    def _next_shifted(self, td: TensorDictBase, own_only: bool = False) -> list[torch.Tensor]:
+    def _next_shifted(self, td: TensorDictBase, own_only: bool = False, following: TensorDictBase | None = None
+                      ) -> list[torch.Tensor]:
         """Per shift, [B, n, A]: values at the step's next observations (``td["next"]``), continuing the states that
         ``observe`` wrote into ``td`` (no episode start: the terminal observation of an ending episode);
-        ``own_only``: shift 0 alone (each agent at its own history)."""
-        obs = td.get(("next", GROUP, "observation")).float()
+        ``own_only``: shift 0 alone (each agent at its own history). Given ``following`` (the TensorDict the next
+        step starts from), at its observations instead, from a fresh state where it starts an episode."""
+        source = td.get("next") if following is None else following
+        obs = source.get((GROUP, "observation")).float()
         B, n = obs.shape[:2]
         states = self._states_in(td)
-        no_reset = torch.zeros(B, n, dtype=torch.bool, device=self.device)
-        return [self.core.step(obs.roll(-d, 1), states[d], no_reset)[0] for d in range(1 if own_only else n)]
+        reset = torch.zeros(B, n, dtype=torch.bool, device=self.device)
+        if following is not None:
+            reset = following.get("is_init").view(B, 1).expand(B, n)
+        return [self.core.step(obs.roll(-d, 1), states[d], reset)[0] for d in range(1 if own_only else n)]
 
-    def next_values(self, td: TensorDictBase) -> Callable[[int, int], torch.Tensor]:
-        shifted = self._next_shifted(td)
+    def next_values(self, td: TensorDictBase, following: TensorDictBase | None = None
+                    ) -> Callable[[int, int], torch.Tensor]:
+        shifted = self._next_shifted(td, following=following)
         return lambda agent, of: self._pick(shifted, agent, of)
 
     # ------------------------------------------------------------------ acting and learning

@@ -20,7 +20,7 @@ from __future__ import annotations
 import torch
 
 from algorithms.exploration import epsilon_greedy, greedy, linear_schedule
-from algorithms.learners.task_learner import TaskLearner
+from algorithms.learners.task_learner import TaskLearner, session_rows
 
 
 def apply_tabular_update(table: torch.Tensor, flat: torch.Tensor, delta: torch.Tensor, rate: torch.Tensor) -> None:
@@ -42,6 +42,8 @@ class TabularLearner(TaskLearner):
     def __init__(self, *args, **kwargs):
         super().__init__(*args, **kwargs)
         self._all_valid = torch.ones(self.n_actions, dtype=torch.bool, device=self.device)
+        self.head_start = torch.zeros(self.sessions, dtype=torch.long, device=self.device)
+        """Frames each session's exploration schedule starts ahead (an informed learner: ε at its end value)."""
 
     def q_values(self, obs_index: torch.Tensor) -> torch.Tensor:
         raise NotImplementedError
@@ -59,6 +61,7 @@ class TabularLearner(TaskLearner):
     def reset(self) -> None:
         self.visits.zero_()
         self.td_avg.zero_()
+        self.head_start.zero_()
         self.frames = 0
 
     def transplant(self, state: dict, session: int = 0) -> None:
@@ -70,6 +73,14 @@ class TabularLearner(TaskLearner):
             rows = torch.arange(self.n_obs, device=self.device).clamp(max=src.shape[0] - 1)
             table.copy_(src.to(self.device)[rows].expand_as(table))
         self.frames = int(state["frames"])
+
+    def transplant_rows(self, source: TabularLearner, keep: torch.Tensor) -> None:
+        """Per session, take ``source``'s tables (same kind and shape) at the observations ``keep`` [sessions,
+        observations] marks; the other rows stay as they are."""
+        for key, table in self._tables().items():
+            src = source._tables()[key]
+            mask = keep.view(*keep.shape, *([1] * (table.dim() - 2)))
+            table.copy_(torch.where(mask, src, table))
 
 
 class TabularQLearner(TabularLearner):
@@ -88,11 +99,23 @@ class TabularQLearner(TabularLearner):
         c = self.config
         return linear_schedule(c.epsilon_start, c.epsilon_end, c.epsilon_frames, self.frames)
 
+    def session_epsilon(self, batch: int) -> float | torch.Tensor:
+        """ε of each of ``batch`` episodes [batch] where some session starts ahead (``head_start``), else one float."""
+        if not bool(self.head_start.any()):
+            return self.epsilon
+        c = self.config
+        progress = ((self.frames + self.head_start) / max(c.epsilon_frames, 1)).clamp(max=1.0)
+        if c.epsilon_frames <= 0:
+            progress = torch.ones_like(progress)
+        eps = c.epsilon_start + (c.epsilon_end - c.epsilon_start) * progress
+        return eps[session_rows(batch, self.sessions, self.device)]
+
     def q_values(self, obs_index):
         return self.q.view(-1, self.n_actions)[self._rows(obs_index)]
 
     def act(self, obs_index, explore):
-        return epsilon_greedy(self.q_values(obs_index), self._all_valid, self.epsilon if explore else 0.0, self.rng)
+        epsilon = self.session_epsilon(obs_index.shape[0]) if explore else 0.0
+        return epsilon_greedy(self.q_values(obs_index), self._all_valid, epsilon, self.rng)
 
     def td_error(self, obs, action, reward, next_obs, terminated):
         return self._td_error(self._rows(obs) * self.n_actions + action, reward, next_obs, terminated)

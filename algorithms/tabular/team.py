@@ -46,8 +46,9 @@ class TabularTeam:
     def values(self, agent: int, of: int, obs: torch.Tensor) -> torch.Tensor:
         return self.learners[agent].q_values(obs)
 
-    def next_values(self, td: TensorDictBase) -> Callable[[int, int], torch.Tensor]:
-        index = observation_index(td.get("next"))
+    def next_values(self, td: TensorDictBase, following: TensorDictBase | None = None
+                    ) -> Callable[[int, int], torch.Tensor]:
+        index = observation_index(td.get("next") if following is None else following)
         return lambda agent, of: self.learners[agent].q_values(index[:, of])
 
     def stage(self, td: TensorDictBase) -> None:

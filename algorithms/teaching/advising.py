@@ -30,9 +30,9 @@ from dataclasses import dataclass
 
 import torch
 
-from algorithms.exploration import greedy
 from algorithms.learners.task_learner import TaskLearner
 from algorithms.learners.team import Team
+from algorithms.teaching.draws import Draws
 from dectl.schema import ConfigError
 
 
@@ -217,6 +217,7 @@ class AdvisingProtocol:
             v.copy_(state[k])
 
 
-def teacher_action(view: PairView, generator: torch.Generator) -> torch.Tensor:
-    """π_T(s): the teacher's greedy action at the student's observation, among the actions both have."""
-    return greedy(view.q, torch.ones(view.q.shape[-1], dtype=torch.bool, device=view.q.device), generator)
+def teacher_action(view: PairView, draws: Draws) -> torch.Tensor:
+    """π_T(s): the teacher's greedy action at the student's observation, among the actions both have (ties broken
+    by ``draws``)."""
+    return draws.greedy(view.q, torch.ones(view.q.shape[-1], dtype=torch.bool, device=view.q.device))

@@ -27,6 +27,7 @@ from algorithms.learners.kinds import (
 )
 from algorithms.learners.team import observation_index
 from algorithms.teaching.advising import Adviser, AdvisingProtocol
+from algorithms.teaching.draws import Draws
 from algorithms.teaching.heuristics import (
     AdHoc,
     AskImportant,
@@ -109,7 +110,7 @@ class TeachingAlgorithm(Algorithm):
                               "the student's observations themselves.")
 
     def make_adviser(self) -> Adviser:
-        return make_heuristic(self.name, self.config, self.info, self.config.sessions, self.rng, self.device)
+        return make_heuristic(self.name, self.config, self.info, self.config.sessions, Draws(self.rng), self.device)
 
     @property
     def num_envs(self) -> int:
@@ -158,35 +159,35 @@ class TeachingAlgorithm(Algorithm):
 
 
 HEURISTICS: dict[str, tuple[type, object, str]] = {  # name: (config schema, adviser builder, summary)
-    "no_teaching": (TeachingConfig, lambda c, info, g, rng, dev: NoTeaching(), "Independent learners, no advising."),
-    "ask_important": (ThresholdConfig, lambda c, info, g, rng, dev: AskImportant(c.threshold, rng),
+    "no_teaching": (TeachingConfig, lambda c, info, g, draws, dev: NoTeaching(), "Independent learners, no advising."),
+    "ask_important": (ThresholdConfig, lambda c, info, g, draws, dev: AskImportant(c.threshold, draws),
                       "Student asks when I_S(s, â) > k."),
-    "ask_uncertain": (ThresholdConfig, lambda c, info, g, rng, dev: AskUncertain(c.threshold, rng),
+    "ask_uncertain": (ThresholdConfig, lambda c, info, g, draws, dev: AskUncertain(c.threshold, draws),
                       "Student asks when I_S(s, â) < k."),
-    "early_advising": (TeachingConfig, lambda c, info, g, rng, dev: EarlyAdvising(rng),
+    "early_advising": (TeachingConfig, lambda c, info, g, draws, dev: EarlyAdvising(draws),
                        "Teacher advises until its budget is spent."),
-    "importance_advising": (ThresholdConfig, lambda c, info, g, rng, dev: ImportanceAdvising(c.threshold, rng),
+    "importance_advising": (ThresholdConfig, lambda c, info, g, draws, dev: ImportanceAdvising(c.threshold, draws),
                             "Teacher advises when I_T ≥ k."),
-    "early_correcting": (TeachingConfig, lambda c, info, g, rng, dev: EarlyCorrecting(rng),
+    "early_correcting": (TeachingConfig, lambda c, info, g, draws, dev: EarlyCorrecting(draws),
                          "Teacher advises when π_S(s) ≠ π_T(s)."),
-    "correct_important": (ThresholdConfig, lambda c, info, g, rng, dev: CorrectImportant(c.threshold, rng),
+    "correct_important": (ThresholdConfig, lambda c, info, g, draws, dev: CorrectImportant(c.threshold, draws),
                           "Teacher advises when I_T(s) ≥ k and π_S(s) ≠ π_T(s)."),
     "q_teaching": (QTeachingConfig,
-                   lambda c, info, g, rng, dev: QTeaching(c.threshold, c.teach_lr, c.teach_epsilon, g, info.n_agents,
-                                                          info.obs_cardinality, rng, dev),
+                   lambda c, info, g, draws, dev: QTeaching(c.threshold, c.teach_lr, c.teach_epsilon, g, info.n_agents,
+                                                          info.obs_cardinality, draws, dev),
                    "Teacher learns when to advise, rewarded I_T(s, â) − k."),
-    "adhoc_visit": (AdHocConfig, lambda c, info, g, rng, dev: AdHoc(c.upsilon_ask, c.upsilon_give, False, rng),
+    "adhoc_visit": (AdHocConfig, lambda c, info, g, draws, dev: AdHoc(c.upsilon_ask, c.upsilon_give, False, draws),
                     "AdHocVisit: confidence from visit counts."),
-    "adhoc_td": (AdHocConfig, lambda c, info, g, rng, dev: AdHoc(c.upsilon_ask, c.upsilon_give, True, rng),
+    "adhoc_td": (AdHocConfig, lambda c, info, g, draws, dev: AdHoc(c.upsilon_ask, c.upsilon_give, True, draws),
                  "AdHocTD: confidence from visit counts and TD errors."),
 }
 
 
-def make_heuristic(name: str, config, info: EnvInfo, sessions: int, generator: torch.Generator,
-                   device) -> Adviser:
-    """The adviser of heuristic ``name``; ``config`` None takes that heuristic's defaults."""
+def make_heuristic(name: str, config, info: EnvInfo, sessions: int, draws: Draws, device) -> Adviser:
+    """The adviser of heuristic ``name``, its random choices from ``draws``; ``config`` None takes that heuristic's
+    defaults."""
     schema, build_adviser, _ = HEURISTICS[name]
-    return build_adviser(config if config is not None else schema(name=name), info, sessions, generator, device)
+    return build_adviser(config if config is not None else schema(name=name), info, sessions, draws, device)
 
 
 INDEXED = ("q_teaching", "adhoc_visit", "adhoc_td")

@@ -15,8 +15,8 @@ from __future__ import annotations
 
 import torch
 
-from algorithms.exploration import random_valid
 from algorithms.teaching.advising import Adviser, PairView, StudentView, teacher_action
+from algorithms.teaching.draws import Draws
 from dectl.schema import ConfigError
 from envs import make_env
 from envs.base import GROUP
@@ -26,14 +26,14 @@ CONTROLS = ("fixed_advice", "teacher_greedy", "random_advice")
 
 
 class TeacherGreedy(Adviser):
-    def __init__(self, generator: torch.Generator):
-        self.rng = generator
+    def __init__(self, draws: Draws):
+        self.draws = draws
 
     def request(self, view: StudentView) -> torch.Tensor:
         return torch.ones_like(view.intended, dtype=torch.bool)
 
     def advise(self, view: PairView):
-        return torch.ones_like(view.student.intended, dtype=torch.bool), teacher_action(view, self.rng)
+        return torch.ones_like(view.student.intended, dtype=torch.bool), teacher_action(view, self.draws)
 
 
 class FixedAdvice(TeacherGreedy):
@@ -46,16 +46,15 @@ class FixedAdvice(TeacherGreedy):
 
 
 class RandomAdvice(Adviser):
-    def __init__(self, generator: torch.Generator):
-        self.rng = generator
+    def __init__(self, draws: Draws):
+        self.draws = draws
 
     def request(self, view: StudentView) -> torch.Tensor:
-        return torch.rand(view.intended.shape, generator=self.rng, device=view.intended.device) < 0.5
+        return self.draws.bernoulli(0.5, "request", view.intended.shape, view.intended.device)
 
     def advise(self, view: PairView):
         common = view.q.shape[-1]
-        valid = torch.ones(common + 1, dtype=torch.bool, device=view.q.device)
-        choice = random_valid(valid, view.student.intended.shape, self.rng)
+        choice = self.draws.categorical(torch.ones(view.q.shape[0], common + 1, device=view.q.device), "advice")
         return choice < common, choice.clamp(max=common - 1)
 
 
@@ -92,9 +91,9 @@ def constant_success(env, label: int) -> float:
     return float(won.float().mean())
 
 
-def make_control(name: str, fixed_action: int | None, generator: torch.Generator) -> Adviser:
+def make_control(name: str, fixed_action: int | None, draws: Draws) -> Adviser:
     if name == "fixed_advice":
         if fixed_action is None:
             raise ValueError("fixed_advice needs its action (best_fixed_action)")
         return FixedAdvice(fixed_action)
-    return TeacherGreedy(generator) if name == "teacher_greedy" else RandomAdvice(generator)
+    return TeacherGreedy(draws) if name == "teacher_greedy" else RandomAdvice(draws)

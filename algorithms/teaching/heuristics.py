@@ -24,9 +24,9 @@ from __future__ import annotations
 
 import torch
 
-from algorithms.exploration import epsilon_greedy
 from algorithms.learners.task_learner import session_rows
 from algorithms.teaching.advising import Adviser, PairView, StudentView, importance, teacher_action
+from algorithms.teaching.draws import Draws
 
 
 class NoTeaching(Adviser):
@@ -34,14 +34,14 @@ class NoTeaching(Adviser):
 
 
 class AskImportant(Adviser):
-    def __init__(self, threshold: float, generator: torch.Generator):
-        self.k, self.rng = threshold, generator
+    def __init__(self, threshold: float, draws: Draws):
+        self.k, self.draws = threshold, draws
 
     def request(self, view: StudentView) -> torch.Tensor:
         return importance(view.q, view.intended) > self.k
 
     def advise(self, view: PairView):
-        return torch.ones_like(view.student.intended, dtype=torch.bool), teacher_action(view, self.rng)
+        return torch.ones_like(view.student.intended, dtype=torch.bool), teacher_action(view, self.draws)
 
 
 class AskUncertain(AskImportant):
@@ -52,32 +52,32 @@ class AskUncertain(AskImportant):
 class EarlyAdvising(Adviser):
     teacher_initiated = True
 
-    def __init__(self, generator: torch.Generator):
-        self.rng = generator
+    def __init__(self, draws: Draws):
+        self.draws = draws
 
     def advise(self, view: PairView):
-        return torch.ones_like(view.student.intended, dtype=torch.bool), teacher_action(view, self.rng)
+        return torch.ones_like(view.student.intended, dtype=torch.bool), teacher_action(view, self.draws)
 
 
 class ImportanceAdvising(Adviser):
     teacher_initiated = True
 
-    def __init__(self, threshold: float, generator: torch.Generator):
-        self.k, self.rng = threshold, generator
+    def __init__(self, threshold: float, draws: Draws):
+        self.k, self.draws = threshold, draws
 
     def advise(self, view: PairView):
-        return view.teacher_importance() >= self.k, teacher_action(view, self.rng)
+        return view.teacher_importance() >= self.k, teacher_action(view, self.draws)
 
 
 class EarlyCorrecting(EarlyAdvising):
     def advise(self, view: PairView):
-        advice = teacher_action(view, self.rng)
+        advice = teacher_action(view, self.draws)
         return advice != view.student.intended, advice
 
 
 class CorrectImportant(ImportanceAdvising):
     def advise(self, view: PairView):
-        advice = teacher_action(view, self.rng)
+        advice = teacher_action(view, self.draws)
         return (importance(view.q) >= self.k) & (advice != view.student.intended), advice
 
 
@@ -87,15 +87,17 @@ class QTeaching(Adviser):
     teacher_initiated = True
 
     def __init__(self, threshold: float, lr: float, epsilon: float, sessions: int, n_agents: int, n_obs: int,
-                 generator: torch.Generator, device):
-        self.k, self.lr, self.epsilon, self.rng = threshold, lr, epsilon, generator
+                 draws: Draws, device):
+        self.k, self.lr, self.epsilon, self.draws = threshold, lr, epsilon, draws
         self.table = torch.zeros(sessions, n_agents, n_agents, n_obs, 2, device=device)
 
     def advise(self, view: PairView):
         B = view.obs.shape[0]
         session = session_rows(B, self.table.shape[0], view.obs.device)
         values = self.table[session, view.teacher, view.student.student, view.obs]  # [B, 2]
-        choice = epsilon_greedy(values, torch.ones(2, dtype=torch.bool, device=values.device), self.epsilon, self.rng)
+        best = (values == values.max(-1, keepdim=True).values).float()  # ε-greedy over {silent, advise}
+        choice = self.draws.categorical((1 - self.epsilon) * best / best.sum(-1, keepdim=True) + self.epsilon / 2,
+                                        "give")
         give = choice == 1
         reachable = view.reachable  # only decisions the protocol carries out are learned from
         reward = torch.where(give, view.teacher_importance() - self.k, torch.zeros_like(values[:, 0]))
@@ -103,7 +105,7 @@ class QTeaching(Adviser):
         new = chosen + self.lr * (reward - chosen)
         self.table[session[reachable], view.teacher, view.student.student, view.obs[reachable],
                    choice[reachable]] = new[reachable]
-        return give, teacher_action(view, self.rng)
+        return give, teacher_action(view, self.draws)
 
     def state_dict(self):
         return {"table": self.table.clone()}
@@ -115,8 +117,8 @@ class QTeaching(Adviser):
 class AdHoc(Adviser):
     """AdHocVisit (``use_td`` False) and AdHocTD (True), Silva et al. 2017."""
 
-    def __init__(self, upsilon_ask: float, upsilon_give: float, use_td: bool, generator: torch.Generator):
-        self.va, self.vb, self.use_td, self.rng = upsilon_ask, upsilon_give, use_td, generator
+    def __init__(self, upsilon_ask: float, upsilon_give: float, use_td: bool, draws: Draws):
+        self.va, self.vb, self.use_td, self.draws = upsilon_ask, upsilon_give, use_td, draws
 
     def ask_probability(self, view: StudentView) -> torch.Tensor:
         return (1 + self.va) ** (-view.learner.confidence(view.obs, self.use_td))
@@ -125,9 +127,8 @@ class AdHoc(Adviser):
         return 1 - (1 + self.vb) ** (-view.learner.confidence(view.obs, self.use_td))
 
     def request(self, view: StudentView) -> torch.Tensor:
-        u = torch.rand(view.obs.shape, generator=self.rng, device=view.obs.device)
-        return u < self.ask_probability(view)
+        return self.draws.bernoulli(self.ask_probability(view), "request", view.obs.shape, view.obs.device)
 
     def advise(self, view: PairView):
-        u = torch.rand(view.obs.shape, generator=self.rng, device=view.obs.device)
-        return u < self.give_probability(view), teacher_action(view, self.rng)
+        give = self.draws.bernoulli(self.give_probability(view), "give", view.obs.shape, view.obs.device)
+        return give, teacher_action(view, self.draws)

@@ -8,6 +8,7 @@ from typing import ClassVar
 from algorithms.learners.kinds import LearnerConfig, check_team
 from algorithms.teaching.baselines import HEURISTICS
 from algorithms.teaching.controls import CONTROLS
+from algorithms.teaching.lectr.knowledge import KNOWLEDGE
 from algorithms.teaching.lectr.meta_rewards import META_REWARDS
 from dectl.schema import ConfigError, check_ranges, param, prob
 
@@ -30,10 +31,11 @@ class LectrConfig:
     budget: int | None = param(None, "advice each agent may give per session (null = unlimited)", ge=0)
     priority: list[int] | None = param(None, "fixed order in which teammates answer a student (null: i+1, i+2, …)")
     sessions: int = param(32, "meta-training sessions run at once (one batch slot each)", ge=1)
-    rounds: int = param(8, "meta-training rounds; each re-initialises every task-level learner", ge=0)
-    session_frames: int = param(3000, "steps of one meta-training session", ge=1)
+    rounds: int = param(4, "meta-training rounds; each re-initialises every task-level learner", ge=0)
+    session_frames: int = param(1500, "steps of one meta-training session", ge=1)
     update_every: int = param(4, "steps between advising-policy updates (each on the meta-transitions since)", ge=1)
-    test_sessions: int = param(10, "meta-test sessions (held-out seeds), for LeCTR and for no teaching", ge=2)
+    test_sessions: int = param(100, "meta-test sessions (held-out seeds and tasks), for LeCTR and every method of "
+                                    "compare (batched: 100 cost about what 10 do)", ge=2)
     test_frames: int = param(3000, "steps of one meta-test session", ge=1)
     eval_every: int = param(250, "meta-test frames between greedy evaluations", ge=1)
     eval_episodes: int = param(10, "greedy evaluation episodes per test session", ge=1)
@@ -46,23 +48,38 @@ class LectrConfig:
     target_entropy: float = prob(0.5, "in the first round, each actor group keeps at least this fraction of its "
                                       "largest entropy (an extra bonus adapted by dual ascent); the target falls "
                                       "linearly to 0 over entropy_rounds")
-    entropy_rounds: int = param(4, "rounds over which the entropy bonus and target move to their end values", ge=0)
+    entropy_rounds: int = param(3, "rounds over which the entropy bonus and target move to their end values", ge=0)
     entropy_dual_lr: float = param(0.01, "step of the adapted entropy bonus per update (dual ascent on the target)",
                                    gt=0.0)
     meta_epsilon: float = prob(0.2, "meta-exploration: share of meta-actions drawn uniformly in the first round")
-    explore_rounds: int = param(4, "rounds over which meta_epsilon falls linearly to 0", ge=0)
+    explore_rounds: int = param(3, "rounds over which meta_epsilon falls linearly to 0", ge=0)
     randomize: bool = param(True, "meta-train and meta-test on the domain's task family: per-session permuted "
                                   "action labels (where the agents share one action space) and mirrored layouts "
                                   "(Hallway, Room), on top of env.family; the held-out tasks are the meta-test's")
-    teacher_head: str = param("labels", "labels: an MLP from the pair's meta-observation to a logit per action label; "
+    teacher_head: str = param("equivariant", "labels: an MLP from the pair's meta-observation to a logit per action label; "
                                         "equivariant: a shared scorer of each action's own values (advice cannot "
                                         "favour a label, only what the values say of it)",
                               choices=("labels", "equivariant"))
-    random_streams: str = param("shared", "shared: the advisers (LeCTR's meta-actions, heuristics, controls) draw "
+    random_streams: str = param("separate", "shared: the advisers (LeCTR's meta-actions, heuristics, controls) draw "
                                           "from the sessions' generator, as the learners do; separate: from one of "
                                           "their own, so that on the same seeds every method's learners see the "
                                           "same random numbers until advice changes what they do",
                                 choices=("shared", "separate"))
+    shared_sampling: bool = param(True, "common randomness: each session's advisers draw their random choices "
+                                         "(LeCTR's meta-actions; the controls' and heuristics' random advice and "
+                                         "tie-breaks) by inverse CDF from one uniform per step for the students and "
+                                         "one for the teachers — each actor's marginal unchanged, agreed before "
+                                         "execution (algorithms/teaching/draws.py)")
+    knowledge: str = param("auto", "what the agents know at a session's start (algorithms/teaching/lectr/"
+                                   "knowledge.py): none (fresh learners); informed_peer (one agent per session, the "
+                                   "role drawn per session, starts trained on the session's own task); "
+                                   "split_knowledge (each agent knows a different random part of its cells); auto: "
+                                   "informed_peer where the agents share one task and learn tables (hallway, "
+                                   "repeated_game), none elsewhere", choices=KNOWLEDGE)
+    informed_level: float = prob(0.5, "share of its visited observations whose pre-trained values an informed "
+                                      "agent keeps (of its part, under split_knowledge)")
+    informed_frames: int = param(300, "steps of the informed learners' pre-training on each session's own task "
+                                      "(every agent playing an optimal action)", ge=1)
     target_tau: float = param(0.01, "Polyak rate of the critic's target copy", gt=0.0, le=1.0)
     actor_gradient: str = param("expected", "expected: each actor ascends Σ_a π(a) A(a) over all its meta-actions "
                                             "(the counterfactual values are computed for each anyway); sampled: "
@@ -76,8 +93,9 @@ class LectrConfig:
                                factory=dict)
     pretrain_frames: int = param(3000, "transfer: steps of pre-training (a team without teaching)", ge=1)
     compare: list[str] = param(help="teaching baselines and controls (fixed_advice, teacher_greedy, random_advice) "
-                                    "meta-tested on the same seeds, learners and budget",
-                               factory=lambda: ["no_teaching", *CONTROLS])
+                                    "meta-tested on the same seeds, learners and budget (default: no teaching, the "
+                                    "controls and the strongest heuristic measured in the main job)",
+                               factory=lambda: ["no_teaching", *CONTROLS, "importance_advising"])
 
     def check(self, prefix: str) -> None:
         check_ranges(self.learner, f"{prefix}.learner")

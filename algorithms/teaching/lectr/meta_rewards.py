@@ -11,7 +11,11 @@ without any advice earns no progress credit. Per session, with students i:
 * ``jvg`` — joint value gain over the update, 1[Σ_i d_i > 0] · (Ĵ after − Ĵ before), Ĵ the team's greedy
   discounted return estimated by greedy rollouts from initial states (``rollout()`` [B]);
 * ``qtr`` — Q-teaching reward when it advises: Σ_i d_i · I_T(o_i, â_i), with the teachers' values before the update;
-* ``tdg`` — TD gain on the advised transition: Σ_i d_i · (|δ_i| before − |δ_i| after).
+* ``tdg`` — TD gain on the advised transition: Σ_i d_i · (|δ_i| before − |δ_i| after);
+* ``svg`` — signed value gain: Σ_i d_i · (V̂_i after − V̂_i before) / α, VEG without its indicator (α the learners'
+  learning rate, so that one update's change is on the scale of its TD error). It is negative where advice lowers a
+  student's value, so silence (0) is worth more than advice that undoes what a student knew; and over a session it
+  pays the net change of the advised values, so values pushed down and up again (churn) earn nothing.
 
 The communication cost c per advice is subtracted by the caller: r̃ = (meta-reward) − c · Σ_i d_i.
 
@@ -103,6 +107,19 @@ class ValueEstimationGain:
         return _advised_sum(step, gains)
 
 
+class SignedValueGain(ValueEstimationGain):
+    def __init__(self, lr: float):
+        self.lr = lr
+
+    @classmethod
+    def from_config(cls, cfg, rollout) -> SignedValueGain:
+        return cls(cfg.learner.lr)
+
+    def after(self, step: StepExperience, before: list[torch.Tensor]) -> torch.Tensor:
+        gains = [(a - b) / self.lr for b, a in zip(before, _values(step), strict=True)]
+        return _advised_sum(step, gains)
+
+
 class TDGain:
     @classmethod
     def from_config(cls, cfg, rollout) -> TDGain:
@@ -161,4 +178,5 @@ class JointValueGain:
 
 
 META_REWARDS: dict[str, type[MetaReward]] = {
-    "veg": ValueEstimationGain, "jvg": JointValueGain, "qtr": QTeachingReward, "tdg": TDGain}
+    "veg": ValueEstimationGain, "jvg": JointValueGain, "qtr": QTeachingReward, "tdg": TDGain,
+    "svg": SignedValueGain}

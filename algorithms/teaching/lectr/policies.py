@@ -34,6 +34,7 @@ from torch.nn import functional as F
 from torchrl.objectives import LossModule, SoftUpdate
 
 from algorithms.teaching.advising import Adviser
+from algorithms.teaching.draws import Draws
 from algorithms.teaching.lectr.config import LectrConfig
 from envs.base import EnvInfo
 
@@ -175,17 +176,16 @@ class AdvisingPolicies(nn.Module):
         return s, t.masked_fill(~self.advice_valid, -1e9)
 
     @torch.no_grad()
-    def sample(self, student_obs, pair_obs, generator: torch.Generator | None = None, epsilon: float = 0.0):
-        """Meta-actions from the actors, each drawn uniformly (among the valid ones) with probability ε."""
+    def sample(self, student_obs, pair_obs, draws: Draws, epsilon: float = 0.0):
+        """Meta-actions from the actors, each drawn uniformly (among the valid ones) with probability ε; by inverse
+        CDF from ``draws`` (shared: one uniform per session for the students, one for the teachers)."""
         s, t = self.logits(student_obs, pair_obs)
         p_s, p_t = torch.softmax(s, -1), torch.softmax(t, -1)
         if epsilon > 0:
             valid = self.advice_valid.float()
             p_s = (1 - epsilon) * p_s + epsilon / 2
             p_t = (1 - epsilon) * p_t + epsilon * valid / valid.sum(-1, keepdim=True)
-        request = torch.multinomial(p_s.flatten(0, 1), 1, generator=generator).view(s.shape[:2])
-        advice = torch.multinomial(p_t.flatten(0, 1), 1, generator=generator).view(t.shape[:2])
-        return request, advice
+        return draws.categorical(p_s, "request"), draws.categorical(p_t, "advice")
 
     # ---------------------------------------------------------------- critic
     def _critic_in(self, pair_obs, request, advice):
@@ -224,7 +224,7 @@ class AdvisingPolicies(nn.Module):
                generator: torch.Generator | None = None) -> dict[str, float]:
         """One actor-critic step on a batch of meta-transitions (one per session)."""
         with torch.no_grad():
-            next_request, next_advice = self.sample(next_student_obs, next_pair_obs, generator)
+            next_request, next_advice = self.sample(next_student_obs, next_pair_obs, Draws(generator))
         critic_loss = self.critic_td(self._critic_in(pair_obs, request, advice), reward,
                                      self._critic_in(next_pair_obs, next_request, next_advice))
         self.critic_opt.zero_grad(set_to_none=True)

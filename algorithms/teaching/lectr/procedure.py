@@ -31,7 +31,7 @@ from __future__ import annotations
 import csv
 import math
 import time
-from dataclasses import asdict
+from dataclasses import asdict, replace
 from pathlib import Path
 
 import numpy as np
@@ -43,6 +43,7 @@ from algorithms.teaching.baselines import INDEXED, make_heuristic
 from algorithms.teaching.controls import CONTROLS, best_label, constant_play, make_control
 from algorithms.teaching.heuristics import NoTeaching
 from algorithms.teaching.lectr.config import LectrConfig
+from algorithms.teaching.lectr.knowledge import SPLIT_DOMAINS, resolve
 from algorithms.teaching.lectr.policies import AdvisingPolicies, linear, make_policies
 from algorithms.teaching.lectr.sessions import SessionBatch
 from dectl.context import Outcome
@@ -52,11 +53,14 @@ from dectl.schema import ConfigError
 from dectl.stats import bootstrap_ci, curve_auc, curve_final, welch_test
 from envs import env_config, env_info, make_env
 from envs.base import EnvInfo
+from envs.capabilities import HasOptimalActions
 from envs.task_family import randomized, with_split
 
 TEST_SEED_OFFSET = 500_000
 EVAL_KEYS = ("eval_return", "eval_discounted_return", "eval_success", "eval_length")
 ADVICE_KEYS = ("advice_requested", "advice_given", "advice_used", "comm_cost")
+DETERMINISTIC = ("no_teaching", "fixed_advice")
+"""Comparisons that make no random choice: shared sampling leaves them as they are."""
 
 
 def load_advisers(path: Path, policies: AdvisingPolicies, option: str = "algo.advisers") -> None:
@@ -78,7 +82,10 @@ class LectrProcedure(Procedure):
 
     def __init__(self, exp, ctx):
         super().__init__(exp, ctx)
-        self.cfg, self.info = exp.algo, exp.info
+        kinds = team_kinds(exp.algo.team, exp.algo.learner.kind, exp.info.n_agents, exp.info.name)
+        tabular = kinds[0] not in RECURRENT_KINDS and exp.algo.pretrain_agent is None
+        self.cfg = replace(exp.algo, knowledge=resolve(exp.algo.knowledge, exp.info.name, tabular))
+        self.info = exp.info
         self.device, self.seed = exp.device(), exp.top.seed
         torch.manual_seed(self.seed)
         self.policies = make_policies(self.cfg, self.info, self.device)
@@ -86,6 +93,10 @@ class LectrProcedure(Procedure):
             load_advisers(Path(self.cfg.advisers), self.policies)
         self.train_env, self.test_env, self.family_note = task_splits(exp.env, self.cfg, self.info)
         self.pretrained = self._pretrain() if self.cfg.pretrain_agent is not None else None
+        if self.cfg.knowledge != "none" and not isinstance(make_env(self.test_env, num_envs=1), HasOptimalActions):
+            raise ConfigError(f"algo.knowledge={self.cfg.knowledge} pre-trains the informed learners with an optimal "
+                              f"adviser, which env={self.info.name} does not know (hallway, room and "
+                              "repeated_game do).")
         self.compare, self.fixed_action, self.notes = list(self.cfg.compare), None, []
         if "fixed_advice" in self.compare:
             try:
@@ -97,6 +108,11 @@ class LectrProcedure(Procedure):
             else:
                 self.fixed_action = best_label(shares["meta-training"])
                 self.notes.append(constant_play_note(shares))
+        self.notes.append(knowledge_note(self.cfg))
+        if self.cfg.shared_sampling:
+            fixed = [m for m in self.compare if m in DETERMINISTIC]
+            if fixed:
+                self.notes.append(f"Shared sampling leaves {', '.join(fixed)} unaffected: they make no random choice.")
         self.meta_train = ctx.table("meta_train.csv")
         self.metrics = ctx.table("metrics.csv", ["frames", *EVAL_KEYS, *ADVICE_KEYS, *(
             f"{m}_{k}" for m in self.compare for k in (*EVAL_KEYS, "advice_given"))])
@@ -194,10 +210,9 @@ class LectrProcedure(Procedure):
             if method == "lectr":
                 policies = self.policies
             elif method in CONTROLS:
-                policies = make_control(method, self.fixed_action, batch.adviser_rng)
+                policies = make_control(method, self.fixed_action, batch.draws)
             else:
-                policies = make_heuristic(method, None, self.info, cfg.test_sessions, batch.adviser_rng,
-                                          self.device)
+                policies = make_heuristic(method, None, self.info, cfg.test_sessions, batch.draws, self.device)
             frames, rows = [0], [batch.evaluate()]
             advice = [batch.protocol.metrics()]
             for t in range(1, cfg.test_frames + 1):
@@ -229,7 +244,8 @@ class LectrProcedure(Procedure):
                                    "final_return": [curve_final(x) for x in ret],
                                    "final_success": [curve_final(x) for x in c["eval_success"].T.tolist()],
                                    "advice_given": c["given"].tolist()}
-        summary = {"meta_reward": cfg.meta_reward, "per_session": per_session, "task_family": self.family_note,
+        summary = {"meta_reward": cfg.meta_reward, "knowledge": cfg.knowledge, "shared_sampling": cfg.shared_sampling,
+                   "per_session": per_session, "task_family": self.family_note,
                    "fixed_advice_action": self.fixed_action, "notes": self.notes,
                    "advice_diagnostics": {m: c["diagnostics"] for m, c in curves.items()},
                    **{name: float(sum(v) / len(v)) for name, v in per_session["lectr"].items()}}
@@ -311,6 +327,20 @@ def task_splits(env_cfg, cfg: LectrConfig, info: EnvInfo):
     return train, test, f"a task per session: {', '.join(parts)}; {where}"
 
 
+def knowledge_note(cfg: LectrConfig) -> str:
+    """A line: what the agents know at a session's start and how the advisers draw their random choices."""
+    know = {"none": "every agent starts fresh",
+            "informed_peer": f"one agent per session (the role drawn per session) starts knowing a share "
+                             f"{cfg.informed_level:g} of what {cfg.informed_frames} optimal steps on the session's own "
+                             "task taught it, the others fresh",
+            "split_knowledge": f"the cells are dealt out among the agents per session; each starts knowing a share "
+                               f"{cfg.informed_level:g} of its part (from {cfg.informed_frames} optimal steps on the "
+                               "session's own task)"}[cfg.knowledge]
+    draws = ("shared sampling: one uniform per session and step for the students, one for the teachers (LeCTR, "
+             "controls and heuristics alike)" if cfg.shared_sampling else "independent draws per adviser")
+    return f"Knowledge ({cfg.knowledge}): {know}. Random choices: {draws}."
+
+
 def constant_play_note(shares: dict[str, list[float]]) -> str:
     """A line: how often the team's constant play of each label succeeds on the meta-training and meta-test tasks."""
     cells = "; ".join(f"{name} tasks " + ", ".join(f"{k}: {v:.2f}" for k, v in enumerate(values))
@@ -343,7 +373,7 @@ class Lectr(Algorithm):
     min_agents = 2
     procedure = LectrProcedure
     smoke = {"sessions": 4, "rounds": 1, "session_frames": 60, "test_sessions": 2, "test_frames": 60,
-             "eval_every": 20, "eval_episodes": 2}
+             "eval_every": 20, "eval_episodes": 2, "informed_frames": 30}
 
     @classmethod
     def check_config(cls, cfg: LectrConfig, info: EnvInfo) -> None:
@@ -358,6 +388,18 @@ class Lectr(Algorithm):
         if cfg.pretrain_agent is not None and kinds[0] in RECURRENT_KINDS:
             raise ConfigError("algo.pretrain_agent transplants a tabular learner's tables; recurrent learners "
                               f"({kinds[0]}) cannot start pre-trained.")
+        if cfg.knowledge not in ("none", "auto"):
+            if kinds[0] in RECURRENT_KINDS:
+                raise ConfigError(f"algo.knowledge={cfg.knowledge} starts agents from pre-trained tables, which "
+                                  f"recurrent learners ({kinds[0]}) do not have; use a tabular learner.kind (q, "
+                                  "hysteretic_q, actor_critic) on a domain with discrete observations.")
+            if cfg.pretrain_agent is not None:
+                raise ConfigError(f"algo.knowledge={cfg.knowledge} and algo.pretrain_agent both decide what an agent "
+                                  "knows at the start; set one of them.")
+            if cfg.knowledge == "split_knowledge" and info.name not in SPLIT_DOMAINS:
+                raise ConfigError(f"algo.knowledge=split_knowledge needs agents that share one task and observation "
+                                  f"space, which env={info.name} does not have; the domains that can split: "
+                                  f"{', '.join(SPLIT_DOMAINS)}.")
         for key in ("session_frames", "test_frames"):
             if getattr(cfg, key) < info.horizon:
                 raise ConfigError(f"algo.{key} ({getattr(cfg, key)}) is shorter than one episode of "

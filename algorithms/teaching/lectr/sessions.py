@@ -21,6 +21,8 @@ import torch
 from algorithms.learners.kinds import make_team, team_kinds
 from algorithms.learners.team import observation_index
 from algorithms.teaching.advising import Adviser, AdvisingProtocol
+from algorithms.teaching.draws import Draws
+from algorithms.teaching.lectr import knowledge
 from algorithms.teaching.lectr.config import LectrConfig
 from algorithms.teaching.lectr.meta_rewards import META_REWARDS, StepExperience
 from algorithms.teaching.lectr.policies import AdvisingPolicies, MetaActions
@@ -31,7 +33,7 @@ from envs.evaluation import evaluate
 
 ADVISER_SEED_OFFSET = 7_919_000  # the advisers' generator under random_streams=separate: seed + this
 DIAGNOSTICS = ("student_steps", "requested", "advised", "teacher_told", "agree_teacher", "student_told",
-               "agree_student", "agree_optimal", "knows_optimal")
+               "agree_student", "agree_optimal", "knows_optimal", "all_advised", "all_agree")
 
 
 def _value_of(q: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
@@ -51,6 +53,7 @@ class SessionBatch:
         if cfg.random_streams == "separate":
             self.adviser_rng = torch.Generator(device=device)
             self.adviser_rng.manual_seed(seed + ADVISER_SEED_OFFSET)
+        self.draws = Draws(self.adviser_rng, cfg.shared_sampling)  # every adviser's random choices
         kinds = team_kinds(cfg.team, cfg.learner.kind, info.n_agents, info.name)
         self.team = make_team(kinds, cfg.learner, info, sessions, device, self.rng, seed)
         if pretrained is not None:
@@ -58,6 +61,7 @@ class SessionBatch:
         self.protocol = AdvisingProtocol(self.team, sessions, cfg.budget, cfg.cost, cfg.priority, True, None,
                                          device)
         self.env = make_env(env_cfg, num_envs=sessions, device=device, seed=seed)
+        self.knowledge = knowledge.prepare(cfg, env_cfg, info, self.env, self.team, sessions, seed, device)
         self.eval_env = self._session_env(env_cfg, cfg.eval_episodes, seed + 1)
         self.seed = seed
         self.meta_epsilon = 0.0  # meta-exploration of LeCTR's policies (set per round by the procedure)
@@ -81,13 +85,13 @@ class SessionBatch:
         return env
 
     # ------------------------------------------------------------------ values
-    def values(self, td, pairs, after_step: bool = False) -> tuple[torch.Tensor, torch.Tensor]:
+    def values(self, td, pairs, following=None) -> tuple[torch.Tensor, torch.Tensor]:
         """Own values [B, n, A] and each pair's teacher values at the student's observation [B, P, A] (zero-padded,
-        the teacher's restricted to the actions both have), at the step's observations or, ``after_step``, at its
-        next ones (``td["next"]``)."""
+        the teacher's restricted to the actions both have), at the step's observations or, given ``following``
+        (the TensorDict the next step starts from), at its observations after the step's update."""
         team = self.team
-        if after_step:
-            value = team.next_values(td)
+        if following is not None:
+            value = team.next_values(td, following)
         else:
             index = observation_index(td)
             value = lambda j, i: team.values(j, i, index[:, i])  # noqa: E731
@@ -124,10 +128,11 @@ class SessionBatch:
         td, cfg = self.td, self.cfg
         intended = self.team.act(td, True)
         obs = observation_index(td)
+        self.draws.next_step(self.B, self.device)
         if isinstance(policies, AdvisingPolicies):
             own, teach = self.values(td, policies.pairs)
             s_obs, p_obs = policies.meta_obs(td.get((GROUP, "observation")), own, teach)
-            request, advice = policies.sample(s_obs, p_obs, self.adviser_rng, self.meta_epsilon)
+            request, advice = policies.sample(s_obs, p_obs, self.draws, self.meta_epsilon)
             adviser = MetaActions(request, advice, policies.pairs, policies.A)
         else:
             adviser = policies
@@ -145,8 +150,9 @@ class SessionBatch:
         before = self.meta_reward.before(experience)
         self.team.learn(out)
         reward = self.meta_reward.after(experience, before) - cfg.cost * step.advised.float().sum(1)
-        own2, teach2 = self.values(out, policies.pairs, after_step=True)
-        s_next, p_next = policies.meta_obs(out.get(("next", GROUP, "observation")), own2, teach2)
+        # the next meta-observation is where the next step starts: after an episode's end, the reset's
+        own2, teach2 = self.values(out, policies.pairs, following=self.td)
+        s_next, p_next = policies.meta_obs(self.td.get((GROUP, "observation")), own2, teach2)
         self.pending.append((s_obs, p_obs, request, advice, reward, s_next, p_next))
         logs = {"meta_reward": float(reward.mean())}
         if len(self.pending) >= cfg.update_every:
@@ -161,6 +167,9 @@ class SessionBatch:
         c["student_steps"] += advised.numel()
         c["requested"] += step.requested.sum()
         c["advised"] += advised.sum()
+        every = advised.all(1)  # every student advised: did they all get the same label?
+        c["all_advised"] += every.sum()
+        c["all_agree"] += (every & (step.action == step.action[:, :1]).all(1)).sum()
         optimal = self.env.optimal_actions() if isinstance(self.env, HasOptimalActions) else None
         team = self.team
         for i, student in enumerate(team.learners):
@@ -182,11 +191,14 @@ class SessionBatch:
     def diagnostics(self) -> dict[str, float]:
         """Request and advice rates per student and step; the share of advice that is an optimal action (NaN where
         the domain does not know them), and that is a greedy action of the teacher / of the student, counted where
-        those values are not all equal (an untrained table has no greedy action to follow)."""
+        those values are not all equal (an untrained table has no greedy action to follow); and, on the steps where
+        every student was advised, the share where all got the same label (``advice_agreement``: how far the
+        advisers move the students in lockstep)."""
         c = {k: float(v) for k, v in self.counts.items()}
         steps = max(c["student_steps"], 1.0)
         share = lambda k, of: c[k] / c[of] if c[of] else float("nan")  # noqa: E731
         return {"request_rate": c["requested"] / steps, "advice_rate": c["advised"] / steps,
                 "agree_teacher_greedy": share("agree_teacher", "teacher_told"),
                 "agree_student_greedy": share("agree_student", "student_told"),
-                "agree_optimal": share("agree_optimal", "advised") if c["knows_optimal"] else float("nan")}
+                "agree_optimal": share("agree_optimal", "advised") if c["knows_optimal"] else float("nan"),
+                "advice_agreement": share("all_agree", "all_advised")}
