@@ -22,6 +22,13 @@ CONFIG_KEY`` also plots it against a numeric config entry read off each run's ``
 
     python experiments/report.py outputs/multirun/<date>/<time> --value value --metric eval_discounted_return --x env.discretize
 
+``--methods [STAT]`` reports LeCTR runs against every method meta-tested beside them (their ``per_session`` lists):
+per meta-training seed and pooled over seeds, mean [95% bootstrap CI] over held-out sessions, Welch tests of LeCTR
+against each method, and in how many seeds LeCTR is higher with p < 0.05 (``methods.md``, ``methods.csv``,
+``methods.png``)::
+
+    python experiments/report.py outputs/multirun/<date>/<time> --methods
+
 ``--tasks`` reports runs on a task family (``env=multitask``) per task instead: every group's final greedy return and
 success on each task (its ``eval_return[<task>]`` columns) beside the specialists a distill job trained for that task
 (``<job>/specialists/<task>/``, evaluated on their own task), with Welch tests between them (``tasks.md``,
@@ -394,6 +401,85 @@ def value_report(sweep: Path, key: str, metric: str, x: str | None, out: Path) -
     return text
 
 
+def collect_methods(sweep: Path, stat: str) -> dict[str, dict[int, dict[str, list[float]]]]:
+    """Per group (as :func:`collect`), per seed: each compared method's per-session ``stat`` (a LeCTR run's
+    ``per_session``); runs that did not complete are left out."""
+    groups: dict[str, dict[int, dict[str, list[float]]]] = {}
+    for run, label in labelled_runs(sweep)[0]:
+        try:
+            summary = json.loads((run / "summary.json").read_text())
+        except (OSError, ValueError):
+            continue
+        per_session = summary.get("per_session", {})
+        if summary.get("status") == "completed" and "lectr" in per_session:
+            seeds = groups.setdefault(label, {})
+            seeds[int(summary.get("seed", len(seeds)))] = {m: v[stat] for m, v in per_session.items() if stat in v}
+    return groups
+
+
+def methods_report(sweep: Path, stat: str, out: Path) -> str:
+    """LeCTR against every method it was meta-tested beside: per meta-training seed and pooled over seeds, mean
+    [95% bootstrap CI] over the held-out sessions and two-sided Welch tests of LeCTR vs the method; ``beats in every
+    seed`` counts the seeds where LeCTR is above with p < 0.05 (``methods.md``, ``methods.csv``, ``methods.png``)."""
+    groups = collect_methods(sweep, stat)
+    if not groups:
+        raise SystemExit(f"error: {sweep} holds no completed LeCTR runs (summary.json with per_session).")
+    text, rows = [f"# LeCTR vs the methods beside it: {sweep}", "",
+                  f"Per-session `{stat}` on held-out meta-test sessions; mean [95% bootstrap CI]; p: two-sided "
+                  "Welch test of LeCTR vs the method (per seed over its sessions; pooled over every seed's "
+                  "sessions); `beats` = seeds where LeCTR is higher with p < 0.05.", ""], []
+    for label, seeds in groups.items():
+        order = sorted(seeds)
+        methods = list(dict.fromkeys(m for s in order for m in seeds[s]))
+        table = []
+        for m in methods:
+            row = {"group": label, "method": m}
+            beats = 0
+            for s in order:
+                a, b = seeds[s]["lectr"], seeds[s].get(m, [])
+                _, p = welch_test(a, b) if m != "lectr" else (math.nan, math.nan)
+                beats += int(p < 0.05 and np.mean(a) > np.mean(b))
+                row[f"seed {s}"] = fmt_ci(b) + ("" if math.isnan(p) else f" (p = {p:.2g})")
+            pooled_a = [x for s in order for x in seeds[s]["lectr"]]
+            pooled_b = [x for s in order for x in seeds[s].get(m, [])]
+            _, p = welch_test(pooled_a, pooled_b) if m != "lectr" else (math.nan, math.nan)
+            row["pooled"] = fmt_ci(pooled_b) + ("" if math.isnan(p) else f" (p = {p:.2g})")
+            row["sessions"] = str(len(pooled_b))
+            row["beats"] = "—" if m == "lectr" else f"{beats}/{len(order)}"
+            table.append(row)
+        rows += table
+        text += [f"## {label}", "", markdown([{k: v for k, v in r.items() if k != "group"} for r in table])]
+    write_text(out / "methods.md", "\n".join(text))
+    write_csv(out / "methods.csv", rows)
+    plot_methods(groups, stat, out / "methods.png")
+    return "\n".join(text)
+
+
+def plot_methods(groups: dict, stat: str, path: Path) -> None:
+    """Pooled mean [95% CI] of every method, a panel per group."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(len(groups), 1, figsize=(7.0, 2.6 * len(groups)), squeeze=False)
+    for ax, (label, seeds) in zip(axes[:, 0], groups.items(), strict=True):
+        methods = list(dict.fromkeys(m for s in seeds.values() for m in s))
+        stats = [bootstrap_ci([x for s in seeds.values() for x in s.get(m, [])]) for m in methods]
+        mean = np.array([m for m, _, _ in stats])
+        err = np.array([[m - lo for m, lo, _ in stats], [hi - m for m, _, hi in stats]])
+        ax.barh(range(len(methods)), mean, xerr=err, capsize=3,
+                color=["tab:red" if m == "lectr" else "tab:gray" for m in methods])
+        ax.set_yticks(range(len(methods)), methods, fontsize=8)
+        ax.invert_yaxis()
+        ax.set_title(f"{label} ({len(seeds)} seeds)", fontsize=9)
+        ax.set_xlabel(stat)
+        ax.grid(alpha=0.3, axis="x")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
 def plot_values(groups: list[ValueGroup], key: str, x: str, path: Path) -> None:
     """Mean [95% CI] of the value against ``x``: a line per algorithm; groups without ``x`` as bands."""
     import matplotlib
@@ -462,6 +548,9 @@ def main(argv: list[str] | None = None) -> None:
                         help="report each run's summary.json KEY (a search's returned value; else the final --metric)")
     parser.add_argument("--x", default=None, metavar="CONFIG_KEY",
                         help="with --value: plot it against this numeric config entry (e.g. env.discretize)")
+    parser.add_argument("--methods", nargs="?", const="auc_return", default=None, metavar="STAT",
+                        help="LeCTR runs: every compared method per seed and pooled, Welch tests against LeCTR "
+                             "(per-session STAT, default auc_return; methods.md)")
     parser.add_argument("--tasks", action="store_true",
                         help="per-task table of task-family runs and their specialists (env=multitask; tasks.md)")
     args = parser.parse_args(argv)
@@ -471,6 +560,11 @@ def main(argv: list[str] | None = None) -> None:
         out = args.out or args.sweep
         out.mkdir(parents=True, exist_ok=True)
         print(task_report(args.sweep, out))
+        return
+    if args.methods:
+        out = args.out or args.sweep
+        out.mkdir(parents=True, exist_ok=True)
+        print(methods_report(args.sweep, args.methods, out))
         return
     if args.value:
         out = args.out or args.sweep
