@@ -11,6 +11,7 @@
     python experiments/bench.py sweep       # the C1 preset's sweep: one run at a time vs seed-batched jobs
     python experiments/bench.py distill     # distillation updates/s and traces/s, one session vs ten
     python experiments/bench.py advising    # a training step (act, step, learn) of every teaching baseline vs none
+    python experiments/bench.py lectr       # the LeCTR main job, today's defaults and the previous settings
     python experiments/bench.py launchers   # wall-clock of one small sweep with the basic, joblib and Ray launchers
     python experiments/bench.py fsc         # finite-state controllers: exact evaluations/s, Monte Carlo joint
                                             # steps/s, one G-DICE iteration on NAMO alone and seed-batched
@@ -46,7 +47,7 @@ from experiments.benchmarks.external import WORKER_CASES, bench_external, bench_
 from experiments.benchmarks.fsc import bench_fsc  # noqa: E402
 from experiments.benchmarks.launchers import LAUNCHERS, bench_launchers  # noqa: E402
 from experiments.benchmarks.perception import bench_hbni  # noqa: E402
-from experiments.benchmarks.teaching import bench_advising  # noqa: E402
+from experiments.benchmarks.teaching import bench_advising, bench_lectr  # noqa: E402
 from experiments.benchmarks.training import bench_distill, bench_sweep, bench_train  # noqa: E402
 
 BATCHES = [1, 64, 1024, 16384]
@@ -112,6 +113,10 @@ def parser() -> argparse.ArgumentParser:
     add("distill", bench_distill, TIMING, DEVICE).add_argument(
         "--sessions", type=int, nargs="+", default=[1, 10], help="sessions (seeds) per job")
     add("advising", bench_advising, TIMING, DEVICE, _batches([1024]))
+    lectr = add("lectr", bench_lectr)
+    lectr.add_argument("--cases", nargs="+", choices=["main job", "previous main job's settings"],
+                       default=["main job", "previous main job's settings"], help="which settings of the main job")
+    lectr.add_argument("--overrides", nargs="*", default=[], help="further overrides of every case (budget=smoke)")
     launchers = add("launchers", bench_launchers)
     launchers.add_argument("--jobs", type=int, default=8, help="jobs of the sweep")
     launchers.add_argument("--launchers", nargs="+", choices=list(LAUNCHERS), default=list(LAUNCHERS),

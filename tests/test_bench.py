@@ -51,6 +51,9 @@ SLOW_CASES = {  # whole training runs, worker processes, a Ray instance, launche
     "driving": (["--scenarios", "intersection", "--min-calls", "1", *QUICK], ["env", "how", "steps_per_s", "raw_steps_per_s", "vs_raw"],
                 ["steps_per_s", "raw_steps_per_s"]),
     "workers": (["--workers", "0", "--envs", "dectl mast view + 5 ms CPU per step", "--min-calls", "2", *QUICK], ["env", "batch", "workers", "steps_per_s", "speedup"], ["steps_per_s"]),
+    "lectr": (["--cases", "main job", "--overrides", "budget=smoke"],
+              ["job", "session_steps_per_s", "meta_training_s", "wall_s", "test_sessions", "methods", "peak_rss_mb"],
+              ["session_steps_per_s", "wall_s", "peak_rss_mb"]),
     "launchers": (["--jobs", "1", "--launchers", "basic"],  # joblib and Ray sweeps: tests/test_launchers.py
                   ["launcher", "jobs", "completed", "wall_s", "s_per_job", "overhead_per_job_s"], ["wall_s"]),
 }

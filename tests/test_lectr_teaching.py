@@ -203,6 +203,7 @@ def test_the_probe_tells_an_adviser_that_reads_q_teacher_from_a_constant_one():
     for row in probe(pol, (3, 3)):
         assert row["follows_q_teacher"] > 0.9 and row["follows_permuted"] > 0.9 and row["advise"] > 0.99
         assert row["advice_tv_q_teacher"] > 0.3 and row["advice_tv_obs"] < 1e-6 and row["fixed_share"] < 0.5
+        assert row["teacher_informed_follows"] > 0.9 and row["student_informed_follows"] < 0.5  # it reads Q_T only
     constant = AdvisingPolicies(2, 4, (3, 3), hidden=8)
     with torch.no_grad():
         for net in constant.teachers:

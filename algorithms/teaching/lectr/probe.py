@@ -13,7 +13,11 @@ vectors Q_S, Q_T ~ U[0, 1)^A. Per pair:
 * ``fixed_action`` / ``fixed_share`` — the action with the highest mean advice probability and that mean (near 1:
   a constant answer);
 * ``advice_tv_obs`` / ``advice_tv_q_teacher`` — mean total-variation change of the advice distribution when only
-  o_S / only Q_T is redrawn.
+  o_S / only Q_T is redrawn;
+* one agent informed, the other fresh (the knowledge scenarios): ``teacher_informed_advise`` /
+  ``teacher_informed_follows`` — with Q_S = 0 and Q_T random, the probability of advice and its mass on argmax Q_T;
+  ``student_informed_advise`` / ``student_informed_follows`` — with Q_T = 0 and Q_S random, the same on argmax Q_S
+  (an adviser that relays whichever agent knows follows both).
 """
 
 from __future__ import annotations
@@ -23,7 +27,8 @@ import torch
 from algorithms.teaching.lectr.policies import AdvisingPolicies
 
 PROBE_KEYS = ("request", "request_tv_obs", "request_tv_q", "advise", "follows_q_teacher", "follows_permuted",
-              "fixed_action", "fixed_share", "advice_tv_obs", "advice_tv_q_teacher", "chance")
+              "fixed_action", "fixed_share", "advice_tv_obs", "advice_tv_q_teacher", "teacher_informed_advise",
+              "teacher_informed_follows", "student_informed_advise", "student_informed_follows", "chance")
 
 
 def _inputs(policies: AdvisingPolicies, obs, q_own, q_teacher):
@@ -55,6 +60,9 @@ def probe(policies: AdvisingPolicies, n_actions: tuple[int, ...], draws: int = 2
     request_q, _ = probs(obs, q_own2, q_teacher)
     _, advice_qt = probs(obs, q_own, q_teacher2)
     _, advice_perm = probs(obs, q_own, shuffled)
+    fresh = torch.zeros_like(q_own)
+    _, advice_t_informed = probs(obs, fresh, q_teacher)
+    _, advice_s_informed = probs(obs, q_own, fresh)
     tv = lambda a, b: 0.5 * (a - b).abs().sum(-1).mean().item()  # noqa: E731
     rows = []
     for p, (i, j) in enumerate(policies.pairs):
@@ -66,6 +74,12 @@ def probe(policies: AdvisingPolicies, n_actions: tuple[int, ...], draws: int = 2
         best = q_teacher[:, :common].argmax(-1, keepdim=True)
         best_perm = shuffled[:, :common].argmax(-1, keepdim=True)
         mean_advice = cond.mean(0)
+        informed = {}
+        for who, adv, q in (("teacher", advice_t_informed, q_teacher), ("student", advice_s_informed, q_own)):
+            give = adv[:, p, :common]
+            informed[f"{who}_informed_advise"] = give.sum(-1).mean().item()
+            informed[f"{who}_informed_follows"] = (give / give.sum(-1, keepdim=True).clamp_min(1e-12)).gather(
+                1, q[:, :common].argmax(-1, keepdim=True)).mean().item()
         rows.append({
             "student": i, "teacher": j,
             "request": request[:, i].mean().item(),
@@ -76,7 +90,7 @@ def probe(policies: AdvisingPolicies, n_actions: tuple[int, ...], draws: int = 2
             "follows_permuted": perm_cond.gather(1, best_perm).mean().item(),
             "fixed_action": int(mean_advice.argmax()), "fixed_share": mean_advice.max().item(),
             "advice_tv_obs": tv(advice[:, p], advice_obs[:, p]),
-            "advice_tv_q_teacher": tv(advice[:, p], advice_qt[:, p]),
+            "advice_tv_q_teacher": tv(advice[:, p], advice_qt[:, p]), **informed,
             "chance": 1.0 / common,
         })
     return rows
