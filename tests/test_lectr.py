@@ -101,7 +101,7 @@ def test_actors_see_only_their_own_meta_observations_and_the_critic_sees_all():
 
 
 def test_learners_reset_every_session_while_advisers_persist_and_learn(tmp_path, monkeypatch):
-    exp = experiment(rounds=3)
+    exp = experiment(rounds=3, knowledge="none")  # fresh tables: nothing carried over between sessions
     run = procedure(exp, tmp_path)
     initial = {k: v.clone() for k, v in run.policies.state_dict().items()}
     starts, policies_seen = [], []

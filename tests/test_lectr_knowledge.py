@@ -158,6 +158,7 @@ def test_the_defaults_are_the_measured_ones():
     ({"name": "hallway"}, {"informed_level": 1.5}, "informed_level"),
     ({"name": "room"}, {"knowledge": "split_knowledge"}, "domains that can split: hallway"),
     ({"name": "hallway"}, {"knowledge": "informed_peer", "learner": {"kind": "drqn"}}, "recurrent learners"),
+    ({"name": "nuclear"}, {"knowledge": "split_knowledge"}, "need discrete observations; env=nuclear's are continuous"),
     ({"name": "hallway"}, {"knowledge": "informed_peer", "pretrain_agent": 1, "randomize": False}, "set one of them"),
 ])
 def test_bad_knowledge_configs_are_refused_in_one_sentence(env, algo, message):

@@ -12,6 +12,10 @@ from algorithms.teaching.lectr.knowledge import KNOWLEDGE
 from algorithms.teaching.lectr.meta_rewards import META_REWARDS
 from dectl.schema import ConfigError, check_ranges, param, prob
 
+DEFAULT_COMPARE = ("no_teaching", *CONTROLS, "importance_advising", "q_teaching")
+"""No teaching, the controls and the two strongest heuristics of the main job's scenario (C6); where the domain has
+no observation indices for Q-teaching's table, the default leaves it out (and says so)."""
+
 
 @dataclass
 class LectrConfig:
@@ -95,7 +99,7 @@ class LectrConfig:
     compare: list[str] = param(help="teaching baselines and controls (fixed_advice, teacher_greedy, random_advice) "
                                     "meta-tested on the same seeds, learners and budget (default: no teaching, the "
                                     "controls and the strongest heuristic measured in the main job)",
-                               factory=lambda: ["no_teaching", *CONTROLS, "importance_advising"])
+                               factory=lambda: list(DEFAULT_COMPARE))
 
     def check(self, prefix: str) -> None:
         check_ranges(self.learner, f"{prefix}.learner")

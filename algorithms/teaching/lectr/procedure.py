@@ -42,7 +42,7 @@ from algorithms.learners.kinds import RECURRENT_KINDS, check_team_env, team_kind
 from algorithms.teaching.baselines import INDEXED, make_heuristic
 from algorithms.teaching.controls import CONTROLS, best_label, constant_play, make_control
 from algorithms.teaching.heuristics import NoTeaching
-from algorithms.teaching.lectr.config import LectrConfig
+from algorithms.teaching.lectr.config import DEFAULT_COMPARE, LectrConfig
 from algorithms.teaching.lectr.knowledge import SPLIT_DOMAINS, resolve
 from algorithms.teaching.lectr.policies import AdvisingPolicies, linear, make_policies
 from algorithms.teaching.lectr.sessions import SessionBatch
@@ -98,6 +98,10 @@ class LectrProcedure(Procedure):
                               f"adviser, which env={self.info.name} does not know (hallway, room and "
                               "repeated_game do).")
         self.compare, self.fixed_action, self.notes = list(self.cfg.compare), None, []
+        if tuple(self.compare) == DEFAULT_COMPARE and not indexed(kinds, self.info):
+            self.compare = [m for m in self.compare if m not in INDEXED]
+            self.notes.append(f"q_teaching left out of the default comparison: env={self.info.name}'s observations "
+                              "have no index for its table.")
         if "fixed_advice" in self.compare:
             try:
                 shares = {name: constant_play(cfg, seed=self.seed) for name, cfg in (
@@ -327,6 +331,15 @@ def task_splits(env_cfg, cfg: LectrConfig, info: EnvInfo):
     return train, test, f"a task per session: {', '.join(parts)}; {where}"
 
 
+def indexed(kinds: list[str], info: EnvInfo) -> bool:
+    """The heuristics that keep statistics per observation index (``INDEXED``) can run with this team."""
+    try:
+        check_team_env(kinds, info, "", needs_index=True)
+    except ConfigError:
+        return False
+    return True
+
+
 def knowledge_note(cfg: LectrConfig) -> str:
     """A line: what the agents know at a session's start and how the advisers draw their random choices."""
     know = {"none": "every agent starts fresh",
@@ -381,9 +394,13 @@ class Lectr(Algorithm):
             raise ConfigError(f"algo.pretrain_agent ({cfg.pretrain_agent}) is not an agent of env={info.name} "
                               f"(0..{info.n_agents - 1}).")
         kinds = team_kinds(cfg.team, cfg.learner.kind, info.n_agents, info.name)
+        if cfg.knowledge not in ("none", "auto") and info.obs_cardinality is None:
+            raise ConfigError(f"algo.knowledge={cfg.knowledge} starts agents from pre-trained tables, which need "
+                              f"discrete observations; env={info.name}'s are continuous (there, LeCTR runs with "
+                              "algo.learner.kind=drqn and algo.knowledge=none).")
         check_team_env(kinds, info, "lectr")
         for name in cfg.compare:
-            if name in INDEXED:
+            if name in INDEXED and not (tuple(cfg.compare) == DEFAULT_COMPARE and not indexed(kinds, info)):
                 check_team_env(kinds, info, f"{name} (in algo.compare)", needs_index=True)
         if cfg.pretrain_agent is not None and kinds[0] in RECURRENT_KINDS:
             raise ConfigError("algo.pretrain_agent transplants a tabular learner's tables; recurrent learners "
