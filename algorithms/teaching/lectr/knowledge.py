@@ -24,6 +24,7 @@ import torch
 
 from algorithms.learners.kinds import make_team
 from algorithms.tabular.learners import TabularLearner
+from algorithms.tabular.team import TabularTeam
 from algorithms.teaching.draws import Draws
 from envs import make_env
 from envs.base import GROUP, EnvInfo
@@ -116,11 +117,12 @@ def visited(learners: list[TabularLearner]) -> torch.Tensor:
 
 def prepare(cfg, env_cfg, info: EnvInfo, env, team, sessions: int, seed: int, device) -> Knowledge | None:
     """Give a batch's fresh ``team`` the knowledge of ``cfg.knowledge`` on the tasks of ``env`` (None: none)."""
-    if cfg.knowledge == "none":
+    kind = resolve(cfg.knowledge, info.name, isinstance(team, TabularTeam) and cfg.pretrain_agent is None)
+    if kind == "none":
         return None
     task = env.task if isinstance(env, HasTaskFamily) and env.family.config.active else None
     informed = pretrain(cfg, env_cfg, info, task, sessions, seed + KNOWLEDGE_SEED_OFFSET, device)
     rng = torch.Generator(device=device).manual_seed(seed + KNOWLEDGE_SEED_OFFSET + 1)
-    knowledge = draw_knowledge(cfg.knowledge, cfg.informed_level, visited(informed), rng)
+    knowledge = draw_knowledge(kind, cfg.informed_level, visited(informed), rng)
     give_knowledge(team.learners, informed, knowledge)
     return knowledge
