@@ -31,6 +31,7 @@ from envs.namo import NamoConfig, NamoEnv
 from envs.nuclear import NuclearConfig, NuclearEnv
 from envs.pettingzoo_view import DecPOMDPParallelEnv
 from envs.quadrotor import QuadrotorConfig, QuadrotorEnv
+from envs.relief import ReliefConfig, ReliefEnv
 from envs.repeated_game import RepeatedGameConfig, RepeatedGameEnv
 
 
@@ -80,6 +81,7 @@ ENVS: dict[str, EnvSpec] = {spec.name: spec for spec in (
     EnvSpec("dpomdp", DpomdpConfig, ExplicitDecPOMDP),
     EnvSpec("namo", NamoConfig, NamoEnv),
     EnvSpec("nuclear", NuclearConfig, NuclearEnv),
+    EnvSpec("relief", ReliefConfig, ReliefEnv),
     EnvSpec("classifier_streams", ClassifierStreamsConfig, ClassifierStreamsEnv),
     EnvSpec("multitask", MultitaskConfig, MultitaskEnv, factory=family_env),
     EnvSpec("pettingzoo", PettingZooConfig, PettingZooBatch, factory=make_external, native=False,

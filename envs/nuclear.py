@@ -41,6 +41,7 @@ import torch
 from dectl.schema import param, prob
 from envs.base import BatchedDecPOMDP
 from envs.discretize import grid_index
+from envs.durations import Durations
 
 NAVIGATE_BASE, NAVIGATE_WASTE, CORRECT_POSITION, COLLECT = range(4)
 ACTIONS = ("navigate_base", "navigate_waste", "correct_position", "collect")
@@ -88,19 +89,7 @@ class NuclearEnv(BatchedDecPOMDP):
         B, n = num_envs, config.agents
         means = torch.tensor([config.navigate_base_time, config.navigate_waste_time, config.correct_time,
                               config.collect_time], dtype=torch.float64)
-        if config.fixed_durations:
-            self.base_steps = (means + 0.5).floor().long().clamp(min=1).to(dev)
-            self.cdf = torch.ones(4, 0, device=dev)
-        else:  # 1 + Binomial(k, (m − 1)/k), drawn by inverting its CDF (cdf[a, j] = P(X ≤ j))
-            self.base_steps = torch.ones(4, dtype=torch.long, device=dev)
-            trials = torch.ceil(2 * (means - 1) - 1e-9).clamp(min=0).long()
-            p = (means - 1) / trials.clamp(min=1)
-            j = torch.arange(int(trials.max()), dtype=torch.float64)
-            pmf = [torch.distributions.Binomial(int(k), float(q)).log_prob(j.clamp(max=int(k))).exp()
-                   if k else torch.zeros_like(j) for k, q in zip(trials, p, strict=True)]
-            cdf = torch.stack(pmf).cumsum(-1)
-            cdf[trials.unsqueeze(-1) <= j] = 1.0  # X ≤ k surely (no rounding past the last trial)
-            self.cdf = cdf.float().to(dev)
+        self.durations = Durations(means, config.fixed_durations, dev)
         self.radii = torch.tensor([BASE_RADIUS, LARGE_RADIUS, SMALL_RADIUS, 0.0], device=dev)  # by macro-action
         self.low, self.high = torch.zeros(2, device=dev), torch.full((2,), SIZE, device=dev)
         self.x, self.y = torch.zeros(B, n, device=dev), torch.zeros(B, n, device=dev)
@@ -165,9 +154,7 @@ class NuclearEnv(BatchedDecPOMDP):
         u = self.rand(B, _DURATION + 1, n).transpose(0, 1).contiguous()  # per column a contiguous [B, n]
         start = self.decide
         chosen = action.to(torch.long)
-        steps = self.base_steps[chosen]
-        if self.cdf.shape[1]:
-            steps = steps + (u[_DURATION].unsqueeze(-1) >= self.cdf[chosen]).sum(-1)
+        steps = self.durations.draw(chosen, u[_DURATION])
         self.macro_action = ma = torch.where(start, chosen, self.macro_action)
         self.remaining = torch.where(start, steps, self.remaining) - 1
         self.fails = torch.where(start, u[_FAIL] < self.config.failure, self.fails)
