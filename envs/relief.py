@@ -87,8 +87,9 @@ class ReliefConfig:
     health_observed: bool = param(True, "vehicles observe their health (false: the health-unaware control)")
     perception: str = param("true", "where a survey's report comes from: true, hbni, ssbf (likelihood tables) or "
                                     "filtered (the deployed HBNI pipeline in the loop)", choices=PERCEPTIONS)
-    perception_model: str | None = param(None, "the fitted HBNI model (a model.pt of algo=hbni_filtering; relative "
-                                               "paths from the repository root)")
+    perception_model: str | None = param("data/hbni_systematic_k3.pt", "the fitted HBNI model (a model.pt of "
+                                         "algo=hbni_filtering; relative paths from the repository root; default: "
+                                         "DecTL's fit to the C12 systematic noise)")
     noise: NoiseConfig = param(help="the onboard classifier's true output noise (default: C12's systematic level)",
                                factory=lambda: NoiseConfig(accuracy=0.3, systematic=0.8, concentration=4.0))
     survey_frames: int = param(1, "classifier frames per survey", ge=1)

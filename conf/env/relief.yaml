@@ -4,5 +4,3 @@
 defaults:
   - /schema/env/relief@_here_
   - _self_
-
-perception_model: data/hbni_systematic_k3.pt
