@@ -27,7 +27,7 @@ the true noise) — each estimated once from ``likelihood_surveys`` simulated su
 
 Stepping and decisions follow ``env=nuclear`` (``asynchronous``, ``decisions()``); the team reward of a step is the
 sum of what completed at it, discounted per step; the episode ends when every vehicle is lost, or is cut at the
-horizon. Step entries: ``failed`` (a vehicle was lost at the step), ``correct`` and ``wrong`` (deliveries completed);
+horizon. Step entries: ``failed`` (vehicles lost at the step), ``correct`` and ``wrong`` (deliveries completed);
 ``success`` marks a step with a correct delivery.
 """
 
@@ -183,7 +183,7 @@ class ReliefEnv(BatchedDecPOMDP):
     per site [B, m] its ``need`` (class)."""
 
     asynchronous = True
-    step_info = {"failed": torch.bool, "correct": torch.float32, "wrong": torch.float32}
+    step_info = {"failed": torch.float32, "correct": torch.float32, "wrong": torch.float32}
 
     def __init__(self, config: ReliefConfig, num_envs: int = 1, device="cpu", seed=None):
         self.config, self.name = config, config.name
@@ -213,10 +213,6 @@ class ReliefEnv(BatchedDecPOMDP):
         super().__init__(n_agents=n, n_actions=(len(self.action_names),) * n, obs_dim=m + 1 + K + 1 + len(HEALTH),
                          obs_cardinality=cardinality, horizon=config.horizon, gamma=config.gamma, num_envs=num_envs,
                          device=dev, seed=seed)
-
-    @property
-    def supports_runs(self) -> bool:  # the filtered pipeline draws its frames from the first generator
-        return self.config.perception != "filtered"
 
     def state_tensors(self):
         return {"t": self.t, "location": self.location, "health": self.health, "lost": self.lost,
@@ -257,13 +253,19 @@ class ReliefEnv(BatchedDecPOMDP):
             flag[rows] = False
         self.decide[rows] = True
 
-    def _reports(self, classes: torch.Tensor, u: torch.Tensor) -> torch.Tensor:
-        """A survey's report [k] of sites of class ``classes`` [k] (``u`` [k] uniforms for a table's draw)."""
-        if self.cdf is None:
-            if not classes.numel():
-                return classes
-            return self.detector.classify(self.detector.surveys(classes, self.rng)).to(classes.device)
-        return (u.unsqueeze(-1) >= self.cdf[classes]).sum(-1).clamp(max=self.config.classes - 1)
+    def _reports(self, classes: torch.Tensor, u: torch.Tensor, rows: torch.Tensor) -> torch.Tensor:
+        """The reports [k] of surveys of sites of class ``classes`` [k] made in episodes ``rows`` [k] (sorted; ``u``
+        [k] uniforms for a table's draw). The filtered pipeline draws each seed block's frames from that block's
+        generator, in row order, so seed batching stays exact."""
+        if self.cdf is not None:
+            return (u.unsqueeze(-1) >= self.cdf[classes]).sum(-1).clamp(max=self.config.classes - 1)
+        block = rows // (self.batch_size[0] // self.runs)
+        out = torch.empty_like(classes)
+        for s, g in enumerate(self.rngs):
+            mine = block == s
+            if mine.any():
+                out[mine] = self.detector.classify(self.detector.surveys(classes[mine], g)).to(classes.device)
+        return out
 
     def _transition(self, action):
         cfg = self.config
@@ -294,7 +296,8 @@ class ReliefEnv(BatchedDecPOMDP):
         surveyed = works & (ma == self.survey) & at_site
         report = torch.full_like(self.report, -1)
         if surveyed.any():
-            report[surveyed] = self._reports(need[surveyed], u[_REPORT][surveyed])
+            rows = torch.arange(B, device=self.device).unsqueeze(-1).expand(B, n)
+            report[surveyed] = self._reports(need[surveyed], u[_REPORT][surveyed], rows[surveyed])
         self.report = torch.where(ends, report, self.report)
         self.location = torch.where(works & (ma <= m), ma, self.location)  # go_base → 0, go_site_j → 1 + j
         self.health = torch.where(works & (ma == GO_BASE), 0, torch.where(works & self.wears,
@@ -306,7 +309,7 @@ class ReliefEnv(BatchedDecPOMDP):
         self.decide = works
         reward = cfg.correct_reward * correct.sum(-1) - cfg.wrong_penalty * wrong.sum(-1) \
             - cfg.failure_penalty * lost_now.sum(-1)
-        self._info = {"failed": lost_now.any(-1), "correct": correct.sum(-1).float(), "wrong": wrong.sum(-1).float()}
+        self._info = {"failed": lost_now.sum(-1).float(), "correct": correct.sum(-1).float(), "wrong": wrong.sum(-1).float()}
         return reward.float(), self.lost.all(-1), correct.any(-1)
 
     def observation_index(self):

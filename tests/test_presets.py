@@ -43,6 +43,8 @@ SWEEPS = {  # preset: (env, algo, budget, sweeper params)
                             {"known_answer": "tiger_h2,tiger_h3_tree,tiger_h3_graph,recycling_n2,recycling_n3"}),
     "c12_hbni_filtering": ("classifier_streams", "hbni_filtering", "default",
                            {"stream_noise": "mild,systematic,blur,relabel"}),
+    "c13_relief": ("relief", "gdice", "default", {"c13_arm": "gdice_true,gdice_hbni,gdice_ssbf,gdice_unaware,"
+                                                  "dec_hdrqn_true,dec_hdrqn_hbni,dec_hdrqn_ssbf,dec_hdrqn_unaware"}),
 }
 
 

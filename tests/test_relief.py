@@ -124,8 +124,7 @@ def test_the_filtered_perception_runs_the_pipeline_with_the_true_tables_frequenc
     for c in range(3):
         right = (report[need == c] == c).float().mean().item()
         assert abs(right - float(table[c, c])) < 0.035, c
-    with pytest.raises(ValueError, match="cannot split"):
-        make_env({"name": "relief", "perception": "filtered"}, num_envs=4, seed=[0, 1])
+    assert_seed_blocks_equal_lone_batches({"name": "relief", "perception": "filtered", "horizon": 12})
 
 
 def test_only_the_vehicles_whose_macro_action_ended_decide():
@@ -174,20 +173,27 @@ def test_seeding_is_deterministic_and_seed_blocks_equal_lone_batches():
     a, b = rollout(make_env(cfg, num_envs=6, seed=3), 30), rollout(make_env(cfg, num_envs=6, seed=3), 30)
     assert all(torch.equal(x, y) for x, y in zip(a, b, strict=True))
     assert not all(torch.equal(x, y) for x, y in zip(a, rollout(make_env(cfg, num_envs=6, seed=4), 30), strict=True))
+    assert_seed_blocks_equal_lone_batches(cfg)
+
+
+def assert_seed_blocks_equal_lone_batches(cfg: dict, steps: int = 30) -> None:
     both = make_env(cfg, num_envs=8, seed=[3, 5])
     lone = [make_env(cfg, num_envs=4, seed=s) for s in (3, 5)]
     g = torch.Generator().manual_seed(7)
     both.reset()
     for env in lone:
         env.reset()
-    for _ in range(30):
+    surveyed = 0
+    for _ in range(steps):
         action = torch.randint(0, 7, (8, 3), generator=g)
         joint = both.advance(action)
+        surveyed += int(((both.report >= 0) & both.decisions()).sum())
         for k, env in enumerate(lone):
             single = env.advance(action[4 * k:4 * k + 4])
             assert all(torch.equal(x[4 * k:4 * k + 4], y) for x, y in zip(joint, single, strict=True))
             for name, value in env.state_tensors().items():
                 assert torch.equal(both.state_tensors()[name][4 * k:4 * k + 4], value), name
+    assert surveyed > 0, "the comparison covers surveys"
 
 
 def test_episode_state_round_trips():
@@ -214,6 +220,15 @@ def test_step_entries_count_losses_and_deliveries():
     right = (nxt.get("correct") > 0).view(-1)
     assert torch.equal(nxt.get("correct") + nxt.get("wrong"), torch.full((3, 1), 2.0))
     assert torch.equal(nxt.get("success").view(-1), right) and not nxt.get("failed").any()
+    env = make_env({"name": "relief", **EXACT, "failure": [1.0, 1.0, 1.0], "agents": 3}, num_envs=2, seed=0)
+    td = env.reset()
+    action = torch.tensor([[SURVEY, SITE0, SURVEY]] * 2)
+    td.set((GROUP, "action"), action)
+    out, td = env.step_and_maybe_reset(td)
+    assert out.get(("next", "failed")).view(-1).tolist() == [0.0, 0.0]
+    td.set((GROUP, "action"), action)
+    out, _ = env.step_and_maybe_reset(td)
+    assert out.get(("next", "failed")).view(-1).tolist() == [2.0, 2.0], "two vehicles lost at the step"
 
 
 @pytest.mark.parametrize("bad,message", [
