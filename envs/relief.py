@@ -74,8 +74,8 @@ class ReliefConfig:
     horizon: int = param(60, "primitive time steps before the episode is cut", ge=1)
     gamma: float = param(0.95, "discount per primitive time step", gt=0.0, le=1.0)
     correct_reward: float = param(10.0, "reward of a correct delivery", ge=0.0)
-    wrong_penalty: float = param(5.0, "penalty of a wrong delivery", ge=0.0)
-    failure_penalty: float = param(10.0, "penalty of losing a vehicle", ge=0.0)
+    wrong_penalty: float = param(2.0, "penalty of a wrong delivery", ge=0.0)
+    failure_penalty: float = param(5.0, "penalty of losing a vehicle", ge=0.0)
     degrade: float = prob(0.15, "probability that a macro-action other than go_base degrades health by one level")
     failure: Any = param(help="probability that a macro-action loses the vehicle, by its health at the start "
                               "(nominal, degraded, critical)", factory=lambda: [0.0, 0.05, 0.3])

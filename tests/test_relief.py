@@ -61,7 +61,7 @@ def test_a_macro_action_loses_the_vehicle_with_the_probability_of_its_health(hea
     env.health[:] = health
     reward = act(env, SURVEY, 2)
     assert binomial_ok(env.lost, p)
-    assert torch.equal(reward, -10.0 * env.lost.sum(-1).float()), "−failure_penalty per vehicle lost"
+    assert torch.equal(reward, -5.0 * env.lost.sum(-1).float()), "−failure_penalty per vehicle lost"
     assert torch.equal(env.decisions(), ~env.lost)
 
 
@@ -91,7 +91,7 @@ def test_a_correct_delivery_pays_a_wrong_one_costs_and_a_served_site_asks_anew()
     reward = act(env, [DELIVER[0], DELIVER[1], DELIVER[2]])
     right = sum((need == c).float() for c in range(3))
     assert torch.equal(right, torch.ones(2000)), "exactly one supply is right"
-    assert reward.tolist() == [10.0 - 2 * 5.0] * 2000, "+10 for the right supply, −5 for each wrong one"
+    assert reward.tolist() == [10.0 - 2 * 2.0] * 2000, "+10 for the right supply, −2 for each wrong one"
     assert abs((env.need[:, 0] == need).float().mean().item() - 1 / 3) < 0.04, "a new need, uniform over classes"
     env = relief(num_envs=50, **EXACT, agents=1)
     assert act(env, DELIVER[0]).tolist() == [0.0] * 50, "a delivery at the base wastes its time"
