@@ -16,7 +16,9 @@ not finish is counted under ``incomplete`` and left out of the statistics. Write
 
 ``--value KEY`` reports instead each run's returned policy's value — its ``summary.json`` entry KEY (a policy
 search's re-evaluated ``value``), or, for a run without one (a learner), the final value of the ``--metric`` column —
-per group with 95% bootstrap CIs and Welch tests against the best group (``values.md``, ``values.csv``); ``--x
+per group with 95% bootstrap CIs and Welch tests against the best group (``--versus LABEL``: the group whose label
+contains LABEL) (``values.md``, ``values.csv``); several keys give a column each, ``--file NAME`` reads them from
+each run's JSON file NAME instead (C13's ``deployed.json``); ``--x
 CONFIG_KEY`` also plots it against a numeric config entry read off each run's ``.hydra/config.yaml`` (e.g.
 ``env.discretize``: one line per algorithm, runs without the entry as horizontal bands; ``values.png``)::
 
@@ -334,7 +336,10 @@ class ValueGroup:
     algo: str = ""
     x: float | None = None
     values: list[float] = field(default_factory=list)
+    """The first key's value of each run (the plot's)."""
     incomplete: int = 0
+    keyed: dict[str, list[float]] = field(default_factory=dict)
+    """Every key's value of each run."""
 
 
 def config_entry(run: Path, dotted: str):
@@ -348,8 +353,11 @@ def config_entry(run: Path, dotted: str):
     return node
 
 
-def collect_values(sweep: Path, key: str, metric: str, x: str | None) -> dict[str, ValueGroup]:
-    """Groups (as :func:`collect`) of each run's returned policy's value (module docstring)."""
+def collect_values(sweep: Path, keys: str | list[str], metric: str, x: str | None,
+                   source: str = "summary.json") -> dict[str, ValueGroup]:
+    """Groups (as :func:`collect`) of each run's returned policy's value (module docstring): ``keys`` of its
+    summary.json, or of the JSON file ``source`` in its directory (e.g. ``deployed.json``)."""
+    keys = [keys] if isinstance(keys, str) else list(keys)
     groups: dict[str, ValueGroup] = {}
     for run, label in labelled_runs(sweep)[0]:
         at = config_entry(run, x) if x else None
@@ -358,39 +366,61 @@ def collect_values(sweep: Path, key: str, metric: str, x: str | None) -> dict[st
         try:
             summary = json.loads((run / "summary.json").read_text())
             rows = read_metrics(run / "metrics.csv")
+            values = summary if source == "summary.json" else json.loads((run / source).read_text())
         except (OSError, ValueError):
             group.incomplete += 1
             continue
         if summary.get("status") != "completed":
             group.incomplete += 1
-        elif key in summary:
-            group.values.append(float(summary[key]))
-        elif rows and metric in rows[0]:
-            group.values.append(curve_final([r[metric] for r in rows]))
+        elif all(key in values for key in keys):
+            for key in keys:
+                group.keyed.setdefault(key, []).append(float(values[key]))
+        elif source == "summary.json" and rows and metric in rows[0]:
+            group.keyed.setdefault(keys[0], []).append(curve_final([r[metric] for r in rows]))
         else:
             group.incomplete += 1
+        group.values = group.keyed.get(keys[0], [])
     return groups
 
 
-def value_report(sweep: Path, key: str, metric: str, x: str | None, out: Path) -> str:
-    groups = collect_values(sweep, key, metric, x)
+def value_report(sweep: Path, keys: str | list[str], metric: str, x: str | None, out: Path,
+                 source: str = "summary.json", versus: str | None = None) -> str:
+    """Each group's values of ``keys`` with Welch tests against the best group by the first key, or against the
+    group whose label contains ``versus``."""
+    keys = [keys] if isinstance(keys, str) else list(keys)
+    groups = collect_values(sweep, keys, metric, x, source)
     if not groups:
         raise SystemExit(f"error: {sweep} holds no run directories (no */.hydra/overrides.yaml).")
     ordered = sorted(groups.values(), key=lambda g: (g.algo, g.x if g.x is not None else -math.inf, g.label))
-    best = max((g for g in ordered if g.values), key=lambda g: float(np.mean(g.values)), default=None)
+    if versus is not None:
+        ref = next((g for g in ordered if versus in g.label), None)
+        if ref is None:
+            raise SystemExit(f"error: no group of {sweep} has {versus!r} in its label (groups: "
+                             f"{', '.join(g.label for g in ordered)}).")
+    else:
+        ref = max((g for g in ordered if g.values), key=lambda g: float(np.mean(g.values)), default=None)
+    against = "best" if versus is None else ref.label
     rows = []
     for g in ordered:
-        t, p = welch_test(g.values, best.values) if best is not None and g is not best else (math.nan, math.nan)
-        rows.append({"group": g.label, "algo": g.algo, **({x: "—" if g.x is None else f"{g.x:g}"} if x else {}),
-                     "runs": str(len(g.values)), "incomplete": str(g.incomplete), key: fmt_ci(g.values),
-                     "vs best: p": "—" if g is best or math.isnan(p) else f"{p:.3g}"})
-    text = (f"# Values: {sweep}\n\nEach run's `{key}` (summary.json), or the final `{metric}` where it has none; "
-            f"mean [95% bootstrap CI] over runs; Welch t-test against the best group "
-            f"({best.label if best else '—'}).\n\n" + markdown(rows))
+        row = {"group": g.label, "algo": g.algo, **({x: "—" if g.x is None else f"{g.x:g}"} if x else {}),
+               "runs": str(len(g.values)), "incomplete": str(g.incomplete)}
+        for key in keys:
+            mine, theirs = g.keyed.get(key, []), ref.keyed.get(key, []) if ref is not None else []
+            p = welch_test(mine, theirs)[1] if ref is not None and g is not ref else math.nan
+            row[key] = fmt_ci(mine)
+            row[f"{key}: p vs {against}" if len(keys) > 1 else f"vs {against}: p"] = \
+                "—" if g is ref or math.isnan(p) else f"{p:.3g}"
+        rows.append(row)
+    where = "summary.json" if source == "summary.json" else source
+    text = (f"# Values: {sweep}\n\nEach run's {', '.join(f'`{k}`' for k in keys)} ({where})"
+            + (f", or the final `{metric}` where it has none" if source == "summary.json" else "")
+            + f"; mean [95% bootstrap CI] over runs; Welch t-test against the "
+            f"{'best group' if versus is None else 'reference group'} ({ref.label if ref else '—'}).\n\n"
+            + markdown(rows))
     write_text(out / "values.md", text)
     write_csv(out / "values.csv", rows)
     if x:
-        plot_values(ordered, key, x, out / "values.png")
+        plot_values(ordered, keys[0], x, out / "values.png")
     return text
 
 
@@ -458,8 +488,14 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--reach", type=float, default=None, metavar="F",
                         help="also report when each run first gets F (e.g. 0.95) of the way from the start to the "
                              "best group's final value")
-    parser.add_argument("--value", default=None, metavar="KEY",
-                        help="report each run's summary.json KEY (a search's returned value; else the final --metric)")
+    parser.add_argument("--value", default=None, nargs="+", metavar="KEY",
+                        help="report each run's summary.json KEY (a search's returned value; else the final --metric); "
+                             "several keys: a column each")
+    parser.add_argument("--file", default="summary.json", metavar="NAME",
+                        help="with --value: read the keys from this JSON file of each run instead (e.g. deployed.json)")
+    parser.add_argument("--versus", default=None, metavar="LABEL",
+                        help="with --value: Welch tests against the group whose label contains LABEL (default: the "
+                             "best group)")
     parser.add_argument("--x", default=None, metavar="CONFIG_KEY",
                         help="with --value: plot it against this numeric config entry (e.g. env.discretize)")
     parser.add_argument("--tasks", action="store_true",
@@ -475,7 +511,7 @@ def main(argv: list[str] | None = None) -> None:
     if args.value:
         out = args.out or args.sweep
         out.mkdir(parents=True, exist_ok=True)
-        print(value_report(args.sweep, args.value, args.metric, args.x, out))
+        print(value_report(args.sweep, args.value, args.metric, args.x, out, args.file, args.versus))
         return
     print(report(args.sweep, args.metric, args.out, tuple(args.also), args.reach))
 

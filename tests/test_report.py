@@ -163,3 +163,30 @@ def test_the_value_report_reads_each_runs_returned_value_and_plots_it_against_a_
     assert float(rows["arm=g4"]["vs best: p"]) < 1e-6
     assert (tmp_path / "values.png").is_file() and "Welch t-test against the best group (arm=e)" in \
         (tmp_path / "values.md").read_text()
+
+
+def test_the_value_report_reads_several_keys_of_a_runs_file_against_a_named_group(tmp_path):
+    """--file: the keys come from each run's JSON file (C13's deployed.json); a run without it is incomplete;
+    --versus: the Welch tests are against the named group, not the best one."""
+    rng = np.random.default_rng(2)
+    job = 0
+    for arm, value, rate in (("main", 1.0, 0.8), ("other", 2.0, 0.8), ("bad", 0.0, 0.2)):
+        for seed in range(6):
+            run = tmp_path / str(job)
+            write_run(run, [f"arm={arm}"], seed, [0.1, 0.2])
+            (run / "summary.json").write_text(json.dumps({"status": "completed", "seed": seed, "value": 99.0}))
+            if not (arm == "bad" and seed == 0):
+                (run / "deployed.json").write_text(json.dumps({"value": value + rng.normal(0, 0.01),
+                                                               "correct_rate": rate + rng.normal(0, 0.01)}))
+            job += 1
+    result = run_cli("report.py", str(tmp_path), "--value", "value", "correct_rate", "--file", "deployed.json",
+                     "--versus", "main", cwd=tmp_path)
+    assert result.returncode == 0, result.stderr
+    rows = {r["group"]: r for r in csv.DictReader((tmp_path / "values.csv").open())}
+    assert rows["arm=other"]["value"].startswith("2.00"), "the file's value, not the summary's 99"
+    assert rows["arm=main"]["value: p vs arm=main"] == "—" and float(rows["arm=other"]["value: p vs arm=main"]) < 1e-6
+    assert float(rows["arm=other"]["correct_rate: p vs arm=main"]) > 0.01, "same rate"
+    assert float(rows["arm=bad"]["correct_rate: p vs arm=main"]) < 1e-6
+    assert rows["arm=bad"]["runs"] == "5" and rows["arm=bad"]["incomplete"] == "1"
+    missing = run_cli("report.py", str(tmp_path), "--value", "value", "--versus", "nowhere", cwd=tmp_path)
+    assert missing.returncode != 0 and "no group" in missing.stderr
