@@ -80,7 +80,7 @@ def test_every_subcommand_prints_its_table(what, capsys, tmp_path):
         assert [(r["launcher"], r["completed"]) for r in rows] == [("basic", 1)]
     if what == "envs":
         assert {r["env"] for r in rows} == {"mast", "mamt", "repeated_game", "hallway", "room", "dectiger",
-                                            "recycling", "namo", "nuclear", "classifier_streams"}
+                                            "recycling", "namo", "nuclear", "relief", "classifier_streams"}
 
 
 def test_every_subcommand_has_a_case_here():

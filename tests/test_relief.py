@@ -3,15 +3,20 @@ model, delivery rewards, lost vehicles, asynchronous decisions, determinism, res
 
 from __future__ import annotations
 
+import json
 import math
 
 import pytest
 import torch
-from conftest import ROOT, run_cli
+from conftest import ROOT, run_cli, smoke_config
+from omegaconf import OmegaConf
 
 from dectl.schema import ConfigError
 from envs import GROUP, env_config, make_env
 from envs.relief import GO_BASE, likelihood_table
+from experiments.relief_deploy import Heuristic, deploy_job, play, uniform
+from runtime.config import validate
+from runtime.run import run_experiment
 
 EXACT = {"fixed_durations": True, "failure": [0.0, 0.0, 0.0], "degrade": 0.0}
 """No losses, no wear, every macro-action exactly its mean: flight 3 steps, home 3 + 2, survey 2, deliver 1."""
@@ -256,3 +261,52 @@ def test_an_unfitted_perception_model_stops_the_cli_in_one_sentence_pointing_to_
     assert len(lines) == 1 and "+experiment=c12_hbni_filtering" in lines[0] and "not a fitted perception model" in \
         lines[0]
     assert not (tmp_path / "run" / "metrics.csv").exists()
+
+
+def test_the_scripted_heuristic_beats_uniform_macro_actions_as_deployed():
+    config = env_config({"name": "relief"})
+    heuristic = play(config, [0, 1], 300, lambda env: Heuristic(env).act)
+    random = play(config, [0, 1], 300, uniform(0))
+    for smart, blind in zip(heuristic, random, strict=True):
+        assert smart["value"] > blind["value"] + 20 and smart["correct_rate"] > 0.75 > 0.4 > blind["correct_rate"]
+        assert smart["failure_rate"] < blind["failure_rate"] and smart["episodes"] == 300
+
+
+def test_a_searched_controller_is_flown_as_deployed_per_seed(tmp_path):
+    """A seed-batched G-DICE job: each seed's deployed.json, from the filtered perception."""
+    cfg = {"seed": 0, "seeds": 2, "env": {"name": "relief", "perception": "ssbf"},
+           "algo": {"name": "gdice", "controller": "mealy", "nodes": 2, "iterations": 2, "samples": 6, "elites": 2,
+                    "rollouts": 5, "final_rollouts": 20},
+           "budget": {"progress": False}, "logger": {"name": "csv"}}
+    exp = validate(cfg)
+    run_experiment(exp, tmp_path)
+    (tmp_path / ".hydra").mkdir(exist_ok=True)
+    OmegaConf.save(OmegaConf.create(cfg), tmp_path / ".hydra" / "config.yaml")
+    results = deploy_job(tmp_path, 50)[tmp_path.name]
+    assert len(results) == 2
+    for seed, result in enumerate(results):
+        saved = json.loads((tmp_path / f"seed={seed}" / "deployed.json").read_text())
+        assert saved == result and saved["episodes"] == 50
+        assert 0 <= saved["correct_rate"] <= 1 and 0 <= saved["failure_rate"] <= 1
+
+
+def test_rerun_replays_the_team_on_the_map(tmp_path, monkeypatch):
+    """The vehicles drawn at the base or their site, the sites and the base, at every evaluation step."""
+    import rerun as rr
+
+    logged, log = [], rr.log
+
+    def spy(path, entity, *args, **kwargs):
+        if "/episode_0/" in path:
+            logged.append((path.rsplit("/", 1)[1], entity.positions.as_arrow_array().to_pylist()))
+        return log(path, entity, *args, **kwargs)
+
+    monkeypatch.setattr(rr, "log", spy)
+    cfg = {**smoke_config({"name": "relief", "horizon": 10}, {"name": "random"}, frames=20, eval_every=20,
+                          eval_episodes=2), "logger": {"name": "rerun"}}
+    run_experiment(validate(cfg), tmp_path)
+    groups = {name for name, _ in logged}
+    assert groups == {"agents", "goals", "targets"} and (tmp_path / "run.rrd").is_file()
+    places = {tuple(round(v, 3) for v in p) for name, points in logged if name != "agents" for p in points}
+    assert len(places) == 3, "the base and two sites"
+    assert all(tuple(round(v, 3) for v in p) in places for name, points in logged if name == "agents" for p in points)

@@ -16,7 +16,10 @@ EXACT_CASES = (("dectiger h=3, 7-node tree", DecTigerConfig(horizon=3), 7, False
                ("dectiger h=4, 3-node Mealy", DecTigerConfig(horizon=4), 3, True),
                ("recycling γ=0.9, 3-node Moore", RecyclingConfig(), 3, False))
 ROLLOUT_CASES = ({"name": "dectiger", "horizon": 25}, {"name": "namo", "horizon": 25},
-                 {"name": "nuclear", "horizon": 25, "discretize": 4})
+                 {"name": "nuclear", "horizon": 25, "discretize": 4}, {"name": "relief"},
+                 {"name": "relief", "perception": "filtered"})
+"""Monte Carlo cases; the relief mission (h = 60) with its likelihood-table surveys and with the HBNI pipeline in
+the loop (as deployed)."""
 
 
 def bench_fsc(args) -> list[dict]:
@@ -32,7 +35,8 @@ def bench_fsc(args) -> list[dict]:
         rows.append({"what": "exact value", "case": label, "size": args.controllers,
                      "per_s": rate * args.controllers, "unit": "controllers", "seconds": 1 / rate})
     for cfg in ROLLOUT_CASES:
-        name = cfg["name"] + (f" d={cfg['discretize']}" if "discretize" in cfg else "")
+        name = cfg["name"] + (f" d={cfg['discretize']}" if "discretize" in cfg else "") + \
+            (f" {cfg['perception']}" if "perception" in cfg else "")
         info = env_info(cfg)
         space = ControllerSpace(info.n_actions, info.obs_cardinality, 5, True)
         for batch in args.batches:
@@ -50,7 +54,7 @@ def bench_fsc(args) -> list[dict]:
                 steps["n"] = int(env.t[0]) * env.batch_size[0]
 
             rate = timing.rate(rollout, 2)
-            rows.append({"what": "Monte Carlo", "case": f"{name}, 5-node Mealy, h=25", "size": batch,
+            rows.append({"what": "Monte Carlo", "case": f"{name}, 5-node Mealy, h={info.horizon}", "size": batch,
                          "per_s": rate * steps["n"], "unit": "joint steps", "seconds": 1 / rate})
     space = ControllerSpace((4, 4), 7, 5, True)
     for runs in args.runs:
