@@ -47,13 +47,14 @@ from envs.perception.filters import SSBF
 from envs.perception.hbni_filter import HBNIFilter, load_model
 from envs.perception.noise import NoiseConfig, noise_parameters
 from envs.quadrotor.detector import FrameDetector
+from envs.relief_physics import flight_library
 
 ROOT = Path(__file__).resolve().parents[1]
 PERCEPTIONS = ("true", "hbni", "ssbf", "filtered")
 HEALTH = ("nominal", "degraded", "critical")
 GO_BASE = 0
-_FAIL, _WEAR, _DURATION, _REPORT = range(4)
-"""The uniform draws of a step per vehicle, [B, 4, n]."""
+_FAIL, _WEAR, _DURATION, _REPORT, _FLIGHT_DRAW = range(5)
+"""The uniform draws of a step per vehicle, [B, 4, n] (5 with the physical layer: which recorded flight)."""
 _FLIGHT, _HOME, _SURVEY, _DELIVER, _STAY = range(5)
 """Duration kinds: a flight to another location, the flight home with the recharge, a survey, a delivery, a
 flight to where the vehicle already is (one step)."""
@@ -95,6 +96,14 @@ class ReliefConfig:
     survey_frames: int = param(1, "classifier frames per survey", ge=1)
     likelihood_surveys: int = param(4000, "simulated surveys per class behind a likelihood table", ge=1)
     perception_seed: int = param(0, "seed of the likelihood tables' simulated surveys")
+    physics: str = param("none", "none, or quadrotor: flights' durations and crashes drawn from go-to macro-actions "
+                                 "flown on the MuJoCo quadrotor (envs/relief_physics.py)", choices=("none", "quadrotor"))
+    physics_spacing: float = param(3.0, "physics: metres between neighbouring locations (base, site 0, site 1, …)",
+                                   gt=0.3, le=20.0)
+    physics_wind: float = param(0.5, "physics: std of each flight's constant horizontal wind (N)", ge=0.0, le=2.0)
+    physics_flights: int = param(64, "physics: recorded flights per ordered pair of locations", ge=1)
+    physics_seconds_per_step: float = param(1.0, "physics: simulated seconds per primitive time step", gt=0.0)
+    physics_timeout: float = param(10.0, "physics: a flight not at its waypoint after this long is lost (s)", gt=0.0)
 
     def check(self, prefix: str) -> None:
         if self.agents < 1:
@@ -198,6 +207,12 @@ class ReliefEnv(BatchedDecPOMDP):
                               config.deliver_time, 1.0], dtype=torch.float64)
         self.durations = Durations(means, config.fixed_durations, dev)
         self.failure = torch.tensor([float(p) for p in config.failure], device=dev)
+        self.flights = None
+        if config.physics == "quadrotor":
+            steps, crashed, self.library_seconds = flight_library(
+                m + 1, config.physics_spacing, config.physics_wind, config.physics_flights,
+                config.physics_seconds_per_step, config.physics_timeout, config.perception_seed)
+            self.flights = (steps.to(dev), crashed.to(dev))
         if config.perception == "filtered":
             self.detector, self.cdf = pipeline(config, "hbni"), None
         else:
@@ -270,7 +285,7 @@ class ReliefEnv(BatchedDecPOMDP):
     def _transition(self, action):
         cfg = self.config
         B, n, m = self.batch_size[0], self.n_agents, cfg.sites
-        u = self.rand(B, 4, n).transpose(0, 1).contiguous()
+        u = self.rand(B, 4 if self.flights is None else 5, n).transpose(0, 1).contiguous()
         start = self.decide
         chosen = action.to(torch.long)
         at_site = self.location > 0
@@ -280,8 +295,11 @@ class ReliefEnv(BatchedDecPOMDP):
         kind = torch.where(goes, torch.where(chosen == self.location, _STAY, _FLIGHT), kind)
         kind = torch.where(chosen == GO_BASE, torch.where(at_site, _HOME, _STAY), kind)
         self.macro_action = ma = torch.where(start, chosen, self.macro_action)
-        self.remaining = torch.where(start, self.durations.draw(kind, u[_DURATION]), self.remaining) - 1
-        self.breaks = torch.where(start, u[_FAIL] < self.failure[self.health], self.breaks)
+        steps, breaks = self.durations.draw(kind, u[_DURATION]), u[_FAIL] < self.failure[self.health]
+        if self.flights is not None:
+            steps, breaks = self._flown(kind, chosen, u[_FLIGHT_DRAW], steps, breaks)
+        self.remaining = torch.where(start, steps, self.remaining) - 1
+        self.breaks = torch.where(start, breaks, self.breaks)
         self.wears = torch.where(start, (u[_WEAR] < cfg.degrade) & (chosen != GO_BASE), self.wears)
         ends = (self.remaining == 0) & ~self.lost
         lost_now = ends & self.breaks
@@ -311,6 +329,17 @@ class ReliefEnv(BatchedDecPOMDP):
             - cfg.failure_penalty * lost_now.sum(-1)
         self._info = {"failed": lost_now.sum(-1).float(), "correct": correct.sum(-1).float(), "wrong": wrong.sum(-1).float()}
         return reward.float(), self.lost.all(-1), correct.any(-1)
+
+    def _flown(self, kind, chosen, u, steps, breaks):
+        """Flights' steps and losses from the recorded physics flights of their pair (``envs/relief_physics.py``);
+        ``go_base`` adds round(``recharge_time``) steps; other macro-actions keep ``steps`` and ``breaks``."""
+        library, crashed = self.flights
+        pick = (u * library.shape[-1]).long().clamp(max=library.shape[-1] - 1)
+        goal = torch.where(chosen == GO_BASE, 0, chosen)
+        flying = (kind == _FLIGHT) | (kind == _HOME)
+        goal = torch.where(flying, goal, self.location)
+        flown = library[self.location, goal, pick] + (kind == _HOME) * int(self.config.recharge_time + 0.5)
+        return torch.where(flying, flown, steps), breaks | (flying & crashed[self.location, goal, pick])
 
     def observation_index(self):
         K = self.config.classes

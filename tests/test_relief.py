@@ -310,3 +310,23 @@ def test_rerun_replays_the_team_on_the_map(tmp_path, monkeypatch):
     places = {tuple(round(v, 3) for v in p) for name, points in logged if name != "agents" for p in points}
     assert len(places) == 3, "the base and two sites"
     assert all(tuple(round(v, 3) for v in p) in places for name, points in logged if name == "agents" for p in points)
+
+
+def test_the_physical_layer_draws_flights_from_the_recorded_quadrotor_flights():
+    env = relief(num_envs=4000, seed=8, physics="quadrotor", physics_wind=1.0, degrade=0.0,
+                 failure=[0.0, 0.0, 0.0], agents=2)
+    library, crashed = env.flights
+    assert library.shape == (3, 3, 64) and (library[0, 2].float().mean() > library[0, 1].float().mean() + 1), \
+        "site 1 is twice as far from the base as site 0"
+    p = float(crashed[0, 1:].float().mean())
+    assert 0.0 < p < 0.5, "wind of 1 N loses some flights"
+    ended = torch.zeros(4000, 2, dtype=torch.long)
+    for step in range(1, 12):
+        act(env, [SITE0, SITE1])
+        ended = torch.where((ended == 0) & (env.decisions() | env.lost), step, ended)
+    for vehicle, site in enumerate((1, 2)):
+        flown = ended[:, vehicle][~env.lost[:, vehicle]].float()
+        expected = library[0, site][~crashed[0, site]].float()
+        assert abs(flown.mean() - expected.mean()) < 4 * expected.std() / math.sqrt(len(flown)) + 1e-6
+        assert binomial_ok(env.lost[:, vehicle], float(crashed[0, site].float().mean())), "a crash loses the vehicle"
+    assert_seed_blocks_equal_lone_batches({"name": "relief", "physics": "quadrotor", "horizon": 12})

@@ -7,9 +7,10 @@ import torch
 from algorithms.fsc.controllers import ControllerSpace, FSCDistribution, FSCPolicy
 from algorithms.fsc.evaluation import RolloutEvaluator, exact_value
 from algorithms.fsc.skfsa import SKFSA, SKFSAPolicy, fit_klr, rbf
-from envs import env_info, make_env
+from envs import env_config, env_info, make_env
 from envs.evaluation import discounted_returns
 from envs.explicit import DecTigerConfig, RecyclingConfig
+from envs.relief_physics import flight_library
 from experiments.benchmarks.timing import Timing, print_table
 
 EXACT_CASES = (("dectiger h=3, 7-node tree", DecTigerConfig(horizon=3), 7, False),
@@ -17,9 +18,9 @@ EXACT_CASES = (("dectiger h=3, 7-node tree", DecTigerConfig(horizon=3), 7, False
                ("recycling γ=0.9, 3-node Moore", RecyclingConfig(), 3, False))
 ROLLOUT_CASES = ({"name": "dectiger", "horizon": 25}, {"name": "namo", "horizon": 25},
                  {"name": "nuclear", "horizon": 25, "discretize": 4}, {"name": "relief"},
-                 {"name": "relief", "perception": "filtered"})
-"""Monte Carlo cases; the relief mission (h = 60) with its likelihood-table surveys and with the HBNI pipeline in
-the loop (as deployed)."""
+                 {"name": "relief", "perception": "filtered"}, {"name": "relief", "physics": "quadrotor"})
+"""Monte Carlo cases; the relief mission (h = 60) with its likelihood-table surveys, with the HBNI pipeline in the
+loop (as deployed) and with its physical layer's recorded flights."""
 
 
 def bench_fsc(args) -> list[dict]:
@@ -36,7 +37,7 @@ def bench_fsc(args) -> list[dict]:
                      "per_s": rate * args.controllers, "unit": "controllers", "seconds": 1 / rate})
     for cfg in ROLLOUT_CASES:
         name = cfg["name"] + (f" d={cfg['discretize']}" if "discretize" in cfg else "") + \
-            (f" {cfg['perception']}" if "perception" in cfg else "")
+            (f" {cfg['perception']}" if "perception" in cfg else "") + (" physics" if "physics" in cfg else "")
         info = env_info(cfg)
         space = ControllerSpace(info.n_actions, info.obs_cardinality, 5, True)
         for batch in args.batches:
@@ -56,6 +57,14 @@ def bench_fsc(args) -> list[dict]:
             rate = timing.rate(rollout, 2)
             rows.append({"what": "Monte Carlo", "case": f"{name}, 5-node Mealy, h={info.horizon}", "size": batch,
                          "per_s": rate * steps["n"], "unit": "joint steps", "seconds": 1 / rate})
+    relief = env_config({"name": "relief", "physics": "quadrotor"})
+    flights = 6 * relief.physics_flights
+    seconds = min(flight_library.__wrapped__(3, relief.physics_spacing, relief.physics_wind, relief.physics_flights,
+                                             relief.physics_seconds_per_step, relief.physics_timeout, s)[2]
+                  for s in range(3))
+    rows.append({"what": "physics flights", "case": f"relief's library, 6 pairs × {relief.physics_flights} flights, "
+                 f"wind {relief.physics_wind} N", "size": flights, "per_s": flights / seconds, "unit": "flights",
+                 "seconds": seconds})
     space = ControllerSpace((4, 4), 7, 5, True)
     for runs in args.runs:
         evaluator = RolloutEvaluator({"name": "namo"}, 50, 1000, list(range(runs)), 1.0, args.device)
