@@ -44,7 +44,7 @@ SWEEPS = {  # preset: (env, algo, budget, sweeper params)
     "c12_hbni_filtering": ("classifier_streams", "hbni_filtering", "default",
                            {"stream_noise": "mild,systematic,blur,relabel"}),
     "c13_relief": ("relief", "gdice", "default", {"c13_arm": "gdice_true,gdice_hbni,gdice_ssbf,gdice_unaware,"
-                                                  "dec_hdrqn_true,dec_hdrqn_hbni,dec_hdrqn_ssbf,dec_hdrqn_unaware"}),
+                                                  "dec_hdrqn_true,dec_hdrqn_hbni,dec_hdrqn_ssbf,dec_hdrqn_unaware,gdice_physics"}),
 }
 
 
