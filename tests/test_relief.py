@@ -8,9 +8,10 @@ import math
 
 import pytest
 import torch
-from conftest import ROOT, run_cli, smoke_config
+from conftest import ROOT, run_cli, run_killed_in_checkpoint, smoke_config
 from omegaconf import OmegaConf
 
+from dectl.outputs import read_metrics
 from dectl.schema import ConfigError
 from envs import GROUP, env_config, make_env
 from envs.relief import GO_BASE, likelihood_table
@@ -330,3 +331,20 @@ def test_the_physical_layer_draws_flights_from_the_recorded_quadrotor_flights():
         assert abs(flown.mean() - expected.mean()) < 4 * expected.std() / math.sqrt(len(flown)) + 1e-6
         assert binomial_ok(env.lost[:, vehicle], float(crashed[0, site].float().mean())), "a crash loses the vehicle"
     assert_seed_blocks_equal_lone_batches({"name": "relief", "physics": "quadrotor", "horizon": 12})
+
+
+def test_a_killed_learner_resumes_mid_episode_to_the_uninterrupted_run(tmp_path, monkeypatch):
+    """Dec-HDRQN on relief (the in-flight episodes, with their macro-actions and healths, checkpointed)."""
+    cfg = smoke_config({"name": "relief", "horizon": 30}, {"name": "dec_hdrqn", "num_envs": 4, "batch_size": 8,
+                                                          "buffer_episodes": 16, "warmup_episodes": 2,
+                                                          "updates_per_frame": 0.05}, frames=240, eval_every=80,
+                       eval_episodes=4, checkpoint_every=80)
+    run_experiment(validate(cfg), tmp_path / "whole")
+    run_killed_in_checkpoint(validate(cfg), tmp_path / "cut", monkeypatch, which=2)
+    run_experiment(validate(cfg), tmp_path / "cut", resume=True)
+
+    def rows(run):
+        return [{k: v for k, v in r.items() if "wall" not in k and "per_s" not in k and "time" not in k}
+                for r in read_metrics(run / "metrics.csv")]
+
+    assert len(rows(tmp_path / "whole")) == 4 and repr(rows(tmp_path / "cut")) == repr(rows(tmp_path / "whole"))
