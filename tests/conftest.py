@@ -11,6 +11,7 @@ import pytest
 import torch
 
 from dectl.context import RunContext
+from envs import GROUP
 from runtime.run import run_experiment
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -98,3 +99,28 @@ def run_killed_in_checkpoint(exp, run_dir: Path, monkeypatch, which: int = 2) ->
 def tmp_cwd(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     return tmp_path
+
+
+def assert_episode_state_replays(env, action: torch.Tensor, steps: int, observe) -> None:
+    """From one ``episode_state()``, ``steps`` steps of the same ``action`` twice give the same rewards, flags,
+    ``observe(env)`` and decisions (an asynchronous domain's exact resume)."""
+    state = env.episode_state()
+    runs = []
+    for _ in range(2):
+        env.load_episode_state(state)
+        runs.append([(*env.advance(action), observe(env), env.decisions()) for _ in range(steps)])
+    for x, y in zip(*runs, strict=True):
+        assert all(torch.equal(p, q) for p, q in zip(x, y, strict=True))
+
+
+def random_rollout(env, steps: int, frame, seed: int = 0) -> list[torch.Tensor]:
+    """``steps`` auto-resetting steps of uniformly random actions (seeded); ``frame(out, td)`` of each step."""
+    g = torch.Generator().manual_seed(seed)
+    td = env.reset()
+    frames = []
+    for _ in range(steps):
+        td.set((GROUP, "action"), torch.randint(0, env.info.max_actions, (env.batch_size[0], env.n_agents),
+                                                generator=g))
+        out, td = env.step_and_maybe_reset(td)
+        frames.append(frame(out, td))
+    return frames

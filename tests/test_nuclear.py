@@ -7,6 +7,7 @@ import math
 
 import pytest
 import torch
+from conftest import assert_episode_state_replays, random_rollout
 
 from dectl.schema import ConfigError
 from envs import GROUP, env_config, make_env
@@ -232,16 +233,9 @@ def test_observation_index_is_the_grid_cell_of_the_observation(d):
 
 
 def rollout(env, steps: int, seed: int = 0) -> list[torch.Tensor]:
-    g = torch.Generator().manual_seed(seed)
-    td = env.reset()
-    frames = []
-    for _ in range(steps):
-        td.set((GROUP, "action"), torch.randint(0, 4, (env.batch_size[0], env.n_agents), generator=g))
-        out, td = env.step_and_maybe_reset(td)
-        frames.append(torch.cat([out.get(("next", GROUP, "observation")).flatten(1),
-                                 out.get(("next", GROUP, "reward"))[:, :, 0], td.get((GROUP, "observation"))
-                                 .flatten(1)], 1))
-    return frames
+    return random_rollout(env, steps, lambda out, td: torch.cat([
+        out.get(("next", GROUP, "observation")).flatten(1), out.get(("next", GROUP, "reward"))[:, :, 0],
+        td.get((GROUP, "observation")).flatten(1)], 1), seed)
 
 
 def test_seeding_is_deterministic_and_seed_blocks_equal_lone_batches():
@@ -274,14 +268,8 @@ def test_seeding_is_deterministic_and_seed_blocks_equal_lone_batches():
 def test_episode_state_round_trips():
     env = make_env({"name": "nuclear"}, num_envs=8, seed=0)
     rollout(env, 7)
-    state = env.episode_state()
     action = torch.randint(0, 4, (8, 3), generator=torch.Generator().manual_seed(1))
-    runs = []
-    for _ in range(2):
-        env.load_episode_state(state)
-        runs.append([(*env.advance(action), env.observation(), env.decisions()) for _ in range(5)])
-    for x, y in zip(*runs, strict=True):
-        assert all(torch.equal(p, q) for p, q in zip(x, y, strict=True))
+    assert_episode_state_replays(env, action, 5, lambda e: e.observation())
 
 
 @pytest.mark.parametrize("bad", [{"discretize": -1}, {"failure": 1.5}, {"failure": -0.1}, {"obs_noise": -0.1},

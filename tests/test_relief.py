@@ -8,7 +8,14 @@ import math
 
 import pytest
 import torch
-from conftest import ROOT, run_cli, run_killed_in_checkpoint, smoke_config
+from conftest import (
+    ROOT,
+    assert_episode_state_replays,
+    random_rollout,
+    run_cli,
+    run_killed_in_checkpoint,
+    smoke_config,
+)
 from omegaconf import OmegaConf
 
 from dectl.outputs import read_metrics
@@ -162,16 +169,9 @@ def test_hidden_health_leaves_it_out_of_the_observation():
 
 
 def rollout(env, steps: int, seed: int = 0) -> list[torch.Tensor]:
-    g = torch.Generator().manual_seed(seed)
-    td = env.reset()
-    frames = []
-    for _ in range(steps):
-        td.set((GROUP, "action"), torch.randint(0, 7, (env.batch_size[0], env.n_agents), generator=g))
-        out, td = env.step_and_maybe_reset(td)
-        frames.append(torch.cat([out.get(("next", GROUP, "observation_index")).float(),
-                                 out.get(("next", GROUP, "reward"))[:, :, 0],
-                                 out.get(("next", "failed")).float(), out.get(("next", "correct"))], 1))
-    return frames
+    return random_rollout(env, steps, lambda out, td: torch.cat([
+        out.get(("next", GROUP, "observation_index")).float(), out.get(("next", GROUP, "reward"))[:, :, 0],
+        out.get(("next", "failed")), out.get(("next", "correct"))], 1), seed)
 
 
 def test_seeding_is_deterministic_and_seed_blocks_equal_lone_batches():
@@ -205,14 +205,8 @@ def assert_seed_blocks_equal_lone_batches(cfg: dict, steps: int = 30) -> None:
 def test_episode_state_round_trips():
     env = make_env({"name": "relief"}, num_envs=8, seed=0)
     rollout(env, 9)
-    state = env.episode_state()
     action = torch.randint(0, 7, (8, 3), generator=torch.Generator().manual_seed(1))
-    runs = []
-    for _ in range(2):
-        env.load_episode_state(state)
-        runs.append([(*env.advance(action), env.observation_index(), env.decisions()) for _ in range(6)])
-    for x, y in zip(*runs, strict=True):
-        assert all(torch.equal(p, q) for p, q in zip(x, y, strict=True))
+    assert_episode_state_replays(env, action, 6, lambda e: e.observation_index())
 
 
 def test_step_entries_count_losses_and_deliveries():
