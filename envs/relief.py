@@ -28,7 +28,8 @@ the true noise) — each estimated once from ``likelihood_surveys`` simulated su
 Stepping and decisions follow ``env=nuclear`` (``asynchronous``, ``decisions()``); the team reward of a step is the
 sum of what completed at it, discounted per step; the episode ends when every vehicle is lost, or is cut at the
 horizon. Step entries: ``failed`` (vehicles lost at the step), ``correct`` and ``wrong`` (deliveries completed);
-``success`` marks a step with a correct delivery.
+``success`` marks a step with a correct delivery. ``physics=quadrotor`` draws every flight's duration and crash
+from go-to macro-actions flown on the MuJoCo quadrotor (``envs/relief_physics.py``).
 """
 
 from __future__ import annotations
