@@ -117,6 +117,7 @@ def parser() -> argparse.ArgumentParser:
     lectr.add_argument("--cases", nargs="+", choices=["main job", "previous main job's settings"],
                        default=["main job", "previous main job's settings"], help="which settings of the main job")
     lectr.add_argument("--overrides", nargs="*", default=[], help="further overrides of every case (budget=smoke)")
+    lectr.add_argument("--keep", default=None, help="keep each case's run directory under this folder")
     launchers = add("launchers", bench_launchers)
     launchers.add_argument("--jobs", type=int, default=8, help="jobs of the sweep")
     launchers.add_argument("--launchers", nargs="+", choices=list(LAUNCHERS), default=list(LAUNCHERS),

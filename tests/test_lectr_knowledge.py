@@ -3,9 +3,12 @@ scenarios, the post-reset next meta-observation, the signed value gain and the d
 
 from __future__ import annotations
 
+import itertools
+
 import pytest
 import torch
 from conftest import smoke_config
+from test_lectr_teaching import step_experience
 
 from algorithms.learners.kinds import LearnerConfig
 from algorithms.tabular.learners import TabularQLearner
@@ -19,9 +22,7 @@ from algorithms.teaching.lectr.procedure import LectrProcedure
 from algorithms.teaching.lectr.sessions import SessionBatch
 from dectl.context import RunContext
 from dectl.schema import ConfigError
-from envs.base import GROUP
 from runtime.config import validate
-from test_lectr_teaching import step_experience
 
 TINY = {"name": "lectr", "sessions": 8, "rounds": 1, "session_frames": 60, "test_sessions": 4, "test_frames": 60,
         "eval_every": 20, "eval_episodes": 4, "informed_frames": 100}
@@ -124,7 +125,7 @@ def test_the_next_meta_observation_is_where_the_next_step_starts_after_a_reset()
         for _ in range(30):
             batch.step(policies, learn_advisers=True)
             resets += int(batch.td.get("is_init").sum())
-        for earlier, later in zip(batch.pending, batch.pending[1:]):
+        for earlier, later in itertools.pairwise(batch.pending):
             assert torch.allclose(earlier[5], later[0], atol=1e-5) and torch.allclose(earlier[6], later[1], atol=1e-5)
         assert resets > 0
 

@@ -58,7 +58,8 @@ def bench_lectr(args) -> list[dict]:
     for label, overrides in (("main job", ()), ("previous main job's settings", PREVIOUS_MAIN_JOB)):
         if label not in args.cases:
             continue
-        with tempfile.TemporaryDirectory() as out:
+        with tempfile.TemporaryDirectory() as scratch:
+            out = Path(args.keep) / label.replace(" ", "_").replace("'", "") if args.keep else Path(scratch)
             start = time.perf_counter()
             subprocess.run([sys.executable, str(ROOT / "experiments" / "run.py"), "algo=lectr", "env=hallway",
                             *overrides, *args.overrides, "budget.progress=false", f"hydra.run.dir={out}"], check=True,
