@@ -310,7 +310,11 @@ class ReliefEnv(BatchedDecPOMDP):
         need = self.need.gather(1, site)  # [B, n] the class of the site each vehicle is at
         delivering = works & (ma > self.survey) & at_site
         supply = self.supplies[(ma - self.survey - 1).clamp(min=0)]
-        correct = delivering & (supply == need)
+        right = delivering & (supply == need)
+        same_site = site.unsqueeze(2) == site.unsqueeze(1)  # [B, n, n]: vehicles i, j at one site
+        earlier = torch.ones(n, n, dtype=torch.bool, device=self.device).tril(-1)
+        served_before = (same_site & earlier & right.unsqueeze(1)).any(-1)  # a lower-numbered vehicle served it
+        correct = right & ~served_before  # a site's request is served once; the others find it served: nothing
         wrong = delivering & (supply != need)
         surveyed = works & (ma == self.survey) & at_site
         report = torch.full_like(self.report, -1)

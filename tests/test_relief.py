@@ -108,6 +108,12 @@ def test_a_correct_delivery_pays_a_wrong_one_costs_and_a_served_site_asks_anew()
     assert abs((env.need[:, 0] == need).float().mean().item() - 1 / 3) < 0.04, "a new need, uniform over classes"
     env = relief(num_envs=50, **EXACT, agents=1)
     assert act(env, DELIVER[0]).tolist() == [0.0] * 50, "a delivery at the base wastes its time"
+    env = relief(num_envs=600, seed=5, **EXACT, agents=3)
+    act(env, SITE0, 3)
+    need = env.need[:, 0].clone()
+    supplies = [DELIVER[0], DELIVER[1], DELIVER[2]]
+    both = act(env, [[supplies[c]] * 3 for c in need.tolist()])  # all three bring the right supply at once
+    assert both.tolist() == [10.0] * 600, "one request is served once: the others find it served"
 
 
 def test_a_survey_reports_from_the_configured_likelihood_table():
