@@ -109,6 +109,24 @@ def test_lectr_runs_count_every_meta_test_session_as_a_sample(tmp_path):
     assert free[header.index("auc")].startswith("0.500")  # the per-session AUCs, not the one seed's curve
 
 
+def test_the_methods_report_tests_lectr_against_each_method_per_seed_and_pooled(tmp_path):
+    rng = np.random.default_rng(1)
+    shift = {"lectr": 0.0, "close": -0.01, "far": -0.5}
+    for seed in range(3):
+        write_run(tmp_path / str(seed), ["algo=lectr"], seed, [0.1, 0.5])
+        per_session = {m: {"auc_return": list(0.8 + d + rng.normal(0, 0.05, 100))} for m, d in shift.items()}
+        summary = {"status": "completed", "seed": seed, "per_session": per_session}
+        (tmp_path / str(seed) / "summary.json").write_text(json.dumps(summary))
+    proc = run_cli("report.py", str(tmp_path), "--methods", cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    rows = {r["method"]: r for r in csv.DictReader(open(tmp_path / "methods.csv"))}
+    assert rows["far"]["beats"] == "3/3" and rows["close"]["beats"] in ("0/3", "1/3")
+    assert rows["far"]["sessions"] == "300" and "p = " in rows["far"]["seed 2"]
+    pooled = [float(x) for x in (rows["lectr"]["pooled"].split(" ")[0], rows["far"]["pooled"].split(" ")[0])]
+    assert pooled[0] - pooled[1] == pytest.approx(0.5, abs=0.02)
+    assert (tmp_path / "methods.png").stat().st_size > 0
+
+
 @pytest.mark.slow
 def test_the_task_report_sets_family_runs_beside_their_specialists(tmp_path):
     """Two distill jobs with the same specialists (arms of a sweep) and a simultaneous learner: per task one row per
