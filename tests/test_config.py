@@ -80,5 +80,5 @@ def test_an_unknown_group_option_is_refused_by_name():
 def test_the_smoke_budget_makes_every_algorithm_run_for_seconds():
     main = validate(compose(["budget=smoke"]))  # the main job, algo=lectr, whose lengths are its own options
     assert {k: getattr(main.algo, k) for k in Lectr.smoke} == Lectr.smoke
-    assert validate(compose([])).algo.rounds == 8, "only the smoke budget shortens it"
+    assert validate(compose([])).algo.rounds == 4, "only the smoke budget shortens it"
     assert validate(compose(["budget=smoke", "algo=iql"])).budget.frames == 400
